@@ -1,0 +1,353 @@
+"""The study file: materials, interactions, geometry, process, PSDs, setups.
+
+One YAML file defines a whole study; :func:`load_study` validates it into
+frozen dataclasses. All quantities are SI: metres, seconds, kilograms,
+pascals, J/m³; percentages are 0–100. ``cohesion-study validate FILE`` runs
+exactly this loader.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from comparison import laws
+from comparison.schema import (
+    FrozenDict,
+    Located,
+    all_of,
+    describe,
+    in_range,
+    load,
+    non_empty,
+    non_negative,
+    positive,
+    spec,
+    unique,
+)
+
+Vector = tuple[float, float, float]
+LawName = Literal["none", "sjkr", "sjkr2", "sjkr2_paper", "linear"]
+SimulatorName = Literal["yade", "liggghts"]
+CapName = Literal["hertz", "hertz_minus_cohesion"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Elastic properties and density of one material (paper Table 1)."""
+
+    density: float = spec("density", unit="kg/m^3", check=positive)
+    young: float = spec("Young's modulus", unit="Pa", check=positive)
+    poisson: float = spec("Poisson's ratio", check=in_range(0.0, 0.5, hi_open=True))
+
+    @property
+    def shear_modulus(self) -> float:
+        """G = E / (2 (1 + ν))."""
+        return self.young / (2.0 * (1.0 + self.poisson))
+
+
+@dataclass(frozen=True)
+class Interactions:
+    """Contact parameters, the same for every pair (paper §2.2)."""
+
+    friction: float = spec("coefficient of static friction mu = tan(phi)", check=non_negative)
+    restitution: float = spec(
+        "coefficient of restitution", check=in_range(0.05, 1.0, lo_open=True)
+    )
+    rolling_friction: float = spec(
+        "coefficient of rolling friction (only 0 is supported)", check=in_range(0.0, 0.0)
+    )
+    cohesion_energy_density: float = spec(
+        "cohesion energy density k of F = k A, particle-particle", unit="J/m^3",
+        check=non_negative,
+    )
+    wall_cohesion: bool = spec("apply cohesion to particle-wall contacts too", default=False)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The die: matrix (cavity), lower punch at z = 0, upper punch above it."""
+
+    die_diameter: float = spec("matrix cavity diameter", unit="m", check=positive)
+    die_height: float = spec("matrix wall height above the lower punch face", unit="m",
+                             check=positive)
+    punch_diameter: float = spec("diameter of both punch faces", unit="m", check=positive)
+    initial_gap: float = spec("upper punch height above the lower punch at the start",
+                              unit="m", check=positive)
+    axial_divisions: int = spec(
+        "rings the matrix wall is split into along the axis (tighter facet bounding boxes)",
+        check=positive, default=1,
+    )
+
+
+@dataclass(frozen=True)
+class Factory:
+    """The cylindrical region particles are created in (inside the die)."""
+
+    diameter: float = spec("factory diameter", unit="m", check=positive)
+    bottom: float = spec("factory bottom height above the lower punch", unit="m",
+                         check=non_negative)
+    top: float = spec("factory top height above the lower punch", unit="m", check=positive)
+    clearance: float = spec(
+        "minimum gap between created particles and to the factory walls", unit="m",
+        check=non_negative, default=0.0,
+    )
+
+
+@dataclass(frozen=True)
+class Process:
+    """The process stages: creation, compaction, retraction, matrix removal, rest."""
+
+    gravity: Vector = spec("gravitational acceleration", unit="m/s^2")
+    settling_time: float = spec(
+        "time to let the created particles settle before the punch moves", unit="s",
+        check=positive,
+    )
+    compaction_gap: float = spec("punch gap at the end of compaction", unit="m",
+                                 check=positive)
+    retraction_gap: float = spec("punch gap at the end of retraction", unit="m",
+                                 check=positive)
+    rest_time: float = spec("time after the matrix is removed", unit="s", check=positive)
+    save_interval: float = spec("interval between saved results", unit="s", check=positive)
+    contact_times: tuple[float, float] = spec(
+        "times after matrix removal at which contacts are counted (eliminated % between)",
+        unit="s", check=non_negative,
+    )
+
+
+@dataclass(frozen=True)
+class PSD:
+    """A particle size distribution: size classes, their mass fractions, a count."""
+
+    diameters: tuple[float, ...] = spec("diameter of each size class", unit="m",
+                                        check=all_of(non_empty, positive, unique))
+    count: int = spec("total number of particles (exact)", check=positive)
+    mass_fractions: tuple[float, ...] | None = spec(
+        "mass fraction of each class, summing to 1 (or give mass_distribution)",
+        check=in_range(0.0, 1.0), default=None,
+    )
+    mass_distribution: Literal["uniform", "normal"] | None = spec(
+        "uniform: equal mass per class; normal: mass ∝ Gaussian(mean, sd) at each diameter",
+        default=None,
+    )
+    mean: float | None = spec("Gaussian mean diameter (normal)", unit="m", check=positive,
+                              default=None)
+    sd: float | None = spec("Gaussian standard deviation (normal)", unit="m", check=positive,
+                            default=None)
+
+    def fractions(self) -> np.ndarray:
+        """Mass fraction per class, summing to 1."""
+        if self.mass_fractions is not None:
+            return np.asarray(self.mass_fractions, dtype=float)
+        d = np.asarray(self.diameters, dtype=float)
+        if self.mass_distribution == "uniform":
+            w = np.ones_like(d)
+        else:
+            assert self.mean is not None and self.sd is not None
+            w = np.exp(-0.5 * ((d - self.mean) / self.sd) ** 2)
+        return w / w.sum()
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One row of the study's setup table (paper Table 2)."""
+
+    id: int = spec("setup number", check=positive)
+    timestep: dict[str, float] = spec("timestep per PSD name", unit="s",
+                                      check=all_of(non_empty, positive))
+    tolerance: float = spec("STL chordal conversion tolerance", unit="m", check=positive)
+    punch_speed: float = spec("upper punch speed", unit="m/s", check=positive)
+    rayleigh_percent: float | None = spec(
+        "nominal timestep as % of the Rayleigh time (as the paper's table; informative)",
+        check=in_range(0.0, 100.0), default=None,
+    )
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Equivalence margins for the cross-simulator report (TOST)."""
+
+    max_punch_force_percent: float = spec("max punch force margin, % of the mean",
+                                          check=in_range(0.0, 100.0), default=5.0)
+    eliminated_contacts_points: float = spec("eliminated contacts margin, percentage points",
+                                             check=in_range(0.0, 100.0), default=1.0)
+    porosity_points: float = spec("porosity margin, percentage points",
+                                  check=in_range(0.0, 100.0), default=1.0)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A whole study: every job is one setup × PSD × law × simulator × seed."""
+
+    name: str = spec("study name")
+    materials: dict[str, Material] = spec("materials by name", check=non_empty)
+    mixture: dict[str, float] = spec(
+        "particle materials and their mass fractions (sum 1)",
+        check=all_of(non_empty, in_range(0.0, 1.0)),
+    )
+    wall_material: str = spec("material of matrix and punches")
+    interactions: Interactions = spec("contact parameters")
+    geometry: Geometry = spec("die geometry")
+    factory: Factory = spec("particle factory")
+    process: Process = spec("process stages")
+    psds: dict[str, PSD] = spec("particle size distributions by name", check=non_empty)
+    setups: tuple[Setup, ...] = spec("setups (paper Table 2)", check=non_empty)
+    laws: tuple[LawName, ...] = spec(
+        "cohesion laws: none | sjkr | sjkr2 | sjkr2_paper | linear", check=all_of(non_empty, unique)
+    )
+    simulators: tuple[SimulatorName, ...] = spec(
+        "simulators: yade | liggghts", check=all_of(non_empty, unique)
+    )
+    seeds: tuple[int, ...] = spec("random seeds for the packing", check=all_of(non_empty, unique))
+    description: str = spec("free text", default="")
+    friction_caps: dict[str, CapName] = spec(
+        "friction cap per law, overriding the defaults (sjkr/sjkr2: hertz_minus_cohesion; "
+        "linear: hertz)", default_factory=FrozenDict,
+    )
+    margins: Margins = spec("equivalence margins", default_factory=Margins)
+
+
+def load_study(path: str | Path) -> Study:
+    """Load and validate a study file; raises :class:`InputError` (exit 2)."""
+    study, doc = load(Study, path)
+    _cross_checks(study, doc)
+    return study
+
+
+def schema_reference() -> str:
+    """The study file's key reference (used in README and ``validate --schema``)."""
+    return describe(Study)
+
+
+# ---------------------------------------------------------------- cross checks
+
+
+def _cross_checks(s: Study, doc: Located) -> None:
+    for name in s.mixture:
+        if name not in s.materials:
+            raise doc.error(("mixture", name), f"unknown material {name!r}",
+                            fix="define it under `materials`: " + ", ".join(s.materials))
+    if not math.isclose(sum(s.mixture.values()), 1.0, abs_tol=1e-9):
+        raise doc.error(("mixture",), f"mass fractions must sum to 1 (got "
+                        f"{sum(s.mixture.values()):.6g})", fix="adjust the fractions")
+    if s.wall_material not in s.materials:
+        raise doc.error(("wall_material",), f"unknown material {s.wall_material!r}",
+                        fix="define it under `materials`: " + ", ".join(s.materials))
+    for law in s.friction_caps:
+        if law not in laws.LAW_NAMES:
+            raise doc.error(("friction_caps", law), f"unknown law {law!r}; allowed: "
+                            + ", ".join(laws.LAW_NAMES))
+    _check_geometry(s, doc)
+    for name, psd in s.psds.items():
+        _check_psd(name, psd, doc)
+    _check_setups(s, doc)
+
+
+def _check_geometry(s: Study, doc: Located) -> None:
+    g, f, p = s.geometry, s.factory, s.process
+    if g.punch_diameter > g.die_diameter:
+        raise doc.error(("geometry", "punch_diameter"), "must not exceed die_diameter "
+                        f"({g.punch_diameter:g} > {g.die_diameter:g})")
+    if g.initial_gap > g.die_height:
+        raise doc.error(("geometry", "initial_gap"), f"the upper punch starts above the "
+                        f"matrix ({g.initial_gap:g} > die_height {g.die_height:g})",
+                        fix="raise die_height or lower initial_gap")
+    if not p.compaction_gap < g.initial_gap:
+        raise doc.error(("process", "compaction_gap"), "punch travel cannot happen: the "
+                        f"compaction gap {p.compaction_gap:g} must be below the initial gap "
+                        f"{g.initial_gap:g}", fix="the punch moves down to compaction_gap")
+    if not p.compaction_gap < p.retraction_gap <= g.die_height:
+        raise doc.error(("process", "retraction_gap"), "punch travel cannot happen: need "
+                        f"compaction_gap < retraction_gap <= die_height (got "
+                        f"{p.compaction_gap:g}, {p.retraction_gap:g}, {g.die_height:g})",
+                        fix="the punch moves back up to retraction_gap")
+    if f.diameter > g.die_diameter:
+        raise doc.error(("factory", "diameter"), "the factory must lie inside the die "
+                        f"({f.diameter:g} > die_diameter {g.die_diameter:g})")
+    if not f.bottom < f.top <= g.initial_gap:
+        raise doc.error(("factory", "top"), "need bottom < top <= geometry.initial_gap "
+                        f"(got {f.bottom:g}, {f.top:g}, {g.initial_gap:g})",
+                        fix="the factory lies between the punches")
+    t1, t2 = p.contact_times
+    if not t1 < t2 <= p.rest_time:
+        raise doc.error(("process", "contact_times"), f"need t1 < t2 <= rest_time "
+                        f"(got {t1:g}, {t2:g}, rest_time {p.rest_time:g})")
+
+
+def _check_psd(name: str, psd: PSD, doc: Located) -> None:
+    path = ("psds", name)
+    given = [k for k in ("mass_fractions", "mass_distribution") if getattr(psd, k) is not None]
+    if len(given) != 1:
+        raise doc.error(path, "give exactly one of mass_fractions, mass_distribution "
+                        f"(got {', '.join(given) or 'neither'})")
+    if psd.mass_fractions is not None:
+        if len(psd.mass_fractions) != len(psd.diameters):
+            raise doc.error((*path, "mass_fractions"), f"needs one fraction per diameter "
+                            f"({len(psd.mass_fractions)} for {len(psd.diameters)})")
+        total = sum(psd.mass_fractions)
+        if not math.isclose(total, 1.0, abs_tol=1e-6):
+            raise doc.error((*path, "mass_fractions"), f"fractions must sum to 1 "
+                            f"(got {total:.6g})", fix="rescale them")
+    if psd.mass_distribution == "normal" and (psd.mean is None or psd.sd is None):
+        raise doc.error(path, "mass_distribution normal needs mean and sd")
+    if psd.mass_distribution != "normal" and (psd.mean is not None or psd.sd is not None):
+        raise doc.error(path, "mean and sd only apply to mass_distribution: normal")
+    if psd.count < len(psd.diameters):
+        raise doc.error((*path, "count"), f"must be at least the number of classes "
+                        f"({len(psd.diameters)})")
+
+
+def _check_factory_in_polygon(s: Study, setup: Setup, path: tuple, doc: Located) -> None:
+    """The factory must fit inside the die polygon (its apothem) at this tolerance."""
+    from comparison.geometry import segments_for_tolerance
+
+    r_die = s.geometry.die_diameter / 2.0
+    if setup.tolerance >= r_die:
+        raise doc.error(path, f"tolerance {setup.tolerance:g} m is not below the die radius "
+                        f"{r_die:g} m", fix="tolerances are in metres: 0.01 mm is 1.0e-5")
+    n = segments_for_tolerance(r_die, setup.tolerance)
+    apothem = r_die * math.cos(math.pi / n)
+    if s.factory.diameter / 2.0 > apothem * (1.0 + 1e-12):
+        raise doc.error(("factory", "diameter"), f"the factory (radius {s.factory.diameter / 2:g}"
+                        f" m) pokes through the {n}-sided die polygon of setup {setup.id} "
+                        f"(apothem {apothem:.6g} m)", fix=f"use a factory diameter <= "
+                        f"{2 * apothem:.6g} m")
+
+
+def _check_setups(s: Study, doc: Located) -> None:
+    from comparison.particles import rayleigh_time_strict, reference_particles
+
+    seen: dict[int, int] = {}
+    dia_max = max(max(p.diameters) for p in s.psds.values())
+    if dia_max >= s.geometry.die_diameter:
+        raise doc.error(("psds",), "particles must be smaller than the die")
+    for i, setup in enumerate(s.setups):
+        path = ("setups", i)
+        if setup.id in seen:
+            raise doc.error((*path, "id"), f"setup id {setup.id} repeats setups[{seen[setup.id]}]")
+        seen[setup.id] = i
+        _check_factory_in_polygon(s, setup, (*path, "tolerance"), doc)
+        for psd_name in s.psds:
+            if psd_name not in setup.timestep:
+                raise doc.error((*path, "timestep"), f"no timestep for PSD {psd_name!r}",
+                                fix="give one per PSD: " + ", ".join(s.psds))
+        for psd_name, dt in setup.timestep.items():
+            tpath = (*path, "timestep", psd_name)
+            if psd_name not in s.psds:
+                raise doc.error(tpath, f"unknown PSD {psd_name!r}; allowed: "
+                                + ", ".join(s.psds))
+            radii, densities = reference_particles(s, psd_name)
+            t_r = rayleigh_time_strict(radii, densities, s.materials)
+            if dt > t_r:
+                raise doc.error(tpath, f"timestep {dt:g} s is above the Rayleigh time "
+                                f"{t_r:.4g} s of PSD {psd_name!r}", fix="use a timestep "
+                                "of 5-30 % of the Rayleigh time")
+            ratio = s.process.save_interval / dt
+            if abs(ratio - round(ratio)) > 1e-6 * ratio:
+                raise doc.error(tpath, f"timestep must divide save_interval "
+                                f"{s.process.save_interval:g} s (ratio {ratio:.6g})",
+                                fix="choose dt = save_interval / integer, as the paper did")

@@ -1,0 +1,32 @@
+"""Shared fixtures: the repository's configs and a way to break them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDY = ROOT / "configs" / "study_2018.yaml"
+DEMO = ROOT / "configs" / "demo.yaml"
+
+
+@pytest.fixture(scope="session")
+def study():
+    from comparison.study import load_study
+
+    return load_study(STUDY)
+
+
+@pytest.fixture
+def broken(tmp_path):
+    """``broken(old, new)`` writes the study with ``old`` replaced by ``new`` once."""
+
+    def make(old: str, new: str, base: Path = STUDY) -> Path:
+        text = base.read_text()
+        assert text.count(old) >= 1, f"{old!r} not in {base.name}"
+        path = tmp_path / "broken.yaml"
+        path.write_text(text.replace(old, new, 1))
+        return path
+
+    return make
