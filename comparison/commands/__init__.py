@@ -1,0 +1,1 @@
+"""Subcommands of ``cohesion-study``; each module registers its own parser."""

@@ -1,0 +1,101 @@
+"""``validate``, ``plan`` and ``prepare``: a study file, its jobs, their inputs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from comparison.errors import InputError
+
+PLAN_COLUMNS = [
+    ("job_id", "{}"), ("setup", "{}"), ("psd", "{}"), ("law", "{}"), ("simulator", "{}"),
+    ("seed", "{}"), ("timestep", "{:.4g}"), ("rayleigh_percent", "{:.1f}"),
+    ("tolerance", "{:.0e}"), ("n_facets", "{}"), ("punch_speed", "{:g}"),
+    ("n_particles", "{}"), ("simulated_time", "{:.4g}"), ("n_steps", "{}"),
+]
+
+
+def _filters(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--setup", type=int, action="append", help="only this setup id (repeatable)")
+    p.add_argument("--psd", action="append", help="only this PSD (repeatable)")
+    p.add_argument("--law", action="append", help="only this law (repeatable)")
+    p.add_argument("--simulator", action="append", help="only this simulator (repeatable)")
+    p.add_argument("--seed", type=int, action="append", help="only this seed (repeatable)")
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Register ``validate``, ``plan`` and ``prepare``."""
+    p = sub.add_parser("validate", help="check a study file; exit 0 if valid, 2 if not")
+    p.add_argument("study", type=Path)
+    p.set_defaults(func=_validate)
+
+    p = sub.add_parser("plan", help="list the jobs of a study, one row per job")
+    p.add_argument("study", type=Path)
+    p.add_argument("--json", action="store_true", help="print a JSON list of objects")
+    _filters(p)
+    p.set_defaults(func=_plan)
+
+    p = sub.add_parser("prepare", help="write each job's inputs into DIR/<job_id>/")
+    p.add_argument("study", type=Path)
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    _filters(p)
+    p.set_defaults(func=_prepare)
+
+
+def _load_jobs(args: argparse.Namespace) -> list[Any]:
+    from comparison.jobs import expand, select
+    from comparison.study import load_study
+
+    study = load_study(args.study)
+    jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,
+                  simulator=args.simulator, seed=args.seed)
+    if not jobs:
+        raise InputError("the filters select no job", file=str(args.study),
+                         fix="check --setup/--psd/--law/--simulator/--seed against the study")
+    return jobs
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from comparison.jobs import expand
+    from comparison.study import load_study
+
+    study = load_study(args.study)
+    n = len(expand(study))
+    print(f"{args.study}: valid — {len(study.setups)} setups × {len(study.psds)} PSDs × "
+          f"{len(study.laws)} laws × {len(study.simulators)} simulators × "
+          f"{len(study.seeds)} seeds = {n} jobs")
+    return 0
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from comparison.jobs import plan_row
+
+    rows = [plan_row(j) for j in _load_jobs(args)]
+    if args.json:
+        json.dump(rows, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    table = [[fmt.format(r[k]) for k, fmt in PLAN_COLUMNS] for r in rows]
+    header = [k for k, _ in PLAN_COLUMNS]
+    widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(header)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
+    for t in table:
+        print("  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)))
+    print(f"# {len(rows)} jobs")
+    return 0
+
+
+def _prepare(args: argparse.Namespace) -> int:
+    from comparison.jobs import prepare
+
+    jobs = _load_jobs(args)
+    written = kept = 0
+    for _job, _directory, new in prepare(jobs, args.out):
+        written += new
+        kept += not new
+    print(f"{args.out}: {written} job directories written, {kept} already prepared "
+          f"({len(jobs)} jobs)")
+    return 0
