@@ -1,0 +1,1 @@
+"""Two-body contact scenarios run in YADE and LIGGGHTS, for checking laws contact by contact."""

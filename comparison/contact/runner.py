@@ -1,0 +1,59 @@
+"""Run a contact scenario in one simulator and write ``contact.csv`` + ``meta.json``.
+
+A backend module (``yade_backend``, ``liggghts_backend``) provides
+``simulate(scenario, workdir) -> ContactRun``: it runs the simulator in
+``workdir`` and returns the history as a DataFrame with :data:`COLUMNS` and the
+metadata. This module validates the frame and writes both files atomically.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from comparison.contact.scenario import Scenario, load_scenario
+from comparison.io import write_json_atomic, write_text_atomic
+
+BASE_COLUMNS = ["time", "overlap", "normal_force", "tangential_force"]
+BODY_COLUMNS = ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"]
+#: Column order of contact.csv: the contact, then sphere 1, then sphere 2
+#: (the sphere-2 columns only when the second body is a sphere).
+COLUMNS = BASE_COLUMNS + [f"{c}1" for c in BODY_COLUMNS] + [f"{c}2" for c in BODY_COLUMNS]
+
+
+@dataclass(frozen=True)
+class ContactRun:
+    """What a backend returns: the history and ``meta.json`` content."""
+
+    frame: pd.DataFrame
+    meta: dict[str, Any]
+
+
+def expected_columns(scenario: Scenario) -> list[str]:
+    """contact.csv columns for this scenario (no sphere-2 block against a wall)."""
+    from comparison.contact.scenario import SphereBody
+
+    two_spheres = isinstance(scenario.bodies[1], SphereBody)
+    return COLUMNS if two_spheres else COLUMNS[: len(BASE_COLUMNS) + len(BODY_COLUMNS)]
+
+
+def run_contact(scenario_path: Path, simulator: str, out_dir: Path) -> Path:
+    """Load, run in ``simulator`` ('yade' or 'liggghts'), write outputs; returns the CSV."""
+    scenario = load_scenario(scenario_path)
+    out_dir = Path(out_dir)
+    work = out_dir / f"work-{simulator}"
+    work.mkdir(parents=True, exist_ok=True)
+    backend = importlib.import_module(f"comparison.contact.{simulator}_backend")
+    run: ContactRun = backend.simulate(scenario, work)
+    cols = expected_columns(scenario)
+    missing = [c for c in cols if c not in run.frame.columns]
+    if missing:
+        raise RuntimeError(f"{simulator} backend did not produce columns {missing}")
+    csv_path = out_dir / "contact.csv"
+    write_text_atomic(csv_path, run.frame[cols].to_csv(index=False, float_format="%.10e"))
+    write_json_atomic(out_dir / "meta.json", run.meta)
+    return csv_path
