@@ -145,3 +145,10 @@ def test_missing_file(tmp_path):
 
 def test_study_file_is_safe_loaded():
     assert "!!python" not in STUDY.read_text()
+
+
+def test_docs_reference_is_current():
+    from conftest import ROOT
+
+    text = (ROOT / "docs" / "study-file.md").read_text()
+    assert schema_reference() in text
