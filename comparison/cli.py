@@ -23,7 +23,7 @@ EXIT_INPUT = 2
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from comparison.commands import contact, study
+    from comparison.commands import campaign, contact, study
 
     parser = argparse.ArgumentParser(
         prog="cohesion-study",
@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     study.add_parsers(sub)
     contact.add_parser(sub)
+    campaign.add_parsers(sub)
     return parser
 
 

@@ -101,6 +101,11 @@ class Job:
         return hashlib.sha256(canonical_json(self.spec).encode()).hexdigest()[:16]
 
     @property
+    def setup_particles(self) -> int:
+        """Number of particles of this job's PSD."""
+        return self.study.psds[self.psd].count
+
+    @property
     def die(self) -> geometry.DieGeometry:
         """The die geometry at this job's tolerance (upper punch at its start)."""
         return die_geometry(self.study, self.setup.tolerance)

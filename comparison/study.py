@@ -117,6 +117,18 @@ class Process:
         "times after matrix removal at which contacts are counted (eliminated % between)",
         unit="s", check=non_negative,
     )
+    creation: Literal["per-simulator", "shared"] = spec(
+        "per-simulator: each simulator settles the bed from the same initial packing; "
+        "shared: the bed is settled once (in settle_simulator) and every simulator starts "
+        "compaction from that settled state", default="per-simulator",
+    )
+    settle_simulator: SimulatorName = spec(
+        "simulator that settles the shared bed (creation: shared)", default="liggghts"
+    )
+    settling_cohesion: bool = spec(
+        "the job's cohesion law acts while the bed settles (false: settle without cohesion, "
+        "switch it on for compaction)", default=True,
+    )
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,10 @@ process:
   rest_time: 0.05
   save_interval: 0.001
   contact_times: [0.01, 0.05]   # contacts counted 0.01 s and 0.05 s after matrix removal
+  creation: per-simulator       # as the paper: each code settles its own bed (here from the
+                                # same initial packing); `shared` settles once for both
+  settle_simulator: liggghts    # who settles the bed when creation is shared
+  settling_cohesion: true       # the law acts from creation on, as in the paper
 
 psds:                           # reconstruction: shared/reference/ENGINE-FACTS.md
   MP:

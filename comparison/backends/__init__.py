@@ -20,10 +20,17 @@ failing simulation, so one job cannot take others down.
 
 from __future__ import annotations
 
+import dataclasses
+import datetime
+import fcntl
+import functools
+import hashlib
 import importlib
 import json
 import math
 import shutil
+import socket
+import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +38,7 @@ from typing import Any, Literal
 
 from comparison import results
 from comparison.errors import InputError, ReadError, SimulationFailed
-from comparison.io import write_json_atomic
+from comparison.io import canonical_json, write_json_atomic
 
 Mode = Literal["full", "settle", "from_settled"]
 #: The settled state a "settle" run leaves (columns: id radius density material
@@ -92,7 +99,16 @@ def check_escapes(jobdir: Path, setup: dict[str, Any]) -> None:
 
 
 def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
-    """Run one prepared job; always leaves a results.json and returns it."""
+    """Run one prepared job; always leaves a results.json and returns it.
+
+    The creation protocol of the job's process decides how the bed is settled:
+    ``per-simulator`` with ``settling_cohesion`` runs the whole process in one
+    go; without ``settling_cohesion`` it settles without cohesion first (in
+    ``jobdir/settle/``), then compacts from that state with the law on;
+    ``shared`` settles once per bed in ``settle_simulator`` (cached in
+    ``<jobs dir>/_settled/<hash>/``, shared by every job that starts from the
+    same bed) and compacts from it.
+    """
     jobdir = Path(jobdir)
     options = options or RunOptions()
     setup = load_setup(jobdir)
@@ -105,7 +121,9 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     started = time.time()
     info: dict[str, Any] = {}
     try:
-        info = backend(sim).run(jobdir, setup, options)
+        run_options, settle_info = _settled_start(jobdir, setup, options)
+        info = dict(backend(sim).run(jobdir, setup, run_options))
+        info.update(settle_info)
         check_escapes(jobdir, setup)
         res = results.measure(jobdir, setup, info)
     except SimulationFailed as err:
@@ -113,9 +131,129 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     except (ReadError, ValueError, KeyError, OSError) as err:
         res = _failure(jobdir, setup, f"unusable output: {type(err).__name__}: {err}", info,
                        None)
-    res.update(started=started, finished=time.time())
+    res.update(provenance(setup, options, started, time.time()))
     write_json_atomic(jobdir / results.RESULTS_FILE, res)
     return res
+
+
+def provenance(setup: dict[str, Any], options: RunOptions, started: float,
+               finished: float) -> dict[str, Any]:
+    """Where, when and with what a job ran."""
+    from comparison import __version__
+
+    return {
+        "setup_hash": setup["job_id"],
+        "package_version": __version__,
+        "git_commit": git_commit(),
+        "host": socket.gethostname(),
+        "threads": options.threads,
+        "mode": options.mode,
+        "creation": setup["spec"]["process"].get("creation", "per-simulator"),
+        "started": _iso(started),
+        "finished": _iso(finished),
+    }
+
+
+@functools.cache
+def git_commit() -> str | None:
+    """Commit of the package's checkout (``+dirty`` when modified), None outside git."""
+    from comparison.simulators import PACKAGE_PARENT
+
+    try:
+        head = subprocess.run(["git", "-C", str(PACKAGE_PARENT), "rev-parse", "HEAD"],
+                              capture_output=True, text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(PACKAGE_PARENT), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10)
+        return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _iso(t: float) -> str:
+    return datetime.datetime.fromtimestamp(t, datetime.UTC).isoformat(timespec="seconds")
+
+
+def _settled_start(jobdir: Path, setup: dict[str, Any],
+                   options: RunOptions) -> tuple[RunOptions, dict[str, Any]]:
+    """Options for the job's own run, settling the bed first where the protocol says so."""
+    if options.mode != "full":
+        return options, {}
+    process = setup["spec"]["process"]
+    creation = process.get("creation", "per-simulator")
+    settling_cohesion = process.get("settling_cohesion", True)
+    if creation == "per-simulator" and settling_cohesion:
+        return options, {}
+    if creation == "shared":
+        settle_sim = process.get("settle_simulator", "liggghts")
+        settle_dir = jobdir.parent / "_settled" / settle_key(setup)
+    else:
+        settle_sim = setup["spec"]["simulator"]
+        settle_dir = jobdir / "settle"
+    state, seconds = settle_bed(jobdir, setup, settle_dir, settle_sim, options)
+    return (dataclasses.replace(options, mode="from_settled", initial_state=state),
+            {"settled_by": settle_sim, "settle_dir": str(settle_dir),
+             "settle_wall_time": seconds})
+
+
+def settle_spec(setup: dict[str, Any], simulator: str) -> dict[str, Any]:
+    """The spec of the settling run: what the bed depends on, nothing else."""
+    spec = dict(setup["spec"])
+    if not spec["process"].get("settling_cohesion", True):
+        spec["law"], spec["friction_cap"] = "none", "hertz"
+    spec["simulator"] = simulator
+    for label in ("setup_id", "punch_speed"):
+        spec.pop(label, None)
+    return spec
+
+
+def settle_key(setup: dict[str, Any]) -> str:
+    """Content hash of the shared settling run."""
+    process = setup["spec"]["process"]
+    spec = settle_spec(setup, process.get("settle_simulator", "liggghts"))
+    return hashlib.sha256(canonical_json(spec).encode()).hexdigest()[:16]
+
+
+def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator: str,
+               options: RunOptions) -> tuple[Path, float]:
+    """Settle the job's bed in ``settle_dir`` (once, under a lock); returns the state file."""
+    settle_dir.mkdir(parents=True, exist_ok=True)
+    state = settle_dir / results.RAW_DIR / SETTLED_FILE
+    status_file = settle_dir / "settle-status.json"
+    with open(settle_dir / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if status_file.exists():
+            status = json.loads(status_file.read_text())
+            if status["status"] == "ok" and state.exists():
+                return state, 0.0
+            if status["status"] == "failed":
+                raise SimulationFailed(f"settling failed: {status['reason']}",
+                                       log=status.get("log"))
+        spec = settle_spec(setup, simulator)
+        settle_setup = {**setup, "spec": {**setup["spec"], **spec}}
+        for name in ("particles.txt", "matrix.stl", "lower_punch.stl", "upper_punch.stl"):
+            shutil.copyfile(jobdir / name, settle_dir / name)
+        write_json_atomic(settle_dir / "setup.json", settle_setup)
+        raw = settle_dir / results.RAW_DIR
+        if raw.exists():
+            shutil.rmtree(raw)
+        raw.mkdir()
+        t0 = time.perf_counter()
+        try:
+            backend(simulator).run(settle_dir, settle_setup,
+                                   dataclasses.replace(options, mode="settle", vtk=False))
+            if not state.exists():
+                raise SimulationFailed(f"{simulator} settling left no {SETTLED_FILE}")
+        except SimulationFailed as err:
+            write_json_atomic(status_file, {"status": "failed", "reason": err.reason,
+                                            "log": err.log})
+            raise SimulationFailed(f"settling failed: {err.reason}", log=err.log) from None
+        seconds = time.perf_counter() - t0
+        write_json_atomic(status_file, {"status": "ok", "simulator": simulator,
+                                        "wall_time": seconds})
+        return state, seconds
 
 
 def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, Any],

@@ -1,0 +1,452 @@
+"""The comparison report: figures, equivalence table, the paper's findings checked.
+
+``write_report(DIR)`` collects the job table (:mod:`comparison.aggregate`) and
+writes ``DIR/report/index.html`` with its PNG figures beside it: one
+self-contained folder that opens from disk.
+
+Equivalence (two one-sided tests, TOST): for each pair of models — law A in
+simulator X against law B in simulator Y — and each metric, the jobs are
+matched by (setup, PSD, seed) (matched jobs start from the same initial
+packing), d = A − B per match, and the mean of d gets a 90 % t confidence
+interval. Against the study's margin ±m the verdict is *equivalent* when the
+interval lies inside (−m, m) (TOST at α = 0.05, p from statsmodels),
+*different* when it lies entirely outside [−m, m], else *inconclusive*.
+Margins: max punch force ±``max_punch_force_percent`` % of the pair's mean,
+eliminated contacts ±``eliminated_contacts_points`` points, porosity
+±``porosity_points`` points.
+"""
+
+from __future__ import annotations
+
+import html
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from comparison.aggregate import collect
+from comparison.io import write_text_atomic
+
+REPORT_DIR = "report"
+METRICS = {
+    "max_punch_force": ("max punch force", "N"),
+    "eliminated_contacts_percent": ("eliminated contacts", "%"),
+    "porosity_final": ("porosity at max compaction", "%"),
+    "wall_time": ("computational cost", "s"),
+}
+#: The paper's porosities for setup 16 (§3.4), percent: initial, final.
+PAPER_POROSITY = {"MP": (54.5, 44.7), "UD": (52.5, 42.0), "ND": (53.8, 43.5)}
+FACTORS = {
+    # name: (setups, x column, x label, log x)
+    "timestep": ((1, 2, 3, 4, 5, 6), "rayleigh_percent", "timestep (% Rayleigh)", False),
+    "tolerance": ((7, 2, 8, 9), "tolerance_mm", "conversion tolerance (mm)", True),
+    "punch_speed": ((10, 11, 12, 13, 14, 15, 16, 2, 17), "punch_speed",
+                    "punch speed (m/s)", True),
+}
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Equivalence margins (the study file's ``margins``)."""
+
+    max_punch_force_percent: float = 5.0
+    eliminated_contacts_points: float = 1.0
+    porosity_points: float = 1.0
+
+
+def model_name(law: str, simulator: str) -> str:
+    """``sjkr2/liggghts``."""
+    return f"{law}/{simulator}"
+
+
+def ok_jobs(df: pd.DataFrame) -> pd.DataFrame:
+    """Finished jobs with the porosity as a percentage and the tolerance in mm."""
+    ok = df[df["status"] == "ok"].copy()
+    for col in ["max_punch_force", "eliminated_contacts_percent", "porosity_final",
+                "porosity_initial", "wall_time", "rayleigh_percent", "tolerance",
+                "punch_speed"]:
+        ok[col] = pd.to_numeric(ok[col], errors="coerce")
+    ok["porosity_final"] = 100.0 * ok["porosity_final"]
+    ok["porosity_initial"] = 100.0 * ok["porosity_initial"]
+    ok["tolerance_mm"] = 1000.0 * ok["tolerance"]
+    ok["model"] = [model_name(a, b) for a, b in zip(ok["law"], ok["simulator"], strict=True)]
+    return ok
+
+
+# ---------------------------------------------------------------- equivalence
+
+
+def tost(d: np.ndarray, margin: float) -> dict[str, Any]:
+    """Mean, 90 % CI, TOST p-value and verdict for paired differences ``d``."""
+    from scipy import stats
+    from statsmodels.stats.weightstats import ttost_paired
+
+    d = np.asarray(d, dtype=float)
+    n = d.size
+    out: dict[str, Any] = {"n": n, "mean_diff": float(d.mean()) if n else math.nan,
+                           "ci_low": math.nan, "ci_high": math.nan, "p_tost": math.nan,
+                           "margin": margin}
+    if n < 2:
+        out["verdict"] = "inconclusive"
+        out["note"] = "fewer than 2 matched seeds"
+        return out
+    sd = float(d.std(ddof=1))
+    half = float(stats.t.ppf(0.95, n - 1)) * sd / math.sqrt(n)
+    lo, hi = out["mean_diff"] - half, out["mean_diff"] + half
+    out.update(ci_low=lo, ci_high=hi)
+    if sd == 0.0:
+        out["p_tost"] = 0.0 if abs(out["mean_diff"]) < margin else 1.0
+    else:
+        out["p_tost"] = float(ttost_paired(d, np.zeros_like(d), -margin, margin)[0])
+    if -margin < lo and hi < margin:
+        out["verdict"] = "equivalent"
+    elif hi < -margin or lo > margin:
+        out["verdict"] = "different"
+    else:
+        out["verdict"] = "inconclusive"
+    out["note"] = ""
+    return out
+
+
+def equivalence_table(ok: pd.DataFrame, margins: Margins) -> pd.DataFrame:
+    """One row per model pair and metric (pooled over setups and PSDs, paired by seed)."""
+    rows = []
+    models = sorted(ok["model"].unique())
+    key = ["setup", "psd", "seed"]
+    for a, b in itertools.combinations(models, 2):
+        for metric in ("max_punch_force", "eliminated_contacts_percent", "porosity_final"):
+            left = ok[ok["model"] == a].set_index(key)[metric].dropna()
+            right = ok[ok["model"] == b].set_index(key)[metric].dropna()
+            both = left.to_frame("a").join(right.to_frame("b"), how="inner")
+            if metric == "max_punch_force":
+                scale = float(np.mean(np.abs(both.to_numpy()))) if len(both) else 0.0
+                margin = margins.max_punch_force_percent / 100.0 * scale
+            elif metric == "eliminated_contacts_percent":
+                margin = margins.eliminated_contacts_points
+            else:
+                margin = margins.porosity_points
+            res = tost((both["a"] - both["b"]).to_numpy(), margin)
+            rows.append({"model_a": a, "model_b": b, "metric": metric, **res})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- paper findings
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One of the paper's statements and what our data say."""
+
+    statement: str
+    verdict: str  # agree | disagree | not testable
+    evidence: str
+
+
+def _means(ok: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Mean of ``metric`` per (law, simulator, psd) over setups and seeds."""
+    return ok.groupby(["law", "simulator", "psd"])[metric].mean().reset_index()
+
+
+def paper_findings(ok: pd.DataFrame) -> list[Finding]:
+    """Check the paper's findings (§3, Figure 8) against our results."""
+    out: list[Finding] = []
+    force = _means(ok, "max_punch_force")
+    sims = sorted(ok["simulator"].unique())
+    laws_present = set(ok["law"])
+
+    def by(law: str, sim: str) -> pd.Series:
+        sel = force[(force["law"] == law) & (force["simulator"] == sim)]
+        return sel.set_index("psd")["max_punch_force"]
+
+    if {"sjkr2", "linear"} <= laws_present:
+        diffs = []
+        for s1, s2 in itertools.product(sims, sims):
+            d = (by("sjkr2", s1) - by("linear", s2)).abs().dropna()
+            if len(d):
+                diffs.append((float(d.max()), f"sjkr2/{s1} vs linear/{s2}"))
+        worst = max(diffs) if diffs else None
+        out.append(Finding(
+            "SJKR2 and linear cohesion max forces differ by < 150 N",
+            "not testable" if worst is None else ("agree" if worst[0] < 150 else "disagree"),
+            "no matched data" if worst is None else
+            "largest mean difference over PSDs: " + "; ".join(
+                f"{name}: {v:.0f} N" for v, name in sorted(diffs, reverse=True)),
+        ))
+        others = [law for law in ("sjkr2", "linear") if law in laws_present]
+        if "sjkr" in laws_present:
+            gaps = []
+            for s1, s2, other in itertools.product(sims, sims, others):
+                d = (by("sjkr", s1) - by(other, s2)).abs().dropna()
+                if len(d):
+                    gaps.append((float(d.min()), f"sjkr/{s1} vs {other}/{s2}"))
+            least = min(gaps) if gaps else None
+            out.append(Finding(
+                "SJKR max forces differ from the other laws by > 250 N",
+                "not testable" if least is None else ("agree" if least[0] > 250 else "disagree"),
+                "no matched data" if least is None else
+                "smallest mean difference over PSDs: " + "; ".join(
+                    f"{name}: {v:.0f} N" for v, name in sorted(gaps)),
+            ))
+    elim = ok.groupby(["law", "simulator"])["eliminated_contacts_percent"].mean()
+    if "sjkr" in laws_present and len(laws_present - {"sjkr"}):
+        sj = elim[elim.index.get_level_values(0) == "sjkr"]
+        rest = elim[elim.index.get_level_values(0) != "sjkr"]
+        agree = bool((sj > 3.0).all() and (rest < 1.5).all())
+        out.append(Finding(
+            "mean eliminated contacts > 3 % for SJKR and < 1.5 % for the others",
+            "agree" if agree else "disagree",
+            ", ".join(f"{law}/{sim}: {v:.2f} %" for (law, sim), v in elim.items()),
+        ))
+    psds = set(ok["psd"])
+    if {"MP", "UD", "ND"} <= psds:
+        f = ok.groupby(["law", "simulator", "psd"])["max_punch_force"].mean().unstack()
+        order = bool(((f["MP"] > f["UD"]) & (f["UD"] > f["ND"])).all())
+        out.append(Finding("max force order MP > UD > ND", "agree" if order else "disagree",
+                           "; ".join(f"{i[0]}/{i[1]}: MP {r.MP:.0f}, UD {r.UD:.0f}, "
+                                     f"ND {r.ND:.0f} N" for i, r in f.iterrows())))
+        c = ok.groupby(["law", "simulator", "psd"])["wall_time"].mean().unstack()
+        order = bool(((c["MP"] < c["ND"]) & (c["ND"] < c["UD"])).all())
+        out.append(Finding("computational cost order MP < ND < UD",
+                           "agree" if order else "disagree",
+                           "; ".join(f"{i[0]}/{i[1]}: MP {r.MP:.0f}, ND {r.ND:.0f}, "
+                                     f"UD {r.UD:.0f} s" for i, r in c.iterrows())))
+    else:
+        out.append(Finding("max force order MP > UD > ND; cost order MP < ND < UD",
+                           "not testable", "needs the MP, UD and ND PSDs"))
+    ts = ok[ok["setup"].isin(FACTORS["timestep"][0])]
+    if ts["setup"].nunique() >= 4:
+        verdicts = []
+        for (law, sim, psd), g in ts.groupby(["law", "simulator", "psd"]):
+            m = g.groupby("rayleigh_percent")["max_punch_force"].mean().sort_index()
+            low = m[m.index <= 16.0]
+            high = m[m.index > 16.0]
+            flat = len(low) >= 2 and (low.max() - low.min()) <= 0.05 * low.mean()
+            falling = len(high) >= 1 and high.iloc[-1] < low.iloc[-1]
+            verdicts.append((flat and falling, f"{law}/{sim}/{psd}: "
+                             + ", ".join(f"{x:.0f}%→{v:.0f} N" for x, v in m.items())))
+        out.append(Finding("max force flat up to ~15 % Rayleigh, falling beyond",
+                           "agree" if all(v for v, _ in verdicts) else "disagree",
+                           "; ".join(e for _, e in verdicts)))
+    else:
+        out.append(Finding("max force flat up to ~15 % Rayleigh, falling beyond",
+                           "not testable", "needs the timestep setups 1–6"))
+    s16 = ok[ok["setup"] == 16]
+    if len(s16):
+        parts, agree = [], True
+        for psd, g in s16.groupby("psd"):
+            pi, pf = g["porosity_initial"].mean(), g["porosity_final"].mean()
+            paper = PAPER_POROSITY.get(psd)
+            if paper:
+                agree &= abs(pi - paper[0]) <= 2.0 and abs(pf - paper[1]) <= 2.0
+                parts.append(f"{psd}: ours {pi:.1f} → {pf:.1f} %, paper {paper[0]} → "
+                             f"{paper[1]} %")
+        out.append(Finding("porosities of §3.4 (setup 16; within 2 points)",
+                           "agree" if agree and parts else "disagree" if parts else
+                           "not testable", "; ".join(parts) or "no PSD of the paper"))
+    else:
+        out.append(Finding("porosities of §3.4", "not testable", "needs setup 16"))
+    return out
+
+
+# ---------------------------------------------------------------- figures
+
+
+def _figure_factor(ok: pd.DataFrame, factor: str, path: Path) -> bool:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    setups, xcol, xlabel, logx = FACTORS[factor]
+    data = ok[ok["setup"].isin(setups)]
+    if data["setup"].nunique() < 2:
+        return False
+    psds = sorted(data["psd"].unique())
+    metrics = ["max_punch_force", "eliminated_contacts_percent", "wall_time"]
+    fig, axes = plt.subplots(len(metrics), len(psds), figsize=(4.2 * len(psds), 8.5),
+                             squeeze=False)
+    for j, psd in enumerate(psds):
+        for i, metric in enumerate(metrics):
+            ax = axes[i][j]
+            for model, g in data[data["psd"] == psd].groupby("model"):
+                s = g.groupby(xcol)[metric].agg(["mean", "std"]).sort_index()
+                ax.errorbar(s.index, s["mean"], yerr=s["std"].fillna(0.0), marker="o",
+                            capsize=3, label=model)
+            if logx:
+                ax.set_xscale("log")
+            name, unit = METRICS[metric]
+            ax.set_ylabel(f"{name} ({unit})")
+            if i == 0:
+                ax.set_title(psd)
+            if i == len(metrics) - 1:
+                ax.set_xlabel(xlabel)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
+def _figure_models(ok: pd.DataFrame, path: Path) -> bool:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if ok.empty:
+        return False
+    metrics = ["max_punch_force", "eliminated_contacts_percent", "wall_time"]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(13, 4))
+    models = sorted(ok["model"].unique())
+    psds = sorted(ok["psd"].unique())
+    width = 0.8 / max(1, len(models))
+    for ax, metric in zip(axes, metrics, strict=True):
+        for k, model in enumerate(models):
+            g = ok[ok["model"] == model].groupby("psd")[metric].agg(["mean", "std"])
+            g = g.reindex(psds)
+            ax.bar(np.arange(len(psds)) + k * width, g["mean"], width,
+                   yerr=g["std"].fillna(0.0), label=model, capsize=2)
+        ax.set_xticks(np.arange(len(psds)) + 0.4 - width / 2, psds)
+        name, unit = METRICS[metric]
+        ax.set_ylabel(f"{name} ({unit})")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
+def _figure_force_gap(ok: pd.DataFrame, out: Path, path: Path) -> bool:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if ok.empty:
+        return False
+    first = ok.sort_values(["setup", "psd", "seed"]).iloc[0]
+    sel = ok[(ok["setup"] == first["setup"]) & (ok["psd"] == first["psd"])
+             & (ok["seed"] == first["seed"])]
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    drawn = False
+    for _, row in sel.iterrows():
+        ts_path = out / row["job_id"] / "timeseries.csv"
+        if not ts_path.exists():
+            continue
+        ts = pd.read_csv(ts_path)
+        ts = ts[ts["stage"] == "compaction"]
+        ax.plot(1000.0 * ts["punch_gap"], ts["punch_force"], label=row["model"])
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return False
+    ax.invert_xaxis()
+    ax.set_xlabel("punch gap (mm)")
+    ax.set_ylabel("punch force (N)")
+    ax.set_title(f"setup {first['setup']}, {first['psd']}, seed {first['seed']}: compaction")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
+# ---------------------------------------------------------------- HTML
+
+
+def _table(df: pd.DataFrame, formats: dict[str, str] | None = None) -> str:
+    formats = formats or {}
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    body = []
+    for _, row in df.iterrows():
+        cells = []
+        for c in df.columns:
+            v = row[c]
+            if isinstance(v, float) and c in formats and not math.isnan(v):
+                text = formats[c].format(v)
+            elif isinstance(v, float) and math.isnan(v):
+                text = "–"
+            else:
+                text = str(v)
+            cls = f' class="{html.escape(text)}"' if c in ("verdict", "status") else ""
+            cells.append(f"<td{cls}>{html.escape(text)}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+STYLE = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}
+table{border-collapse:collapse;font-size:13px;margin:1em 0}td,th{border:1px solid #ccc;
+padding:3px 6px;text-align:left}th{background:#eee}.equivalent,.agree,.ok{background:#d8f5d0}
+.different,.disagree,.failed{background:#f8d4d4}.inconclusive,.missing{background:#fbf0c8}
+img{max-width:100%;border:1px solid #ddd;margin:.5em 0}"""
+
+
+def write_report(out: Path, margins: Margins | None = None) -> Path:
+    """Write ``out/report/index.html`` and its figures; returns the HTML path."""
+    out = Path(out)
+    margins = margins or Margins()
+    df = collect(out)
+    report = out / REPORT_DIR
+    report.mkdir(parents=True, exist_ok=True)
+    ok = ok_jobs(df)
+    sections = [f"<h1>Cross-simulator comparison: {html.escape(out.name)}</h1>"]
+    counts = df["status"].value_counts().to_dict() if len(df) else {}
+    sections.append("<h2>Jobs</h2><p>" + ", ".join(
+        f"{k}: {v}" for k, v in sorted(counts.items())) + f" (of {len(df)})</p>")
+    bad = df[df["status"] != "ok"]
+    if len(bad):
+        sections.append("<p>Failed and missing jobs are listed, never dropped:</p>" + _table(
+            bad[["job_id", "setup", "psd", "law", "simulator", "seed", "status",
+                 "failure_reason"]].fillna("")))
+    figures = []
+    for factor in FACTORS:
+        name = f"effect_{factor}.png"
+        if _figure_factor(ok, factor, report / name):
+            figures.append((name, f"Effect of {factor.replace('_', ' ')} on max force, "
+                            "eliminated contacts and cost (paper Figures 5–7)"))
+    if _figure_models(ok, report / "models_by_psd.png"):
+        figures.append(("models_by_psd.png", "Mean results per model and PSD (paper Figure 8)"))
+    if _figure_force_gap(ok, out, report / "force_gap.png"):
+        figures.append(("force_gap.png", "Punch force against punch gap"))
+    sections.append("<h2>Figures</h2>" + "".join(
+        f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}'
+        "</figcaption></figure>" for n, c in figures) if figures else
+        "<h2>Figures</h2><p>No finished jobs to plot.</p>")
+    eq = equivalence_table(ok, margins) if len(ok) else pd.DataFrame()
+    sections.append(
+        "<h2>Equivalence (TOST, 90 % CI, paired by setup, PSD and seed)</h2>"
+        f"<p>Margins: max force ±{margins.max_punch_force_percent:g} % of the pair mean, "
+        f"eliminated contacts ±{margins.eliminated_contacts_points:g} points, porosity "
+        f"±{margins.porosity_points:g} points.</p>"
+        + (_table(eq[["model_a", "model_b", "metric", "n", "mean_diff", "ci_low", "ci_high",
+                      "margin", "p_tost", "verdict", "note"]],
+                  {"mean_diff": "{:.3g}", "ci_low": "{:.3g}", "ci_high": "{:.3g}",
+                   "margin": "{:.3g}", "p_tost": "{:.3g}"}) if len(eq) else
+           "<p>No finished jobs.</p>"))
+    if len(eq):
+        write_text_atomic(report / "equivalence.csv", eq.to_csv(index=False))
+    findings = paper_findings(ok) if len(ok) else []
+    sections.append("<h2>The paper's findings, checked</h2>" + (_table(pd.DataFrame(
+        [{"statement": f.statement, "verdict": f.verdict, "evidence": f.evidence}
+         for f in findings])) if findings else "<p>No finished jobs.</p>"))
+    if len(ok):
+        summary = ok.groupby(["setup", "psd", "model"])[
+            ["max_punch_force", "eliminated_contacts_percent", "porosity_initial",
+             "porosity_final", "wall_time"]].agg(["mean", "std", "count"])
+        summary.columns = [f"{a} {b}" for a, b in summary.columns]
+        sections.append("<h2>Results per setup, PSD and model (over seeds)</h2>"
+                        + _table(summary.reset_index(), dict.fromkeys(summary.columns,
+                                                                       "{:.4g}")))
+    write_text_atomic(report / "results.csv", df.to_csv(index=False))
+    sections.append('<p>Data: <a href="results.csv">results.csv</a> (one row per job)'
+                    + (', <a href="equivalence.csv">equivalence.csv</a>' if len(eq) else "")
+                    + ".</p>")
+    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>cohesion-study report"
+            f"</title><style>{STYLE}</style></head><body>{''.join(sections)}</body></html>\n")
+    path = report / "index.html"
+    write_text_atomic(path, page)
+    return path
