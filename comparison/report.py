@@ -277,7 +277,10 @@ def _figure_factor(ok: pd.DataFrame, factor: str, path: Path) -> bool:
                 ax.errorbar(s.index, s["mean"], yerr=s["std"].fillna(0.0), marker="o",
                             capsize=3, label=model)
             if logx:
+                from matplotlib.ticker import NullFormatter
+
                 ax.set_xscale("log")
+                ax.xaxis.set_minor_formatter(NullFormatter())
             name, unit = METRICS[metric]
             ax.set_ylabel(f"{name} ({unit})")
             if i == 0:

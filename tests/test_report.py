@@ -1,0 +1,138 @@
+"""Job table, TOST equivalence, the paper's findings and the HTML report.
+
+These tests build campaign directories from prepared jobs with results written
+by hand (the statistics are pure functions of the table); the real-simulator
+campaign is tested in test_campaign.py.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import STUDY
+
+from comparison import jobs as J
+from comparison.aggregate import collect
+from comparison.report import Margins, equivalence_table, ok_jobs, paper_findings, tost
+from comparison.report import write_report as report
+from comparison.study import load_study
+
+
+def test_tost_verdicts():
+    rng = np.random.default_rng(0)
+    eq = tost(rng.normal(0.0, 0.1, 20), margin=1.0)
+    assert eq["verdict"] == "equivalent" and eq["p_tost"] < 0.05
+    assert eq["ci_low"] < eq["mean_diff"] < eq["ci_high"]
+    diff = tost(rng.normal(5.0, 0.1, 20), margin=1.0)
+    assert diff["verdict"] == "different"
+    unsure = tost(np.array([0.0, 2.0, -1.5, 1.0]), margin=1.0)
+    assert unsure["verdict"] == "inconclusive"
+    single = tost(np.array([0.1]), margin=1.0)
+    assert single["verdict"] == "inconclusive" and "fewer than 2" in single["note"]
+
+
+def test_tost_ci_is_the_t_interval():
+    from scipy import stats
+
+    d = np.array([1.0, 2.0, 3.0, 4.0])
+    res = tost(d, margin=10.0)
+    half = stats.t.ppf(0.95, 3) * d.std(ddof=1) / 2.0
+    assert res["ci_low"] == pytest.approx(2.5 - half)
+    assert res["ci_high"] == pytest.approx(2.5 + half)
+
+
+def fake_results(job, force, elim, porosity_final, wall=10.0):
+    return {"status": "ok", "failure_reason": None, "job_id": job.job_id,
+            "simulator": job.simulator, "simulator_version": "x", "law": job.law,
+            "friction_cap": job.friction_cap, "max_punch_force": force,
+            "max_punch_force_time": 0.2, "eliminated_contacts_percent": elim,
+            "contacts_t1": 100, "contacts_t2": 100, "porosity_initial": 0.55,
+            "porosity_final": porosity_final, "particles_lost": 0,
+            "kinetic_energy_final": 0.0, "wall_time": wall, "n_steps": 1000,
+            "steps_per_second": 100.0}
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    """Setups 16/17, MP, three laws, both simulators, three seeds; one job failed, one missing."""
+    out = tmp_path_factory.mktemp("campaign")
+    study = load_study(STUDY)
+    sel = J.select(J.expand(study), setup=[16, 17], psd=["MP"])
+    rng = np.random.default_rng(1)
+    base = {"sjkr": 2000.0, "sjkr2": 1500.0, "linear": 1520.0}
+    elim = {"sjkr": 4.0, "sjkr2": 1.0, "linear": 0.8}
+    for i, (job, d, _) in enumerate(J.prepare(sel, out)):
+        if i == 0:
+            continue  # missing
+        if i == 1:
+            (d / "results.json").write_text(json.dumps(
+                {"status": "failed", "failure_reason": "LIGGGHTS crashed", "job_id": job.job_id}))
+            continue
+        force = base[job.law] * (1 + 0.002 * rng.standard_normal()) + job.seed
+        (d / "results.json").write_text(json.dumps(fake_results(
+            job, force, elim[job.law] + 0.05 * rng.standard_normal(), 0.12)))
+        pd.DataFrame({"time": [0.1, 0.2], "stage": ["compaction"] * 2,
+                      "punch_gap": [0.02, 0.008], "punch_force": [0.0, force]}).to_csv(
+            d / "timeseries.csv", index=False)
+    return out, sel
+
+
+def test_collect_lists_every_job(campaign):
+    out, sel = campaign
+    df = collect(out)
+    assert len(df) == len(sel)
+    assert set(df["status"]) == {"ok", "failed", "missing"}
+    assert (df["status"] == "failed").sum() == 1 and (df["status"] == "missing").sum() == 1
+    assert df.loc[df["status"] == "failed", "failure_reason"].item() == "LIGGGHTS crashed"
+    again = pd.read_csv(out / "results.csv")
+    assert list(again.columns) == list(df.columns) and len(again) == len(df)
+
+
+def test_equivalence_finds_the_papers_pairs(campaign):
+    out, _ = campaign
+    ok = ok_jobs(collect(out))
+    eq = equivalence_table(ok, Margins())
+    force = eq[eq["metric"] == "max_punch_force"].set_index(["model_a", "model_b"])
+    assert force.loc[("linear/liggghts", "sjkr2/liggghts"), "verdict"] == "equivalent"
+    assert force.loc[("linear/yade", "sjkr/yade"), "verdict"] == "different"
+    assert force.loc[("sjkr/liggghts", "sjkr/yade"), "verdict"] == "equivalent"
+    assert set(eq["verdict"]) <= {"equivalent", "different", "inconclusive"}
+    assert (eq["n"] >= 4).all()
+
+
+def test_paper_findings(campaign):
+    out, _ = campaign
+    found = {f.statement: f for f in paper_findings(ok_jobs(collect(out)))}
+    assert found["SJKR2 and linear cohesion max forces differ by < 150 N"].verdict == "agree"
+    assert found["SJKR max forces differ from the other laws by > 250 N"].verdict == "agree"
+    elim = found["mean eliminated contacts > 3 % for SJKR and < 1.5 % for the others"]
+    assert elim.verdict == "agree"
+    assert found["max force order MP > UD > ND; cost order MP < ND < UD"].verdict == \
+        "not testable"
+    por = found["porosities of §3.4 (setup 16; within 2 points)"]
+    assert por.verdict == "disagree" and "paper 54.5" in por.evidence
+
+
+def test_report_folder_is_self_contained(campaign):
+    out, _ = campaign
+    path = report(out)
+    html = path.read_text()
+    refs = re.findall(r'(?:src|href)="([^"]+)"', html)
+    assert refs, "the report references its figures"
+    for ref in refs:
+        assert not ref.startswith(("/", "http", "..")), ref
+        assert (path.parent / ref).is_file(), ref
+    assert "force_gap.png" in refs and "models_by_psd.png" in refs
+    assert "effect_punch_speed.png" in refs  # setups 16 and 17: two punch speeds
+    assert "effect_timestep.png" not in refs  # no timestep setups in this campaign
+    assert "LIGGGHTS crashed" in html and "missing" in html
+    assert "equivalent" in html and "different" in html
+
+
+def test_report_on_an_empty_campaign(tmp_path):
+    path = report(tmp_path)
+    assert "No finished jobs" in path.read_text()
