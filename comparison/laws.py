@@ -256,11 +256,13 @@ def hertz_impact(ystar: float, rstar: float, mstar: float, v_rel: float) -> Hert
     """Max overlap, peak force and duration of an undamped Hertz collision.
 
     δ_max = (15 m* v²/(16 Y* sqrt(R*)))^(2/5), F_max = 4/3 Y* sqrt(R*) δ_max^(3/2),
-    t_c = 2.8683 δ_max/v (Johnson, Contact Mechanics, §11.4).
+    t_c = 2 c δ_max/v with c = ∫₀¹ (1 − x^(5/2))^(−1/2) dx = (2/5) B(2/5, 1/2) ≈ 1.47164
+    (Johnson, Contact Mechanics, §11.4).
     """
     dmax = (15.0 * mstar * v_rel * v_rel / (16.0 * ystar * math.sqrt(rstar))) ** 0.4
     fmax = 4.0 / 3.0 * ystar * math.sqrt(rstar) * dmax**1.5
-    tc = 2.0 * 1.4716 * dmax / v_rel
+    c = 0.4 * math.gamma(0.4) * math.gamma(0.5) / math.gamma(0.9)
+    tc = 2.0 * c * dmax / v_rel
     return HertzImpact(dmax, fmax, tc)
 
 
