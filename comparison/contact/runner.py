@@ -48,7 +48,7 @@ def run_contact(scenario_path: Path, simulator: str, out_dir: Path) -> Path:
     work = out_dir / f"work-{simulator}"
     work.mkdir(parents=True, exist_ok=True)
     backend = importlib.import_module(f"comparison.contact.{simulator}_backend")
-    run: ContactRun = backend.simulate(scenario, work)
+    run: ContactRun = backend.simulate(scenario, work, wall_cohesion=scenario.wall_cohesion)
     cols = expected_columns(scenario)
     missing = [c for c in cols if c not in run.frame.columns]
     if missing:

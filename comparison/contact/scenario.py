@@ -79,6 +79,9 @@ class Scenario:
     friction_cap: CapName | None = spec(
         "Coulomb cap: hertz | hertz_minus_cohesion (default per law)", default=None
     )
+    wall_cohesion: bool = spec(
+        "apply the law's cohesion to a sphere-wall contact too (off by default)", default=False
+    )
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -1,0 +1,447 @@
+"""Run a contact scenario in LIGGGHTS 3.8.0: render, run, parse.
+
+Three stateless steps:
+
+* :func:`render` — the deck (``in.contact``, from ``templates/contact.in.j2``),
+  the ``read_data`` file (``data.particles``: exact positions, velocities,
+  angular velocities) and, for a wall, ``wall.stl`` (a two-triangle square of
+  the wall plane), as ``{filename: contents}``;
+* :func:`comparison.simulators.run_liggghts` in the work directory;
+* :func:`parse_dump` (dump file -> DataFrame) and :func:`contact_frame` (dump
+  frame -> the ``contact.csv`` history), both pure.
+
+Output timing (checked in LIGGGHTS 3.8.0's ``Verlet::run`` and by
+``tests/test_contact_liggghts.py``). One step ``n`` runs: ``initial_integrate``
+(v(n-1/2) = v(n-1) + a(n-1) dt/2, x(n) = x(n-1) + v(n-1/2) dt), neighbour/comm,
+the pair force and ``fix wall/gran``/``fix gravity`` (``post_force``) from
+x(n) and the *half-step* velocity v(n-1/2), ``final_integrate`` (v(n) =
+v(n-1/2) + a(n) dt/2), then output. So a ``dump custom`` row written at step
+``n`` holds x(n), the full-step v(n) and omega(n), and the force computed from
+x(n) — exactly the row convention of ``contact.csv`` (time = n·dt). The damping
+and tangential-history increment inside that force use v(n-1/2), as in YADE's
+leapfrog, where the InteractionLoop at step n sees x(n) and v(n-1/2). Step 0 is
+dumped by ``run``'s setup, whose force uses x(0), v(0) and does not advance the
+shear history. The velocity-Verlet and leapfrog trajectories are the same
+sequence x(n) when the initial velocity is given at t = 0 and no force acts at
+t = 0 (LIGGGHTS reads v(0) and steps v(1/2) = v(0) + a(0) dt/2; YADE treats the
+initial velocity as v(-1/2)); with a force at t = 0 (gravity, an initial
+overlap) the two start half a step apart.
+
+The contact force on sphere 1 is its dumped per-atom force minus m·g (only one
+contact exists); ``normal_force`` = F·n with n from body 2's centre (or the wall
+plane) to sphere 1, positive repulsive; ``tangential_force`` = |F − (F·n)n|.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from comparison import liggghts_render as lr
+from comparison.contact.runner import ContactRun, expected_columns
+from comparison.contact.scenario import Scenario, SphereBody, WallBody
+from comparison.errors import ReadError, SimulationFailed
+from comparison.simulators import run_liggghts, version
+
+DECK = "in.contact"
+DATA = "data.particles"
+WALL_STL = "wall.stl"
+DUMP = "dump.contact"
+LOG = "liggghts.log"
+#: Columns of the ``dump custom`` (the force is the total per-atom force, gravity included).
+DUMP_COLUMNS = (
+    "id", "type", "x", "y", "z", "vx", "vy", "vz",
+    "omegax", "omegay", "omegaz", "fx", "fy", "fz", "mass", "radius",
+)  # fmt: skip
+#: Each float of the dump with 17 significant digits: doubles round-trip exactly.
+DUMP_FORMAT = " ".join(["%d", "%d"] + ["%.17g"] * (len(DUMP_COLUMNS) - 2))
+#: Half side of the wall square in sphere radii (at least), see :func:`_wall_square`.
+WALL_HALF_SIZE_RADII = 10.0
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Step counts of a scenario: ``rows`` output rows after the one at step 0."""
+
+    every: int
+    rows: int
+
+    @property
+    def steps(self) -> int:
+        """Total number of steps, ``rows * every``."""
+        return self.rows * self.every
+
+
+def schedule(scenario: Scenario) -> Schedule:
+    """Output every round(output_interval/dt) steps; round(duration/output_interval) rows."""
+    every = round(scenario.output_interval / scenario.dt)
+    rows = round(scenario.duration / scenario.output_interval)
+    return Schedule(every, rows)
+
+
+# ------------------------------------------------------------------ rendering
+
+
+def _spheres(scenario: Scenario) -> list[SphereBody]:
+    return [b for b in scenario.bodies if isinstance(b, SphereBody)]
+
+
+def _wall(scenario: Scenario) -> WallBody | None:
+    b = scenario.bodies[1]
+    return b if isinstance(b, WallBody) else None
+
+
+def check_runnable(scenario: Scenario) -> None:
+    """Geometric checks the schema cannot make; raises :class:`SimulationFailed`."""
+    s1 = scenario.bodies[0]
+    wall = _wall(scenario)
+    if wall is not None:
+        n, _, _ = lr.plane_basis(wall.normal)
+        dist = float(np.dot(np.subtract(s1.position, wall.point), n))
+        if not dist > 0.0:
+            raise SimulationFailed(
+                f"sphere 1 starts on the wrong side of the wall (signed distance {dist!r} m); "
+                "the wall normal must point towards the sphere"
+            )
+        if dist <= 0.5 * s1.radius:
+            raise SimulationFailed(
+                f"sphere 1 starts with its centre {dist!r} m from the wall, overlap deeper "
+                "than half its radius; start it further away"
+            )
+    else:
+        s2 = scenario.bodies[1]
+        d = float(np.linalg.norm(np.subtract(s1.position, s2.position)))
+        if not d > 0.5 * (s1.radius + s2.radius):
+            raise SimulationFailed(
+                f"the spheres start {d!r} m apart, overlapping by more than half the sum "
+                "of their radii; start them further apart"
+            )
+
+
+def _speed_bound(scenario: Scenario) -> float:
+    """An upper bound of any sphere speed during the run (for the box size)."""
+    spheres = _spheres(scenario)
+    v = max(
+        float(np.linalg.norm(b.velocity)) + float(np.linalg.norm(b.angular_velocity)) * b.radius
+        for b in spheres
+    )
+    g = float(np.linalg.norm(scenario.gravity))
+    return 2.0 * v + g * scenario.duration
+
+
+def _wall_square(scenario: Scenario, wall: WallBody) -> tuple[np.ndarray, float]:
+    """Centre and half side of the wall square.
+
+    Sphere 1's initial projection on the plane sits at (+h/2, −h/2) in the
+    square's (u, w) frame: h/2 from two edges and h/√2 from the diagonal the two
+    triangles share, so the contact stays inside one triangle (no edge contact,
+    LIGGGHTS's ``area_ratio`` is 1). ``h`` is at least
+    :data:`WALL_HALF_SIZE_RADII` radii and twice the in-plane travel bound.
+    """
+    s1 = scenario.bodies[0]
+    n, u, w = lr.plane_basis(wall.normal)
+    p0 = np.asarray(s1.position, float)
+    proj = p0 - float(np.dot(p0 - np.asarray(wall.point, float), n)) * n
+    travel = _speed_bound(scenario) * scenario.duration
+    half = max(WALL_HALF_SIZE_RADII * s1.radius, 2.0 * (travel + 2.0 * s1.radius))
+    centre = proj - 0.5 * half * u + 0.5 * half * w
+    return centre, half
+
+
+def _box(scenario: Scenario, extra_points: np.ndarray | None) -> lr.Box:
+    spheres = _spheres(scenario)
+    rmax = max(b.radius for b in spheres)
+    reach = _speed_bound(scenario) * scenario.duration
+    pts = [
+        np.asarray(b.position, float) + s * (reach + 2.0 * rmax)
+        for b in spheres
+        for s in (-1.0, 1.0)
+    ]
+    if extra_points is not None:
+        pts.extend(np.asarray(extra_points, float).reshape(-1, 3))
+    return lr.Box.around(np.array(pts), 2.0 * rmax)
+
+
+def render(scenario: Scenario, *, wall_cohesion: bool = False) -> dict[str, str]:
+    """The input set ``{filename: contents}`` of a contact scenario.
+
+    Atom types: body i is type i + 1 (sphere 1 type 1; sphere 2 or the wall type
+    2), each with its material's Young's modulus and Poisson's ratio;
+    restitution, friction and the cohesion energy density are the scenario's for
+    every type pair. The wall is a ``fix mesh/surface`` of ``wall.stl`` with
+    ``fix wall/gran`` without cohesion unless ``wall_cohesion`` (then with the
+    same cohesion model and energy density as the spheres).
+    """
+    check_runnable(scenario)
+    model = lr.granular_model(scenario.law, scenario.friction_cap, scenario.cohesion_energy_density)
+    sched = schedule(scenario)
+    mats = [scenario.materials[b.material] for b in scenario.bodies]
+    young = [m.young for m in mats]
+    wall = _wall(scenario)
+    files: dict[str, str] = {}
+    walls: list[str] = []
+    mesh_points = None
+    if wall is not None:
+        centre, half = _wall_square(scenario, wall)
+        files[WALL_STL] = lr.square_mesh_stl(tuple(centre), wall.normal, half, name="wall")
+        mesh_points, _ = lr.square_mesh_vertices(tuple(centre), wall.normal, half)
+        walls = [
+            f"fix             wall all mesh/surface file {WALL_STL} type 2",
+            model.wall_gran("wall_contact", ["wall"], cohesion=wall_cohesion),
+        ]
+    body_forces = []
+    g = float(np.linalg.norm(scenario.gravity))
+    if g > 0.0:
+        body_forces.append(
+            f"fix             gravity all gravity {lr.fmt(g)} vector {lr.fmt_seq(scenario.gravity)}"
+        )
+    atoms = [
+        lr.Atom(
+            i + 1,
+            i + 1,
+            b.radius,
+            scenario.materials[b.material].density,
+            b.position,
+            b.velocity,
+            b.angular_velocity,
+        )
+        for i, b in enumerate(_spheres(scenario))
+    ]
+    rmin = min(a.radius for a in atoms)
+    title = (
+        f"contact scenario: law {scenario.law}, cap {model.cap}, "
+        f"{'sphere-wall' if wall is not None else 'sphere-sphere'}"
+    )
+    files[DATA] = lr.data_file(atoms, len(mats), _box(scenario, mesh_points), title)
+    deck = lr.render_template(
+        "contact.in.j2",
+        title=title,
+        hardness=lr.hardness_lines(young),
+        data_file=DATA,
+        skin=lr.fmt(0.5 * rmin),
+        materials=lr.material_lines(
+            young,
+            [m.poisson for m in mats],
+            restitution=scenario.restitution,
+            friction=scenario.friction,
+            cohesion_energy_density=model.energy_density if model.cohesion else None,
+        ),
+        pair_style=model.pair_style(),
+        dt=lr.fmt(scenario.dt),
+        walls=walls,
+        body_forces=body_forces,
+        dump_id="history",
+        dump_every=sched.every,
+        dump_file=DUMP,
+        dump_columns=" ".join(DUMP_COLUMNS),
+        dump_format=DUMP_FORMAT,
+        thermo_every=max(sched.every, sched.steps // 10 // sched.every * sched.every),
+        steps=sched.steps,
+    )
+    return {DECK: deck, **files}
+
+
+# ------------------------------------------------------------------ parsing
+
+
+def parse_dump(path: str | Path) -> pd.DataFrame:
+    """Read a LAMMPS/LIGGGHTS text ``dump custom`` file into one long frame.
+
+    Returns one row per atom and snapshot with a ``step`` column followed by the
+    dump's own columns (as named in its ``ITEM: ATOMS`` line); ``id``, ``type``
+    and ``step`` are integers, the rest floats (``nan``/``inf`` as written).
+    Raises :class:`ReadError` if the file is missing, empty or malformed.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as err:
+        raise ReadError(f"{path}: cannot read dump file: {err}") from None
+    columns: list[str] | None = None
+    rows: list[list[str]] = []
+    steps: list[int] = []
+    i = 0
+    try:
+        while i < len(lines):
+            line = lines[i]
+            if line.startswith("ITEM: TIMESTEP"):
+                step = int(lines[i + 1])
+                i += 2
+            elif line.startswith("ITEM: NUMBER OF ATOMS"):
+                natoms = int(lines[i + 1])
+                i += 2
+            elif line.startswith("ITEM: BOX BOUNDS"):
+                i += 4
+            elif line.startswith("ITEM: ATOMS"):
+                cols = line.split()[2:]
+                if columns is None:
+                    columns = cols
+                elif cols != columns:
+                    raise ReadError(f"{path}:{i + 1}: columns change between snapshots")
+                block = lines[i + 1 : i + 1 + natoms]
+                if len(block) != natoms:
+                    raise ReadError(f"{path}: snapshot at step {step} is truncated")
+                for j, row in enumerate(block):
+                    fields = row.split()
+                    if len(fields) != len(columns):
+                        raise ReadError(
+                            f"{path}:{i + 2 + j}: expected {len(columns)} "
+                            f"values, found {len(fields)}"
+                        )
+                    rows.append(fields)
+                    steps.append(step)
+                i += 1 + natoms
+            elif not line.strip():
+                i += 1
+            else:
+                raise ReadError(f"{path}:{i + 1}: unexpected line {line[:60]!r}")
+    except (IndexError, ValueError, UnboundLocalError, NameError):
+        raise ReadError(f"{path}:{i + 1}: malformed dump header") from None
+    if columns is None:
+        raise ReadError(f"{path}: no snapshot in dump file")
+    frame = pd.DataFrame(rows, columns=columns)
+    for c in columns:
+        frame[c] = frame[c].astype(int if c in ("id", "type") else float)
+    frame.insert(0, "step", np.asarray(steps, dtype=np.int64))
+    return frame
+
+
+def contact_frame(dump: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
+    """The ``contact.csv`` history from a parsed dump (see the module doc).
+
+    Raises :class:`ReadError` if the dump does not hold exactly the expected
+    snapshots (steps 0, every, ..., steps) of every sphere.
+    """
+    sched = schedule(scenario)
+    spheres = _spheres(scenario)
+    want = np.arange(sched.rows + 1, dtype=np.int64) * sched.every
+    per_atom = {}
+    for k in range(1, len(spheres) + 1):
+        a = dump[dump["id"] == k].sort_values("step")
+        if not np.array_equal(a["step"].to_numpy(), want):
+            raise ReadError(
+                f"atom {k}: dump has {len(a)} snapshots, expected steps "
+                f"0..{sched.steps} every {sched.every} ({len(want)} rows)"
+            )
+        per_atom[k] = a.reset_index(drop=True)
+    a1 = per_atom[1]
+    x1 = a1[["x", "y", "z"]].to_numpy()
+    g = np.asarray(scenario.gravity, float)
+    force = a1[["fx", "fy", "fz"]].to_numpy() - a1["mass"].to_numpy()[:, None] * g
+    r1 = spheres[0].radius
+    wall = _wall(scenario)
+    if wall is None:
+        x2 = per_atom[2][["x", "y", "z"]].to_numpy()
+        d = x1 - x2
+        dist = np.linalg.norm(d, axis=1)
+        normal = d / dist[:, None]
+        overlap = r1 + spheres[1].radius - dist
+    else:
+        n, _, _ = lr.plane_basis(wall.normal)
+        normal = np.broadcast_to(n, x1.shape)
+        overlap = r1 - (x1 - np.asarray(wall.point, float)) @ n
+    touching = overlap > 0.0
+    fn = np.einsum("ij,ij->i", force, normal)
+    ft = np.linalg.norm(force - fn[:, None] * normal, axis=1)
+    out = {
+        "time": want * scenario.dt,
+        "overlap": np.where(touching, overlap, 0.0),
+        "normal_force": np.where(touching, fn, 0.0),
+        "tangential_force": np.where(touching, ft, 0.0),
+    }
+    for k, a in per_atom.items():
+        for src, dst in (
+            ("x", "x"),
+            ("y", "y"),
+            ("z", "z"),
+            ("vx", "vx"),
+            ("vy", "vy"),
+            ("vz", "vz"),
+            ("omegax", "wx"),
+            ("omegay", "wy"),
+            ("omegaz", "wz"),
+        ):
+            out[f"{dst}{k}"] = a[src].to_numpy()
+    return pd.DataFrame(out)
+
+
+# ------------------------------------------------------------------ running
+
+
+_ERROR_LINE = re.compile(r"^(ERROR.*)$", re.MULTILINE)
+
+
+def _log_error(log: Path) -> str | None:
+    try:
+        text = log.read_text(errors="replace")
+    except OSError:
+        return None
+    m = _ERROR_LINE.search(text)
+    return m.group(1).strip() if m else None
+
+
+def simulate(
+    scenario: Scenario,
+    workdir: str | Path,
+    *,
+    wall_cohesion: bool = False,
+    timeout: float = 600.0,
+) -> ContactRun:
+    """Render, write and run ``scenario`` in ``workdir``; return the history and meta.
+
+    Raises :class:`SimulationFailed` (with the reason and the log path) if the
+    scenario cannot be run, LIGGGHTS exits non-zero or writes ``ERROR``, the dump
+    is incomplete, or the history holds a non-finite value.
+    """
+    workdir = Path(workdir)
+    files = render(scenario, wall_cohesion=wall_cohesion)
+    lr.write_files(files, workdir)
+    log = workdir / LOG
+    dump_path = workdir / DUMP
+    dump_path.unlink(missing_ok=True)
+    outcome = run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
+    error = _log_error(log)
+    if error:
+        raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
+    if outcome.returncode != 0:
+        raise SimulationFailed(f"LIGGGHTS exited with code {outcome.returncode}", log=str(log))
+    try:
+        dump = parse_dump(dump_path)
+        frame = contact_frame(dump, scenario)
+    except ReadError as err:
+        raise SimulationFailed(f"unusable LIGGGHTS output: {err}", log=str(log)) from None
+    finite = np.isfinite(dump.drop(columns=["step", "id", "type"]).to_numpy()).all(axis=1)
+    finite_rows = np.isfinite(frame[expected_columns(scenario)].to_numpy()).all(axis=1)
+    if not (finite.all() and finite_rows.all()):
+        steps = np.concatenate(
+            [
+                dump["step"].to_numpy()[~finite],
+                np.flatnonzero(~finite_rows) * schedule(scenario).every,
+            ]
+        )
+        step = int(steps.min())
+        raise SimulationFailed(
+            f"non-finite value in the LIGGGHTS output from step {step} "
+            f"(t = {step * scenario.dt!r} s; timestep too large?)",
+            log=str(log),
+        )
+    model = lr.granular_model(scenario.law, scenario.friction_cap, scenario.cohesion_energy_density)
+    sched = schedule(scenario)
+    meta = {
+        "simulator": "liggghts",
+        "version": version("liggghts"),
+        "law": scenario.law,
+        "friction_cap": model.cap,
+        "dt": scenario.dt,
+        "output_interval": scenario.output_interval,
+        "steps": sched.steps,
+        "cohesion_energy_density": scenario.cohesion_energy_density,
+        "geometry": "sphere-wall" if _wall(scenario) is not None else "sphere-sphere",
+        "liggghts": model.meta(wall_cohesion=wall_cohesion if _wall(scenario) else None),
+        "wall_time": round(outcome.wall_time, 3),
+    }
+    return ContactRun(frame, meta)
