@@ -28,10 +28,11 @@ $(VENV)/.installed: pyproject.toml
 
 venv: $(VENV)/.installed
 
+JOBS   ?= 2
+
 demo: install
 	$(VENV)/bin/cohesion-study validate configs/demo.yaml
-	$(VENV)/bin/cohesion-study plan configs/demo.yaml
-	$(VENV)/bin/cohesion-study prepare configs/demo.yaml --out $(OUT)
+	$(VENV)/bin/cohesion-study run configs/demo.yaml --out $(OUT) --jobs $(JOBS) --report
 
 lint: venv
 	$(VENV)/bin/ruff check .

@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from comparison import geometry, laws
+from comparison.errors import InputError
 from comparison.io import canonical_json, write_text_atomic
-from comparison.packing import Cylinder, pack_cylinder, solid_fraction
+from comparison.packing import Cylinder, PackingError, pack_cylinder, solid_fraction
 from comparison.particles import (
     ParticleList,
     make_particles,
@@ -184,9 +185,17 @@ def factory_cylinder(study: Study) -> Cylinder:
 
 @functools.lru_cache(maxsize=32)
 def packing(study: Study, psd: str, seed: int) -> np.ndarray:
-    """Initial positions (N×3) of a PSD's particles for a seed."""
-    return pack_cylinder(particles(study, psd).radius, factory_cylinder(study), seed,
-                         clearance=study.factory.clearance)
+    """Initial positions (N×3) of a PSD's particles for a seed.
+
+    Raises InputError naming the study file and the factory when they do not fit.
+    """
+    try:
+        return pack_cylinder(particles(study, psd).radius, factory_cylinder(study), seed,
+                             clearance=study.factory.clearance)
+    except PackingError as err:
+        raise InputError(f"PSD {psd!r}, seed {seed}: {err}", file=study.source or None,
+                         key="factory", fix=f"enlarge the factory or lower psds.{psd}.count"
+                         ) from None
 
 
 # ---------------------------------------------------------------- plan

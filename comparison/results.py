@@ -42,15 +42,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS
 from comparison.io import write_json_atomic, write_text_atomic
+
+__all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
 
 RAW_DIR = "raw"
 RAW_TIMESERIES = "timeseries.csv"
-TIMESERIES_COLUMNS = ["time", "punch_z", "punch_force", "lower_punch_force",
-                      "kinetic_energy", "n_particles"]
-SNAPSHOT_COLUMNS = ["id", "radius", "x", "y", "z", "vx", "vy", "vz"]
-#: Instants at which backends write particle snapshots.
-SNAPSHOTS = ("compaction_start", "max_compaction", "removal_t1", "removal_t2", "final")
 RESULTS_FILE = "results.json"
 TIMESERIES_FILE = "timeseries.csv"
 

@@ -8,6 +8,7 @@ exactly this loader.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -221,13 +222,25 @@ class Study:
         "linear: hertz)", default_factory=FrozenDict,
     )
     margins: Margins = spec("equivalence margins", default_factory=Margins)
+    #: The file the study was loaded from (not a key; not part of equality).
+    source: str = dataclasses.field(default="", init=False, compare=False, repr=False)
 
 
 def load_study(path: str | Path) -> Study:
     """Load and validate a study file; raises :class:`InputError` (exit 2)."""
     study, doc = load(Study, path)
+    object.__setattr__(study, "source", str(path))
     _cross_checks(study, doc)
     return study
+
+
+def check_packings(study: Study) -> None:
+    """Pack every PSD for every seed once; InputError naming the factory when one fails."""
+    from comparison import jobs
+
+    for psd in study.psds:
+        for seed in study.seeds:
+            jobs.packing(study, psd, seed)
 
 
 def schema_reference() -> str:

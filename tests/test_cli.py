@@ -81,3 +81,12 @@ def test_bad_study_writes_nothing(tmp_path, broken):
 def test_help_and_version(args):
     res = cli(*args)
     assert res.returncode == 0
+
+
+def test_particles_that_do_not_fit_the_factory(broken, tmp_path):
+    path = broken("count: 556", "count: 5560")
+    res = cli("validate", path)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "key 'factory'" in res.stderr and "psds.MP.count" in res.stderr
+    res = cli("prepare", path, "--out", tmp_path / "out", "--psd", "MP")
+    assert res.returncode == 2 and "key 'factory'" in res.stderr

@@ -115,6 +115,11 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     spec = setup["spec"]
     sim = spec["simulator"]
     raw = jobdir / results.RAW_DIR
+    if options.mode == "settle":
+        raise ValueError("run_job runs whole jobs; settle a bed with settle_bed()")
+    if options.initial_state is not None and Path(options.initial_state).resolve() \
+            .is_relative_to(raw.resolve()):
+        raise ValueError("the initial state must not lie in the job's raw/ directory")
     if raw.exists():
         shutil.rmtree(raw)
     raw.mkdir()
@@ -131,7 +136,9 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     except (ReadError, ValueError, KeyError, OSError) as err:
         res = _failure(jobdir, setup, f"unusable output: {type(err).__name__}: {err}", info,
                        None)
-    res.update(provenance(setup, options, started, time.time()))
+    # what the backend reports (the mode it really ran, its threads) wins
+    res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
+                if res.get(k) is None})
     write_json_atomic(jobdir / results.RESULTS_FILE, res)
     return res
 

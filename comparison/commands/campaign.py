@@ -64,9 +64,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 def _jobs(args: argparse.Namespace) -> tuple[object, list]:
     from comparison.jobs import expand, select
-    from comparison.study import load_study
+    from comparison.study import check_packings, load_study
 
     study = load_study(args.study)
+    check_packings(study)  # before anything is written
     jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,
                   simulator=args.simulator, seed=args.seed)
     if not jobs:

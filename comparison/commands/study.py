@@ -47,9 +47,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 def _load_jobs(args: argparse.Namespace) -> list[Any]:
     from comparison.jobs import expand, select
-    from comparison.study import load_study
+    from comparison.study import check_packings, load_study
 
     study = load_study(args.study)
+    if getattr(args, "out", None) is not None:
+        check_packings(study)  # before anything is written
     jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,
                   simulator=args.simulator, seed=args.seed)
     if not jobs:
@@ -60,9 +62,10 @@ def _load_jobs(args: argparse.Namespace) -> list[Any]:
 
 def _validate(args: argparse.Namespace) -> int:
     from comparison.jobs import expand
-    from comparison.study import load_study
+    from comparison.study import check_packings, load_study
 
     study = load_study(args.study)
+    check_packings(study)
     n = len(expand(study))
     print(f"{args.study}: valid — {len(study.setups)} setups × {len(study.psds)} PSDs × "
           f"{len(study.laws)} laws × {len(study.simulators)} simulators × "

@@ -1,0 +1,20 @@
+"""Raw output formats shared by both backends (standard library only).
+
+Imported by the harness and by the scripts that run inside ``yade``, so that
+the column lists exist once. Units are SI.
+"""
+
+from __future__ import annotations
+
+#: raw/timeseries.csv: one row per save interval.
+TIMESERIES_COLUMNS = ["time", "punch_z", "punch_force", "lower_punch_force",
+                      "kinetic_energy", "n_particles"]
+#: raw/snapshot_<name>.csv: particle state at the named instants.
+SNAPSHOT_COLUMNS = ["id", "radius", "x", "y", "z", "vx", "vy", "vz"]
+#: Instants at which backends write snapshots.
+SNAPSHOTS = ("compaction_start", "max_compaction", "removal_t1", "removal_t2", "final")
+#: raw/settled.csv: the settled bed a ``from_settled`` run starts from.
+SETTLED_COLUMNS = ["id", "radius", "density", "material", "x", "y", "z", "vx", "vy", "vz",
+                   "wx", "wy", "wz"]
+#: Run modes: the whole process; settling only; the process from a settled bed.
+MODES = ("full", "settle", "from_settled")
