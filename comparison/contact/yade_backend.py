@@ -1,0 +1,338 @@
+"""Run a contact scenario in YADE 2023.02a: render, run, parse.
+
+Three stateless steps, as the LIGGGHTS backend:
+
+* :func:`render` — ``scenario.json``: the resolved scenario (the friction cap
+  resolved by :func:`comparison.laws.resolve_cap`) and the derived run numbers
+  (output schedule, wall facets), everything ``yade_scripts/contact.py`` needs;
+* :func:`comparison.simulators.run_yade` runs ``yade -n -x contact.py
+  scenario.json WORKDIR`` (log ``yade.log``);
+* :func:`read_raw` (the script's CSV -> DataFrame) and :func:`contact_frame`
+  (-> the ``contact.csv`` history), both pure.
+
+The model is :mod:`comparison.yade_cohesion`: YADE's Hertz–Mindlin with
+LIGGGHTS's damping and a Python cohesion callback.
+
+Output timing. YADE integrates with leapfrog: at step ``n`` the
+InteractionLoop and the cohesion callback see x(n) and v(n-1/2), the
+NewtonIntegrator then computes v(n+1/2) and x(n+1). The script records each
+row at step ``n`` after the callback, so a row holds x(n), the contact force
+computed from x(n) (its damping and shear increment use v(n-1/2), as in
+LIGGGHTS), and the full-step v(n) = v(n-1/2) + a(n) dt/2 (omega likewise).
+At step 0 it records the given v(0) and then sets the stored velocity to
+v(0) − a(0) dt/2, so that YADE's first half-step is velocity Verlet's: the
+sequence x(n) is LIGGGHTS's even when a force acts at t = 0 (gravity, an
+initial overlap). Only difference left at step 0: YADE's shear history takes
+its first increment (v(0) dt) at step 0, LIGGGHTS's at step 1.
+
+The contact force on sphere 1 is its body force (YADE keeps gravity out of
+the force container); ``normal_force`` = F·n with n from body 2's centre (or
+the wall plane) to sphere 1, positive repulsive; ``tangential_force`` =
+|F − (F·n)n|; ``overlap`` is geometric, r1 + r2 − |x1 − x2| or r − distance to
+the plane; all three are 0 when not touching.
+
+Beyond :data:`comparison.contact.runner.COLUMNS` the frame carries diagnostics
+(``runner`` writes only the required columns; the raw CSV stays in the work
+directory): ``hertz_normal_force`` (YADE's clipped Hertz + damping normal
+force), ``shear_elastic``, ``shear_force``, ``sliding``, ``n_contacts`` and
+``cohesion_force`` (k A from the overlap, :func:`comparison.laws.cohesion_force`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from comparison import laws
+from comparison import liggghts_render as lr
+from comparison.contact.runner import ContactRun, expected_columns
+from comparison.contact.scenario import Scenario, SphereBody, WallBody
+from comparison.errors import ReadError, SimulationFailed
+from comparison.io import write_text_atomic
+from comparison.schema import to_plain
+from comparison.simulators import YADE_SCRIPTS, run_yade, version
+
+SCRIPT = YADE_SCRIPTS / "contact.py"
+INPUT = "scenario.json"
+RAW = "yade_contact.csv"
+SUMMARY = "yade_summary.json"
+LOG = "yade.log"
+#: Half side of the wall square in sphere radii (at least), as the LIGGGHTS backend.
+WALL_HALF_SIZE_RADII = 10.0
+#: Diagnostic columns of the raw output that the frame keeps.
+DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Output every ``every`` steps; ``rows`` rows after the one at step 0."""
+
+    every: int
+    rows: int
+
+    @property
+    def steps(self) -> int:
+        """Total number of steps, ``rows * every``."""
+        return self.rows * self.every
+
+
+def schedule(scenario: Scenario) -> Schedule:
+    """``every = round(output_interval/dt)``, ``rows = round(duration/output_interval)``."""
+    return Schedule(
+        round(scenario.output_interval / scenario.dt),
+        round(scenario.duration / scenario.output_interval),
+    )
+
+
+def _spheres(scenario: Scenario) -> list[SphereBody]:
+    return [b for b in scenario.bodies if isinstance(b, SphereBody)]
+
+
+def _wall(scenario: Scenario) -> WallBody | None:
+    b = scenario.bodies[1]
+    return b if isinstance(b, WallBody) else None
+
+
+def _speed_bound(scenario: Scenario) -> float:
+    v = max(
+        float(np.linalg.norm(b.velocity)) + float(np.linalg.norm(b.angular_velocity)) * b.radius
+        for b in _spheres(scenario)
+    )
+    return 2.0 * v + float(np.linalg.norm(scenario.gravity)) * scenario.duration
+
+
+def wall_square(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (4, 3) and faces (2, 3) of the wall: a two-triangle square.
+
+    Same layout as the LIGGGHTS backend: sphere 1's initial projection on the
+    plane sits at (+h/2, −h/2) in the square's (u, w) frame, inside one
+    triangle, h/√2 from the shared diagonal (no edge contact), with ``h`` at
+    least :data:`WALL_HALF_SIZE_RADII` radii and twice the in-plane travel bound.
+    """
+    wall = _wall(scenario)
+    if wall is None:
+        raise ValueError("the scenario has no wall")
+    s1 = scenario.bodies[0]
+    n, u, w = lr.plane_basis(wall.normal)
+    p0 = np.asarray(s1.position, float)
+    proj = p0 - float(np.dot(p0 - np.asarray(wall.point, float), n)) * n
+    travel = _speed_bound(scenario) * scenario.duration
+    half = max(WALL_HALF_SIZE_RADII * s1.radius, 2.0 * (travel + 2.0 * s1.radius))
+    centre = proj - 0.5 * half * u + 0.5 * half * w
+    return lr.square_mesh_vertices(tuple(centre), wall.normal, half)
+
+
+def render(
+    scenario: Scenario,
+    *,
+    wall_cohesion: bool = False,
+    unclip_normal: bool = False,
+    callback_cap: bool | None = None,
+) -> dict[str, Any]:
+    """The script's input document (written as ``scenario.json``).
+
+    The keyword options are those of :class:`comparison.yade_cohesion.ContactModel`
+    the scenario file has no key for: ``wall_cohesion`` (cohesion on the wall
+    too), ``unclip_normal`` (LIGGGHTS's unclipped normal force) and
+    ``callback_cap`` (force (True) or forbid (False) the friction cap in the
+    callback; None: the model's choice).
+    """
+    sched = schedule(scenario)
+    plain = to_plain(scenario)
+    plain["friction_cap"] = laws.resolve_cap(scenario.law, scenario.friction_cap)
+    wall = None
+    if _wall(scenario) is not None:
+        wall_body = _wall(scenario)
+        assert wall_body is not None
+        n, _, _ = lr.plane_basis(wall_body.normal)
+        dist = float(np.dot(np.subtract(scenario.bodies[0].position, wall_body.point), n))
+        if not dist > 0.0:
+            raise SimulationFailed(
+                f"sphere 1 starts on the wrong side of the wall (signed distance {dist!r} m); "
+                "the wall normal must point towards the sphere"
+            )
+        vertices, faces = wall_square(scenario)
+        wall = {"vertices": vertices.tolist(), "faces": faces.tolist(), "normal": n.tolist()}
+    return {
+        "scenario": plain,
+        "run": {
+            "every": sched.every,
+            "rows": sched.rows,
+            "steps": sched.steps,
+            "wall_cohesion": bool(wall_cohesion),
+            "unclip_normal": bool(unclip_normal),
+            "callback_cap": callback_cap,
+            "wall": wall,
+            "raw_output": RAW,
+            "summary": SUMMARY,
+        },
+    }
+
+
+# ------------------------------------------------------------------ parsing
+
+
+def read_raw(path: str | Path) -> pd.DataFrame:
+    """The script's raw CSV (one row per output step); raises :class:`ReadError`."""
+    path = Path(path)
+    try:
+        frame = pd.read_csv(path)
+    except (OSError, ValueError) as err:
+        raise ReadError(f"{path}: cannot read the YADE output: {err}") from None
+    if "step" not in frame.columns or frame.empty:
+        raise ReadError(f"{path}: no rows or no 'step' column")
+    return frame
+
+
+def contact_frame(
+    raw: pd.DataFrame, scenario: Scenario, *, wall_cohesion: bool = False
+) -> pd.DataFrame:
+    """The ``contact.csv`` history (plus diagnostics) from the raw output."""
+    sched = schedule(scenario)
+    want = np.arange(sched.rows + 1, dtype=np.int64) * sched.every
+    steps = raw["step"].to_numpy()
+    if not np.array_equal(steps, want):
+        raise ReadError(
+            f"YADE output has {len(steps)} rows, expected steps 0..{sched.steps} every "
+            f"{sched.every} ({len(want)} rows)"
+        )
+    spheres = _spheres(scenario)
+    x1 = raw[["x1", "y1", "z1"]].to_numpy()
+    force = raw[["fx1", "fy1", "fz1"]].to_numpy()
+    r1 = spheres[0].radius
+    wall = _wall(scenario)
+    if wall is None:
+        r2: float | None = spheres[1].radius
+        d = x1 - raw[["x2", "y2", "z2"]].to_numpy()
+        dist = np.linalg.norm(d, axis=1)
+        normal = d / dist[:, None]
+        overlap = r1 + spheres[1].radius - dist
+        k = scenario.cohesion_energy_density
+    else:
+        r2 = None
+        n, _, _ = lr.plane_basis(wall.normal)
+        normal = np.broadcast_to(n, x1.shape)
+        overlap = r1 - (x1 - np.asarray(wall.point, float)) @ n
+        k = scenario.cohesion_energy_density if wall_cohesion else 0.0
+    touching = overlap > 0.0
+    fn = np.einsum("ij,ij->i", force, normal)
+    ft = np.linalg.norm(force - fn[:, None] * normal, axis=1)
+    ov = np.where(touching, overlap, 0.0)
+    out: dict[str, Any] = {
+        "time": want * scenario.dt,
+        "overlap": ov,
+        "normal_force": np.where(touching, fn, 0.0),
+        "tangential_force": np.where(touching, ft, 0.0),
+    }
+    for j in range(1, len(spheres) + 1):
+        for c in ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"):
+            out[f"{c}{j}"] = raw[f"{c}{j}"].to_numpy()
+    law = scenario.law
+    out["cohesion_force"] = np.asarray(laws.cohesion_force(law, k, ov, r1, r2)) * np.ones(len(ov))
+    out["hertz_normal_force"] = raw["hertz_normal"].to_numpy()
+    for c in ("shear_elastic", "shear_force", "n_contacts", "sliding"):
+        out[c] = raw[c].to_numpy()
+    return pd.DataFrame(out)
+
+
+# ------------------------------------------------------------------ running
+
+
+def _log_tail(log: Path, lines: int = 15) -> str:
+    try:
+        text = log.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return "\n".join(text[-lines:])
+
+
+def _log_reason(log: Path) -> str | None:
+    """The last exception line of a Python traceback in the log, if any."""
+    try:
+        text = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(text):
+        s = line.strip()
+        if s and ("Error" in s.split(":")[0] or "Exception" in s.split(":")[0]):
+            return s
+    return None
+
+
+def simulate(
+    scenario: Scenario,
+    workdir: str | Path,
+    *,
+    wall_cohesion: bool = False,
+    unclip_normal: bool = False,
+    callback_cap: bool | None = None,
+    timeout: float = 600.0,
+) -> ContactRun:
+    """Render, write and run ``scenario`` in ``workdir``; return the history and meta.
+
+    The keyword options are :func:`render`'s (all off by default, as ``runner``
+    calls it).
+
+    Raises :class:`SimulationFailed` (reason, log path) if YADE exits non-zero,
+    leaves no complete output, or the history holds a non-finite value.
+    """
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    doc = render(
+        scenario,
+        wall_cohesion=wall_cohesion,
+        unclip_normal=unclip_normal,
+        callback_cap=callback_cap,
+    )
+    write_text_atomic(workdir / INPUT, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    for name in (RAW, SUMMARY):
+        (workdir / name).unlink(missing_ok=True)
+    log = workdir / LOG
+    outcome = run_yade(
+        SCRIPT, [str(workdir / INPUT), str(workdir)], workdir, log=log, timeout=timeout
+    )
+    if outcome.returncode != 0:
+        reason = _log_reason(log) or f"yade exited with code {outcome.returncode}"
+        raise SimulationFailed(
+            f"YADE failed: {reason}\n--- {log} (tail) ---\n{_log_tail(log)}", log=str(log)
+        )
+    try:
+        summary = json.loads((workdir / SUMMARY).read_text())
+        frame = contact_frame(read_raw(workdir / RAW), scenario, wall_cohesion=wall_cohesion)
+    except (OSError, ValueError, ReadError) as err:
+        raise SimulationFailed(f"unusable YADE output: {err}", log=str(log)) from None
+    values = frame[expected_columns(scenario)].to_numpy()
+    if not np.all(np.isfinite(values)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
+        raise SimulationFailed(
+            f"non-finite value in the YADE history from t = {frame['time'][bad]!r} s "
+            "(timestep too large?)",
+            log=str(log),
+        )
+    sched = schedule(scenario)
+    meta = {
+        "simulator": "yade",
+        "version": version("yade"),
+        "law": scenario.law,
+        "friction_cap": laws.resolve_cap(scenario.law, scenario.friction_cap),
+        "dt": scenario.dt,
+        "output_interval": scenario.output_interval,
+        "steps": sched.steps,
+        "cohesion_energy_density": scenario.cohesion_energy_density,
+        "geometry": "sphere-wall" if _wall(scenario) is not None else "sphere-sphere",
+        "yade": {
+            "engines": summary["engines"],
+            "model": summary["model"],
+            "materials": summary["materials"],
+            "callback": summary["callback"],
+            "facets": summary["facets"],
+            "normal_force_clipped": not unclip_normal,
+        },
+        "wall_time": round(outcome.wall_time, 3),
+    }
+    return ContactRun(frame, meta)

@@ -1,0 +1,205 @@
+"""One two-body contact scenario in YADE: ``yade -n -x contact.py SCENARIO.json WORKDIR``.
+
+SCENARIO.json is written by :mod:`comparison.contact.yade_backend` (the
+resolved scenario plus the derived run numbers: output schedule, wall facets).
+Writes ``WORKDIR/<raw_output>`` (one row per output step: step, sphere states
+at that step, the contact force on each sphere, and diagnostics of YADE's
+Hertz–Mindlin interaction) and ``WORKDIR/<summary>`` (callback cost, wall
+time). Any error, or a non-finite value, ends the run with a non-zero code.
+
+Timing (YADE's leapfrog, see yade_backend's doc): the recorder runs at step n
+between the cohesion callback and the NewtonIntegrator, so it sees x(n), the
+complete contact force F(n) computed from x(n), and v(n-1/2); it writes
+v(n) = v(n-1/2) + (F(n)/m + g) dt/2 (and omega likewise). At step 0 the
+initial velocity is v(0); after recording, the recorder sets the stored
+velocity to v(0) - a(0) dt/2, so that the integrator's v(1/2) = v(0) +
+a(0) dt/2 is velocity Verlet's (LIGGGHTS's) first half-step.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from yade import O, PyRunner, Vector3, utils
+
+import __main__
+from comparison import yade_cohesion as yc
+
+BODY = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz")
+DIAG = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
+
+
+class Recorder:
+    """Writes one row every ``every`` steps; converts v(0) to v(-1/2) at step 0."""
+
+    def __init__(
+        self, sphere_ids: Sequence[int], every: int, dt: float, gravity: Sequence[float]
+    ) -> None:
+        self.ids = list(sphere_ids)
+        self.every = int(every)
+        self.dt = float(dt)
+        self.g = Vector3(*gravity)
+        self.rows = []
+
+    def __call__(self) -> None:
+        step = O.iter
+        if step % self.every == 0:
+            self.rows.append(self.row(step))
+        if step == 0:
+            for i in self.ids:
+                b = O.bodies[i]
+                st = b.state
+                st.vel = st.vel - (O.forces.f(i) / st.mass + self.g) * (0.5 * self.dt)
+                st.angVel = st.angVel - _div(O.forces.t(i), st.inertia) * (0.5 * self.dt)
+
+    def row(self, step: int) -> list[Any]:
+        out = [step]
+        half = 0.0 if step == 0 else 0.5 * self.dt
+        for i in self.ids:
+            st = O.bodies[i].state
+            f = O.forces.f(i)
+            t = O.forces.t(i)
+            v = st.vel + (f / st.mass + self.g) * half
+            w = st.angVel + _div(t, st.inertia) * half
+            for vec in (st.pos, v, w, f, t):
+                out.extend((vec[0], vec[1], vec[2]))
+        out.extend(_diagnostics(self.ids[0]))
+        return out
+
+
+def _div(a: Any, b: Any) -> Any:
+    return Vector3(a[0] / b[0], a[1] / b[1], a[2] / b[2])
+
+
+def _diagnostics(body_id: int) -> list[Any]:
+    """YADE's Hertz–Mindlin state of sphere 1's contacts (one contact in these scenarios)."""
+    inters = O.interactions.withBody(body_id)
+    fn = 0.0
+    se = Vector3(0, 0, 0)
+    sf = Vector3(0, 0, 0)
+    sliding = 0
+    for inter in inters:
+        p = inter.phys
+        fn += p.normalForce.norm()
+        se += p.shearElastic
+        sf += p.shearForce
+        sliding = max(sliding, int(p.isSliding))
+    return [len(inters), fn, se.norm(), sf.norm(), sliding]
+
+
+def main(argv: list[str]) -> None:
+    if len(argv) != 3:
+        raise SystemExit("usage: yade -n -x contact.py SCENARIO.json WORKDIR")
+    cfg = json.loads(Path(argv[1]).read_text())
+    workdir = Path(argv[2])
+    sc = cfg["scenario"]
+    run = cfg["run"]
+    model = yc.ContactModel(
+        law=sc["law"],
+        cohesion_energy_density=sc["cohesion_energy_density"],
+        friction=sc["friction"],
+        restitution=sc["restitution"],
+        friction_cap=sc["friction_cap"],
+        wall_cohesion=run["wall_cohesion"],
+        unclip_normal=run["unclip_normal"],
+        callback_cap=run["callback_cap"],
+    )
+    mats = {}
+
+    def material(name: str, wall: bool) -> Any:
+        key = (name, wall)
+        if key not in mats:
+            m = sc["materials"][name]
+            mat = yc.frict_mat(
+                model,
+                m["young"],
+                m["poisson"],
+                m["density"],
+                wall=wall,
+                label=f"{name}-{'wall' if wall else 'particle'}",
+            )
+            O.materials.append(mat)
+            mats[key] = mat
+        return mats[key]
+
+    spheres = [b for b in sc["bodies"] if b["shape"] == "sphere"]
+    ids = []
+    for b in spheres:
+        body = utils.sphere(
+            tuple(b["position"]), b["radius"], material=material(b["material"], False)
+        )
+        body.state.vel = Vector3(*b["velocity"])
+        body.state.angVel = Vector3(*b["angular_velocity"])
+        ids.append(O.bodies.append(body))
+    facet_ids = []
+    wall = run["wall"]
+    if wall is not None:
+        wmat = material(sc["bodies"][1]["material"], True)
+        verts = wall["vertices"]
+        for face in wall["faces"]:
+            tri = [tuple(verts[k]) for k in face]
+            facet_ids.append(O.bodies.append(utils.facet(tri, fixed=True, material=wmat)))
+
+    recorder = Recorder(ids, run["every"], sc["dt"], sc["gravity"])
+    __main__._contact_recorder = recorder
+    engines, callback = yc.install(
+        model,
+        [b["radius"] for b in spheres],
+        facet_ids=facet_ids,
+        gravity=sc["gravity"],
+        extra_engines=[
+            PyRunner(command="_contact_recorder()", iterPeriod=1, initRun=True, label="recorder")
+        ],
+    )
+    O.engines = engines
+    O.dt = sc["dt"]
+    steps = int(run["steps"])
+    t0 = time.perf_counter()
+    O.run(steps + 1, True)  # the row of step `steps` is written during that step
+    wall_time = time.perf_counter() - t0
+
+    header = ["step"]
+    for k in range(1, len(ids) + 1):
+        header.extend(f"{c}{k}" for c in BODY)
+    header.extend(DIAG)
+    bad = [r[0] for r in recorder.rows if not all(math.isfinite(v) for v in r)]
+    with open(workdir / run["raw_output"], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows([repr(v) if isinstance(v, float) else v for v in r] for r in recorder.rows)
+    if bad:
+        raise RuntimeError(
+            f"non-finite value in the YADE history from step {bad[0]} "
+            f"(t = {bad[0] * sc['dt']!r} s): diverged (timestep too large, or bodies "
+            "starting on top of each other?)"
+        )
+    summary = {
+        "ok": True,
+        "steps": steps,
+        "rows": len(recorder.rows),
+        "wall_time": wall_time,
+        "engines": [type(e).__name__ for e in O.engines],
+        "model": model.describe(),
+        "materials": {
+            f"{k[0]}-{'wall' if k[1] else 'particle'}": {
+                "young": m.young,
+                "poisson": m.poisson,
+                "density": m.density,
+                "frictionAngle": m.frictionAngle,
+            }
+            for k, m in mats.items()
+        },
+        "callback": callback.stats() if callback is not None else None,
+        "facets": len(facet_ids),
+    }
+    (workdir / run["summary"]).write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+
+
+main(sys.argv)
