@@ -98,7 +98,9 @@ def run_yade(
         [str(PACKAGE_PARENT), *filter(None, [env.get("PYTHONPATH")])]
     )
     env["OMP_NUM_THREADS"] = str(threads)
-    cmd = [executable("yade"), "-n", "-j", str(threads), "-x", str(script), *args]
+    # -L: bind YADE's remote Python prompt and info servers to loopback only
+    cmd = [executable("yade"), "-n", "-L", "comparison.yade_loopback", "-j", str(threads),
+           "-x", str(script), *args]
     return _run(cmd, cwd, log, timeout, env)
 
 

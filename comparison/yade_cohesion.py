@@ -10,10 +10,11 @@ InteractionLoop used and adds its forces before they are integrated
 
     ForceResetter
     InsertionSortCollider([Bo1_Sphere_Aabb, Bo1_Facet_Aabb])
+    [PyRunner(iterPeriod=1, initRun=True)]        # callback.before(): cap "tan" mode only
     InteractionLoop([Ig2_Sphere_Sphere_ScGeom, Ig2_Facet_Sphere_ScGeom(hertzian=True)],
                     [Ip2_FrictMat_FrictMat_MindlinPhys(betan=b, betas=b)],
                     [Law2_ScGeom_MindlinPhys_Mindlin])
-    PyRunner(iterPeriod=1, initRun=True)          # CohesionCallback (not for plain HM)
+    PyRunner(iterPeriod=1, initRun=True)          # callback() (not for plain HM)
     ...extra engines (recorders, ...)
     NewtonIntegrator(damping=0, gravity=g)
 
@@ -47,21 +48,31 @@ Friction caps (``laws.CAP_NAMES``):
     calls ``O.forces.addF`` once per sphere: its cost grows with the number of
     spheres, not of contacts.
 ``hertz_minus_cohesion``
-    cap = mu |F_HM − F_coh| (LIGGGHTS ``tangential_reduce on``). The particle
-    materials get ``frictionAngle = atan(1e15)``, so YADE never slides their
-    contacts: it stores the trial elastic shear force in ``shearElastic`` and
-    applies the sticking force ``shearForce = shearElastic − cs vs``. The
-    callback visits every real interaction it caps; where |shearElastic| >
-    cap the contact slides as in LIGGGHTS — elastic shear force rescaled to
-    the cap, no tangential damping — so it stores the rescaled force in
-    ``phys.shearElastic`` (the incremental history YADE rotates and increments
-    next step) and ``phys.shearForce``, sets ``isSliding``, and adds the
-    difference to the force and torque YADE applied (at the contact point, as
-    ``applyForceAtContactPoint``). Sticking contacts keep YADE's elastic +
-    damping force. Wall contacts without wall cohesion keep YADE's own cap,
-    the same cap there (the wall material keeps ``atan(mu_wall)`` and YADE
-    takes the smaller angle of the two materials). F_HM in the cap is the
-    normal force applied: clipped, or not with ``unclip_normal``.
+    cap = mu |F_HM − F_coh| (LIGGGHTS ``tangential_reduce on``), exact, in one
+    of two ways. Mode "tan" (particle–particle contacts; walls without wall
+    cohesion): a second PyRunner *before* the InteractionLoop computes, in
+    bulk, each contact's F_HM of this step (its overlap and v(n − 1/2) are
+    known then) and writes tan(phi) = mu |F_HM − F_coh| / |F_n| into the
+    interaction (|F_n| = YADE's clipped normal force), so that YADE's own
+    Mohr–Coulomb step applies this cap with LIGGGHTS's branches (sliding:
+    elastic force rescaled to the cap, no damping; sticking: elastic +
+    damping) and keeps ``shearElastic``, ``shearForce`` and ``isSliding``
+    right. Interaction wrappers are cached per Verlet pair, so the cost is
+    one attribute write per contact. A contact that starts in a step has no
+    interaction before the loop; it is created with ``frictionAngle =
+    atan(1e15)`` (the particle materials' angle in this mode), i.e. YADE does
+    not slide it, and the callback caps it after the loop by correction, as
+    mode "correct" does. Mode "correct" (with wall cohesion: every capped
+    contact): after the loop, where |shearElastic| > cap the callback rescales
+    ``shearElastic`` (the incremental history YADE rotates and increments
+    next step) and ``shearForce``, sets ``isSliding``, and adds the difference
+    to the force and torque YADE applied (at the contact point, as
+    ``applyForceAtContactPoint``). Wall contacts without wall cohesion keep
+    YADE's own cap, the same cap there (the wall material keeps
+    ``atan(mu_wall)`` and YADE takes the smaller angle of the two materials).
+    F_HM in the cap is the normal force applied: clipped, or not with
+    ``unclip_normal``; while YADE clips (F_n = 0) its cap is 0 whatever
+    tan(phi) (see the clipping note above).
 
 Particle–wall cohesion is optional (``wall_cohesion``, off by default); it is
 computed per real sphere–facet interaction from YADE's ``ScGeom`` (overlap
@@ -357,6 +368,13 @@ def install(
             model, radii, facet_ids=facet_ids, rigid_groups=rigid_groups, skin=skin
         )
         setattr(__main__, name, callback)
+        if callback.mode == "tan":  # the friction of each contact is set before the loop
+            engines.insert(
+                2,
+                PyRunner(
+                    command=f"{name}.before()", iterPeriod=1, initRun=True, label="cohesion_before"
+                ),
+            )
         engines.append(PyRunner(command=f"{name}()", iterPeriod=1, initRun=True, label="cohesion"))
     engines.extend(extra_engines)
     engines.append(NewtonIntegrator(damping=0.0, gravity=tuple(gravity), label="newton"))
@@ -392,6 +410,12 @@ class CohesionCallback:
         self.unclip = model.unclip_normal
         self.capped = model.caps_in_callback
         self.walls_capped = model.caps_walls_in_callback
+        #: "bulk": cohesion forces only (YADE's own cap); "tan": the cap of each contact
+        #: set as its tan(phi) before the InteractionLoop (:meth:`before`);
+        #: "correct": contacts capped after the InteractionLoop (needed for walls)
+        self.mode = "bulk" if not self.capped else ("correct" if self.walls_capped else "tan")
+        self._pending: tuple[Any, ...] | None = None
+        self._v_last: np.ndarray | None = None
         self.radius = np.asarray(radii, dtype=float)
         self.n = n = int(self.radius.size)
         if n == 0:
@@ -445,6 +469,7 @@ class CohesionCallback:
         self._dt_prev = 0.0
         # counters
         self.calls = 0
+        self.calls_before = 0
         self.seconds = 0.0
         self.cpu_seconds = 0.0
         self.rebuilds = 0
@@ -456,6 +481,12 @@ class CohesionCallback:
     def __call__(self) -> None:
         t0 = time.perf_counter()
         c0 = time.thread_time()
+        if self.mode == "tan":
+            self._after_tan()
+            self.calls += 1
+            self.seconds += time.perf_counter() - t0
+            self.cpu_seconds += time.thread_time() - c0
+            return
         x = self.positions()
         v = self._velocities(x) if (self.unclip or self.capped) else None
         fx = np.zeros((self.size, 3))  # one row per body
@@ -476,6 +507,115 @@ class CohesionCallback:
         self.calls += 1
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.thread_time() - c0
+
+    def before(self) -> None:
+        """Mode "tan", before the InteractionLoop: forces, and each contact's tan(phi).
+
+        YADE caps a contact at tan(phi)·|F_n| with F_n its (clipped) Hertz +
+        damping force. That force at this step is known before the loop: the
+        overlap and v(n − 1/2) come from the positions. So tan(phi) =
+        mu |F_HM − F_coh| / F_n makes YADE's own cap the LIGGGHTS
+        ``tangential_reduce`` cap, with its own exact sliding (rescale, no
+        damping) and sticking (elastic + damping) branches. A contact that
+        starts in this step has no interaction yet: it is capped afterwards
+        (:meth:`__call__`), by correction.
+        """
+        t0 = time.perf_counter()
+        c0 = time.thread_time()
+        x = self.positions()
+        v = self._velocities(x)
+        fx = np.zeros((self.size, 3))
+        out = self._pairs(x, v, fx, hertz=True)
+        self._apply(fx, None, False)  # the ForceResetter has run: add the forces now
+        self._pending = None
+        if out is not None:
+            delta, dv, dist, fhm, fcoh = out
+            rows = np.flatnonzero(delta > 0.0)
+            fpos = np.maximum(fhm[rows], 0.0)  # YADE's |normal force|
+            applied = fhm[rows] if self.unclip else fpos
+            cap = np.asarray(
+                laws.coulomb_cap(self.model.friction, applied, fcoh[rows], "hertz_minus_cohesion")
+            )
+            tan = np.divide(cap, fpos, out=np.zeros_like(cap), where=fpos > 0.0)
+            wrappers = self._wrappers
+            new: list[int] = []
+            for k, r, t in zip(range(rows.size), rows.tolist(), tan.tolist(), strict=True):
+                inter = wrappers[r]
+                if inter is None:
+                    new.append(k)
+                    continue
+                try:
+                    inter.phys.tangensOfFrictionAngle = t
+                except AttributeError:  # no phys: the contact starts in this step
+                    new.append(k)
+            if new:
+                sel = rows[new]
+                self._pending = (x, sel, cap[new], delta[sel], dv[:, sel] / dist[sel])
+        self.calls_before += 1
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.thread_time() - c0
+
+    def _after_tan(self) -> None:
+        """Mode "tan", after the InteractionLoop: cap the contacts that started now."""
+        pending, self._pending = self._pending, None
+        fx = np.zeros((self.size, 3))
+        tq = np.zeros((self.n, 3))
+        if pending is not None:
+            x, sel, cap, delta, n_ji = pending
+            omega = self._O
+            inters: list[Any] = []
+            rows: list[int] = []
+            ids: list[int] = []
+            shear: list[float] = []
+            for k, (i, j) in enumerate(
+                zip(self._pi[sel].tolist(), self._pj[sel].tolist(), strict=True)
+            ):
+                if not omega.interactions.has(i, j):
+                    continue
+                inter = omega.interactions[i, j]
+                if not inter.isReal:
+                    continue
+                self._wrappers[int(sel[k])] = inter
+                e = inter.phys.shearElastic
+                inters.append(inter)
+                rows.append(k)
+                ids.extend((inter.id1, inter.id2))
+                shear.extend((e[0], e[1], e[2]))
+            if inters:
+                m = len(inters)
+                r = np.asarray(rows, dtype=np.int64)
+                ab = np.asarray(ids, dtype=np.int64).reshape(m, 2)
+                id1, id2 = ab[:, 0], ab[:, 1]
+                se = np.asarray(shear).reshape(m, 3).T
+                se_norm = np.sqrt(np.einsum("ij,ij->j", se, se))
+                # n_ji points from j to i (pair order); ScGeom's normal from id1 to id2
+                flip = np.where(id1 == self._pi[sel][r], -1.0, 1.0)
+                n12 = n_ji[:, r] * flip
+                d = delta[r]
+                arm1 = self.radius[id1] - 0.5 * d
+                arm2 = self.radius[id2] - 0.5 * d
+                slide = np.flatnonzero(se_norm > cap[r])
+                if slide.size:
+                    self._slide(
+                        slide,
+                        inters,
+                        se,
+                        se_norm,
+                        cap[r],
+                        id1,
+                        id2,
+                        np.ones(m, dtype=bool),
+                        n12,
+                        arm1,
+                        arm2,
+                        x,
+                        fx,
+                        tq,
+                    )
+        walls = False
+        if self.unclip:  # wall contacts: their geometry of this step exists only now
+            walls = self._walls(None, self._v_last, fx)
+        self._apply(fx, tq, walls)
 
     def positions(self) -> np.ndarray:
         """Sphere centres as a (3, n) array, read in bulk (the spheres are bodies 0..n-1)."""
@@ -520,6 +660,7 @@ class CohesionCallback:
         self._x_prev = x
         self._iter_prev = it
         self._dt_prev = dt
+        self._v_last = v
         return v
 
     def _hertz(
@@ -532,8 +673,14 @@ class CohesionCallback:
 
     # ---------------------------------------------------------- particle pairs in bulk
 
-    def _pairs(self, x: np.ndarray, v: np.ndarray | None, fx: np.ndarray) -> None:
-        """Sphere–sphere cohesion (and unclipping) from the positions alone (Verlet list)."""
+    def _pairs(
+        self, x: np.ndarray, v: np.ndarray | None, fx: np.ndarray, *, hertz: bool = False
+    ) -> tuple[np.ndarray, ...] | None:
+        """Sphere–sphere cohesion (and unclipping) from the positions alone (Verlet list).
+
+        Adds the forces to ``fx``. With ``hertz`` it returns the per-pair
+        (delta, dv, dist, F_HM unclipped, F_coh) for the friction cap.
+        """
         ref = self._ref
         if ref is None:
             self._rebuild(x)
@@ -544,7 +691,7 @@ class CohesionCallback:
         npairs = self._pi.size
         if npairs == 0:
             self.cohesive_contacts = 0
-            return
+            return None
         fi, fj = self._flat_i, self._flat_j
         dv = (x.ravel()[fi] - x.ravel()[fj]).reshape(3, npairs)  # from j to i
         dist = np.sqrt(np.einsum("ij,ij->j", dv, dv))
@@ -556,12 +703,15 @@ class CohesionCallback:
                 fn = -np.asarray(laws.cohesion_force(self.law, self.k, delta, self._r1, self._r2))
         else:
             fn = np.zeros(npairs)
-        if self.unclip:
+        fcoh = -fn if hertz else None
+        fhm = None
+        if self.unclip or hertz:
             assert v is not None
             w = (v.ravel()[fi] - v.ravel()[fj]).reshape(3, npairs)
             approach = -np.einsum("ij,ij->j", w, dv) / dist
             fhm = self._hertz(delta, approach, self._ystar, self._rstar, self._mstar)
-            fn += np.minimum(fhm, 0.0)
+            if self.unclip:
+                fn = fn + np.minimum(fhm, 0.0)
         self.cohesive_contacts = int(np.count_nonzero(delta > 0.0))
         fv = dv * (fn / dist)
         if self._incidence is not None:
@@ -570,6 +720,9 @@ class CohesionCallback:
             w2 = np.concatenate((fv, -fv), axis=1)
             for c in range(3):
                 fx[: self.n, c] += np.bincount(self._ids2, weights=w2[c], minlength=self.n)
+        if hertz:
+            return delta, dv, dist, fhm, fcoh
+        return None
 
     def _area_slope(self) -> np.ndarray | None:
         """k dA/dδ per pair if the law's area is linear in the overlap, else None.
@@ -614,7 +767,7 @@ class CohesionCallback:
         self._r1, self._r2 = r[pi], r[pj]
         self._rsum = self._r1 + self._r2
         self._slope = self._area_slope()
-        if self.unclip:
+        if self.unclip or self.mode == "tan":
             self._ystar = laws.effective_young(
                 self.young[pi], self.poisson[pi], self.young[pj], self.poisson[pj]
             )
@@ -635,6 +788,17 @@ class CohesionCallback:
                 ),
                 shape=(self.n, pi.size),
             )
+        if self.mode == "tan":  # keep the interaction wrappers of the pairs that stay
+            old = getattr(self, "_wrappers", None)
+            keep = {}
+            if old is not None:
+                keep = {
+                    (a, b): w
+                    for a, b, w in zip(self._old_pi, self._old_pj, old, strict=True)
+                    if w is not None
+                }
+            self._wrappers = [keep.get(ab) for ab in zip(pi.tolist(), pj.tolist(), strict=True)]
+            self._old_pi, self._old_pj = pi.tolist(), pj.tolist()
         self._ref = x.copy()
         self.rebuilds += 1
 

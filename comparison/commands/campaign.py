@@ -44,6 +44,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                        "yade-batch table for them")
     p.add_argument("study", type=Path)
     p.add_argument("--out", type=Path, required=True, help="campaign directory")
+    p.add_argument("--threads", type=int, default=1, help="OpenMP threads per job")
+    p.add_argument("--run", action="store_true",
+                   help="also run the table with yade-batch (status page on loopback only) "
+                   "and write each job's results.json")
+    p.add_argument("--jobs", type=int, default=1, help="with --run: jobs at once")
     _filters(p)
     p.set_defaults(func=_batch_table)
 
@@ -148,7 +153,9 @@ def _run_job(args: argparse.Namespace) -> int:
 
 
 def _batch_table(args: argparse.Namespace) -> int:
-    from comparison.batch import write_batch_table
+    import shlex
+
+    from comparison.batch import batch_command, collect, run_batch, write_batch_table
     from comparison.jobs import prepare
 
     _study, jobs = _jobs(args)
@@ -157,9 +164,17 @@ def _batch_table(args: argparse.Namespace) -> int:
         raise InputError("no YADE job selected", file=str(args.study),
                          fix="include yade in `simulators` or drop --simulator")
     dirs = [d for _, d, _ in prepare(yade_jobs, args.out)]
-    table = write_batch_table(dirs, args.out)
+    table = write_batch_table(dirs, args.out, threads=args.threads)
     print(f"{table}: {len(dirs)} YADE jobs")
-    return 0
+    if not args.run:
+        print("run it with: " + " ".join(shlex.quote(a) for a in batch_command(
+            table, jobs=args.jobs, job_threads=args.threads, loopback=False)))
+        return 0
+    run_batch(table, jobs=args.jobs, job_threads=args.threads)
+    statuses = [collect(d)["status"] for d in dirs]
+    print(f"yade-batch: {statuses.count('ok')} ok, {len(statuses) - statuses.count('ok')} "
+          f"failed (log {table.with_suffix('.log')})")
+    return 0 if all(s == "ok" for s in statuses) else 1
 
 
 def _collect(args: argparse.Namespace) -> int:

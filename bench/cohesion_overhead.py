@@ -1,0 +1,352 @@
+"""Step-time overhead of the YADE cohesion callback on a settled die bed.
+
+Usage (the project's virtualenv)::
+
+    .venv/bin/python bench/cohesion_overhead.py [--psd MP UD] [--steps 1000] [--reps 5]
+        [--study configs/study_2018.yaml] [--out DIR]
+
+For each PSD the outer process builds the bed input with the project's own
+modules — the particle list (:func:`comparison.particles.make_particles`),
+the initial packing (:func:`comparison.packing.pack_cylinder`) and the die
+facets (:func:`comparison.geometry.die_meshes`, setup 1's tolerance) — and
+runs ONE yade process with this same file (``--inner``). That process builds
+the bed in the 22 mm die, settles it under gravity without cohesion, saves
+it, then times ``--steps`` steps of each variant, every variant starting from
+the saved bed: plain Hertz–Mindlin (no callback), plain + an empty PyRunner,
+and each cohesion law with both friction caps. Variants are interleaved
+(``--reps`` rounds, the order rotated each round) because this machine is
+noisy; the table gives medians and the ratio to plain per round.
+
+Target (issue 3): a law adds <= 50 % to a plain step with the ``hertz`` cap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+LAWS = ("sjkr", "sjkr2", "sjkr2_paper", "linear")
+CAPS = ("hertz", "hertz_minus_cohesion")
+#: Timestep per PSD: setup 2 of the study (10 % of the Rayleigh time).
+DT = {"MP": 2.0e-6, "UD": 1.0e-6, "ND": 1.0e-6}
+#: Timestep of the settling (no cohesion, numerical damping): 16 % of UD's Rayleigh time.
+DT_SETTLE = 2.0e-6
+
+
+# ------------------------------------------------------------------ outer (virtualenv)
+
+
+def build_input(study_path: Path, psd: str, seed: int) -> dict:
+    """Particles, packing and die facets of one PSD as plain JSON data."""
+    from comparison.geometry import DieGeometry, die_meshes
+    from comparison.packing import Cylinder, pack_cylinder
+    from comparison.particles import make_particles
+    from comparison.study import load_study
+
+    study = load_study(study_path)
+    parts = make_particles(study, psd)
+    fac = study.factory
+    pos = pack_cylinder(
+        parts.radius, Cylinder(fac.diameter / 2, fac.bottom, fac.top), seed, clearance=fac.clearance
+    )
+    g = study.geometry
+    geom = DieGeometry(
+        die_diameter=g.die_diameter,
+        die_height=g.die_height,
+        punch_diameter=g.punch_diameter,
+        lower_punch_z=0.0,
+        upper_punch_z=g.initial_gap,
+        tolerance=study.setups[0].tolerance,
+        axial_divisions=g.axial_divisions,
+    )
+    meshes = die_meshes(geom)
+    facets = {name: m.vertices[m.faces].tolist() for name, m in meshes.items()}
+    inter = study.interactions
+    return {
+        "psd": psd,
+        "dt": DT[psd],
+        "gravity": list(study.process.gravity),
+        "radius": parts.radius.tolist(),
+        "material": [parts.material_names[i] for i in parts.material],
+        "position": pos.tolist(),
+        "materials": {
+            n: {"young": m.young, "poisson": m.poisson, "density": m.density}
+            for n, m in study.materials.items()
+        },
+        "wall_material": study.wall_material,
+        "facets": facets,
+        "friction": inter.friction,
+        "restitution": inter.restitution,
+        "cohesion_energy_density": inter.cohesion_energy_density,
+        "tolerance": study.setups[0].tolerance,
+    }
+
+
+def outer(argv: list[str]) -> int:
+    from comparison.simulators import run_yade
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--psd", nargs="+", default=["MP", "UD"])
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--reps", type=int, default=5)
+    p.add_argument("--warmup", type=int, default=600)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--settle-max-steps", type=int, default=150000)
+    p.add_argument(
+        "--study",
+        type=Path,
+        default=Path(__file__).resolve().parent.parent / "configs" / "study_2018.yaml",
+    )
+    p.add_argument("--out", type=Path, default=Path("/tmp/cohesion_overhead"))
+    args = p.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for psd in args.psd:
+        doc = build_input(args.study, psd, args.seed)
+        doc.update(
+            settle_max_steps=args.settle_max_steps, settle_unbalanced=0.01, settle_dt=DT_SETTLE
+        )
+        key = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+        doc.update(
+            steps=args.steps,
+            reps=args.reps,
+            warmup=args.warmup,
+            bed_file=str(args.out / f"bed-{psd}-{key}.yade.gz"),
+        )
+        inp = args.out / f"input-{psd}.json"
+        inp.write_text(json.dumps(doc))
+        res = args.out / f"result-{psd}.json"
+        res.unlink(missing_ok=True)
+        log = args.out / f"yade-{psd}.log"
+        print(
+            f"{psd}: {len(doc['radius'])} spheres, "
+            f"{sum(len(f) for f in doc['facets'].values())} facets, dt {doc['dt']:g} s "
+            f"(yade log: {log})",
+            flush=True,
+        )
+        outcome = run_yade(
+            Path(__file__).resolve(),
+            ["--inner", str(inp), str(res)],
+            args.out,
+            log=log,
+            timeout=7200,
+        )
+        if outcome.returncode != 0 or not res.exists():
+            print(f"yade failed (code {outcome.returncode}); see {log}", file=sys.stderr)
+            return 1
+        report(json.loads(res.read_text()))
+    return 0
+
+
+def report(res: dict) -> None:
+    """Print the table of one PSD.
+
+    ``cpu`` columns use the CPU time of the thread that runs the steps (the time
+    other processes take the core from it is not counted), ``wall`` the elapsed
+    time; ratios are medians over the rounds of (variant / plain) in the same
+    round. Every variant starts from the saved bed and runs ``--warmup`` steps
+    first (the first few hundred steps after loading a scene are slower).
+    """
+    rows = res["variants"]
+    plain = rows["plain"]
+    settled = (
+        "loaded from the cache"
+        if res["settle_steps"] < 0
+        else f"settled in {res['settle_s']:.0f} s ({res['settle_steps']} steps)"
+    )
+    print(
+        f"\n{res['psd']}: bed of {res['spheres']} spheres {settled}; {res['steps']} steps "
+        f"x {res['reps']} rounds per variant; real interactions {res['interactions']} "
+        f"({res['sphere_sphere']} sphere-sphere), unbalanced force "
+        f"{res['unbalanced_force']:.3g}"
+    )
+    print(
+        f"{'variant':40s} {'cpu ms':>7s} {'ratio':>6s} {'wall ms':>7s} {'ratio':>6s} "
+        f"{'cb cpu us':>9s} {'rebuilds':>8s} {'slides/step':>11s}"
+    )
+    for name, r in rows.items():
+        cpu = statistics.median(a / b for a, b in zip(r["cpu_ms"], plain["cpu_ms"], strict=True))
+        wall = statistics.median(a / b for a, b in zip(r["ms"], plain["ms"], strict=True))
+        cb = r.get("callback_cpu_us")
+        cb_txt = "-" if cb is None else f"{cb:.0f}"
+        print(
+            f"{name:40s} {statistics.median(r['cpu_ms']):7.3f} {cpu:6.2f} "
+            f"{statistics.median(r['ms']):7.3f} {wall:6.2f} {cb_txt:>9} "
+            f"{r.get('rebuilds', '-'):>8} {r.get('slides_per_step', '-'):>11}"
+        )
+
+
+# ------------------------------------------------------------------ inner (yade)
+
+
+def inner(inp: Path, out: Path) -> None:
+    from yade import O, PyRunner, utils
+
+    import __main__
+    from comparison import yade_cohesion as yc
+
+    cfg = json.loads(inp.read_text())
+    mu, e, k = cfg["friction"], cfg["restitution"], cfg["cohesion_energy_density"]
+    plain = yc.ContactModel("none", 0.0, mu, e)
+    mats = {}
+    for name, m in cfg["materials"].items():
+        wall = name == cfg["wall_material"]
+        mat = yc.frict_mat(
+            plain,
+            m["young"],
+            m["poisson"],
+            m["density"],
+            wall=wall,
+            label=("wall-" if wall else "particle-") + name,
+        )
+        O.materials.append(mat)
+        mats[name] = mat
+    radius = cfg["radius"]
+    for x, r, mname in zip(cfg["position"], radius, cfg["material"], strict=True):
+        O.bodies.append(utils.sphere(tuple(x), r, material=mats[mname]))
+    facet_ids = []
+    groups = []
+    wmat = mats[cfg["wall_material"]]
+    for tris in cfg["facets"].values():
+        groups.append([])
+        for tri in tris:
+            fid = O.bodies.append(utils.facet([tuple(v) for v in tri], fixed=True, material=wmat))
+            facet_ids.append(fid)
+            groups[-1].append(fid)
+    g = cfg["gravity"]
+
+    # settle: gravity, no cohesion, numerical damping to speed it up; cached on disk
+    engines, _ = yc.install(plain, radius, facet_ids=facet_ids, gravity=g)
+    O.engines = engines
+    O.dt = cfg["dt"]
+    bed = Path(cfg["bed_file"])
+    t0 = time.perf_counter()
+    info_file = Path(str(bed) + ".json")
+    if bed.exists() and info_file.exists():
+        O.load(str(bed))
+        settle_steps = -1
+        unbalanced = json.loads(info_file.read_text())["unbalanced_force"]
+    else:
+        O.engines[-1].damping = 0.4
+        O.dt = cfg["settle_dt"]
+        for _ in range(int(cfg["settle_max_steps"]) // 1000):
+            O.run(1000, True)
+            if O.iter >= 20000 and utils.unbalancedForce() < cfg["settle_unbalanced"]:
+                break
+        O.engines[-1].damping = 0.0
+        O.dt = cfg["dt"]
+        settle_steps = O.iter
+        unbalanced = utils.unbalancedForce()
+        O.save(str(bed))
+        info_file.write_text(json.dumps({"unbalanced_force": unbalanced, "steps": settle_steps}))
+    settle_s = time.perf_counter() - t0
+    O.saveTmp("bed")
+
+    def particle_mats() -> list:
+        return [m for m in O.materials if m.label.startswith("particle-")]
+
+    def wall_mats() -> list:
+        return [m for m in O.materials if m.label.startswith("wall-")]
+
+    variants: dict[str, yc.ContactModel | None] = {"plain": plain, "plain+PyRunner": None}
+    for law in LAWS:
+        for cap in CAPS:
+            variants[f"{law} / {cap}"] = yc.ContactModel(law, k, mu, e, friction_cap=cap)
+    # LIGGGHTS's unclipped normal force (optional): alone, and with a law and each cap
+    variants["none + unclip"] = yc.ContactModel("none", 0.0, mu, e, unclip_normal=True)
+    for cap in CAPS:
+        variants[f"sjkr2 / {cap} + unclip"] = yc.ContactModel(
+            "sjkr2", k, mu, e, friction_cap=cap, unclip_normal=True
+        )
+    __main__._bench_noop = lambda: None
+    results: dict[str, dict] = {name: {"ms": [], "cpu_ms": []} for name in variants}
+    names = list(variants)
+    steps, warmup = int(cfg["steps"]), int(cfg["warmup"])
+    info = {}
+    for rep in range(int(cfg["reps"])):
+        order = names[rep % len(names) :] + names[: rep % len(names)]
+        for name in order:
+            O.loadTmp("bed")
+            model = variants[name]
+            extra = []
+            if model is None:
+                model = plain
+                extra = [PyRunner(command="_bench_noop()", iterPeriod=1)]
+            engines, cb = yc.install(
+                model,
+                radius,
+                facet_ids=facet_ids,
+                rigid_groups=groups,
+                gravity=g,
+                extra_engines=extra,
+            )
+            O.engines = engines
+            yc.set_friction_angles(model, particle_mats(), wall_mats())
+            for _ in range(warmup):
+                O.step()
+            s0 = cb.stats() if cb else None
+            # O.step() runs the engines in this thread: its CPU time is the step's cost,
+            # whatever else the machine is doing (the wall time is reported too)
+            t, c, pc = time.perf_counter(), time.thread_time(), time.process_time()
+            for _ in range(steps):
+                O.step()
+            wall, cpu = time.perf_counter() - t, time.thread_time() - c
+            if cpu < 0.5 * (time.process_time() - pc):  # the steps ran in another thread
+                cpu = time.process_time() - pc
+            r = results[name]
+            r["ms"].append(wall / steps * 1e3)
+            r["cpu_ms"].append(cpu / steps * 1e3)
+            if cb is not None:
+                s1 = cb.stats()
+                calls = s1["calls"] - s0["calls"]
+                r.setdefault("cb_us", []).append(1e6 * (s1["seconds"] - s0["seconds"]) / calls)
+                r.setdefault("cb_cpu_us", []).append(
+                    1e6 * (s1["cpu_seconds"] - s0["cpu_seconds"]) / calls
+                )
+                r.setdefault("rebuild_list", []).append(
+                    s1["verlet_rebuilds"] - s0["verlet_rebuilds"]
+                )
+                r.setdefault("slides", []).append(
+                    (s1["cap_corrections"] - s0["cap_corrections"]) / steps
+                )
+                r["contacts"] = s1["cohesive_contacts_last"]
+            if name == "plain":
+                n = len(radius)
+                ss = sum(1 for i in O.interactions if i.id1 < n and i.id2 < n)
+                info = {"interactions": O.interactions.countReal(), "sphere_sphere": ss}
+    for r in results.values():
+        if "cb_us" in r:
+            r["callback_us"] = statistics.median(r.pop("cb_us"))
+            r["callback_cpu_us"] = statistics.median(r.pop("cb_cpu_us"))
+            r["rebuilds"] = max(r.pop("rebuild_list"))
+            r["slides_per_step"] = round(statistics.median(r.pop("slides")), 1)
+    out.write_text(
+        json.dumps(
+            {
+                "psd": cfg["psd"],
+                "spheres": len(radius),
+                "facets": len(facet_ids),
+                "dt": cfg["dt"],
+                "steps": steps,
+                "reps": int(cfg["reps"]),
+                "settle_s": settle_s,
+                "settle_steps": settle_steps,
+                "unbalanced_force": unbalanced,
+                **info,
+                "variants": results,
+            },
+            indent=2,
+        )
+    )
+
+
+if __name__ == "__main__":
+    if "--inner" in sys.argv:
+        i = sys.argv.index("--inner")
+        inner(Path(sys.argv[i + 1]), Path(sys.argv[i + 2]))
+    else:
+        sys.exit(outer(sys.argv[1:]))

@@ -1,0 +1,192 @@
+"""YADE vs LIGGGHTS wall time on one die-compaction setup, per law, side by side.
+
+Runs setup 16 (MP, seed 1; ``--quick``: setup 17, the same process at 5x the punch
+speed, 100 000 instead of 200 000 steps) of ``configs/study_2018.yaml`` once in
+LIGGGHTS and once in YADE for every law of the study (``--laws`` to choose, e.g.
+``none``), all through :func:`comparison.backends.run_job`, one job at a time
+(nothing else should run meanwhile), and prints the wall times and the ratio
+YADE/LIGGGHTS per law (target <= 3 for setup 16 MP).
+
+YADE also runs with its contact surfaces taken straight from the STL files
+(``compaction.py --surfaces stl``, run through :func:`comparison.simulators.run_yade`
+and measured with :func:`comparison.results.measure`), once per ``--axial`` value of
+``geometry.axial_divisions`` (the die wall split into rings: the same surface with
+shorter facets and tighter bounding boxes). The default surfaces (one plane facet per
+punch and per side of the die) do not depend on ``axial_divisions``.
+
+Usage::
+
+    .venv/bin/python bench/compaction_speed.py [--quick] [--laws none sjkr sjkr2 linear]
+        [--axial 1 4 8] [--threads 1] [--out out/bench_compaction] [--reuse]
+
+Writes the prepared jobs and ``summary.json`` under ``--out``; ``--reuse`` keeps jobs
+that already have an ok ``results.json`` (to re-print a table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from comparison import jobs, results, simulators  # noqa: E402
+from comparison.backends import RunOptions, run_job  # noqa: E402
+from comparison.backends import yade as yade_backend  # noqa: E402
+from comparison.errors import ReadError, SimulationFailed  # noqa: E402
+from comparison.study import load_study  # noqa: E402
+
+STUDY = ROOT / "configs" / "study_2018.yaml"
+TIMEOUT = 12 * 3600.0
+
+
+def study_variant(study: Path, out: Path, axial: int, laws: list[str] | None) -> Path:
+    """The study with ``axial_divisions`` and (optionally) the law list replaced."""
+    text = study.read_text()
+    text, n = re.subn(r"axial_divisions: *\d+", f"axial_divisions: {axial}", text, count=1)
+    if n != 1:
+        raise SystemExit(f"{study}: no geometry.axial_divisions key")
+    if laws:
+        text, n = re.subn(
+            r"^laws: *\[[^\]]*\]", f"laws: [{', '.join(laws)}]", text, count=1, flags=re.M
+        )
+        if n != 1:
+            raise SystemExit(f"{study}: no top-level laws list")
+    path = out / f"study_ax{axial}.yaml"
+    path.write_text(text)
+    return path
+
+
+def _reused(jobdir: Path, reuse: bool) -> dict[str, Any] | None:
+    res_file = jobdir / results.RESULTS_FILE
+    if reuse and res_file.exists():
+        res = json.loads(res_file.read_text())
+        if res.get("status") == "ok":
+            return res
+    return None
+
+
+def run_default(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
+    """A job through run_job (either simulator)."""
+    return _reused(jobdir, reuse) or run_job(jobdir, RunOptions(threads=threads, timeout=TIMEOUT))
+
+
+def run_yade_stl(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
+    """A YADE job with ``--surfaces stl``, measured as run_job would."""
+    done = _reused(jobdir, reuse)
+    if done:
+        return done
+    setup = json.loads((jobdir / "setup.json").read_text())
+    raw = jobdir / results.RAW_DIR
+    shutil.rmtree(raw, ignore_errors=True)
+    raw.mkdir()
+    log = jobdir / yade_backend.LOG_FILE
+    try:
+        out = simulators.run_yade(
+            yade_backend.SCRIPT,
+            [str(jobdir), "--surfaces", "stl"],
+            jobdir,
+            log=log,
+            timeout=TIMEOUT,
+            threads=threads,
+        )
+        if out.returncode != 0:
+            raise SimulationFailed(yade_backend.failure_reason(log, out.returncode))
+        run = json.loads((raw / yade_backend.RUN_FILE).read_text())
+        info = {
+            "simulator_version": simulators.version("yade"),
+            "wall_time": out.wall_time,
+            "n_steps": run["n_steps"],
+            "surfaces": "stl",
+        }
+        return results.measure(jobdir, setup, info)
+    except (SimulationFailed, ReadError, ValueError, KeyError, OSError) as err:
+        return {"status": "failed", "failure_reason": str(err)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="setup 17 instead of 16")
+    p.add_argument("--laws", nargs="+", help="laws to run (default: the study's)")
+    p.add_argument(
+        "--axial",
+        nargs="*",
+        type=int,
+        default=[1, 4, 8],
+        help="axial_divisions of the YADE --surfaces stl runs (none: skip them)",
+    )
+    p.add_argument("--threads", type=int, default=1, help="YADE OpenMP threads")
+    p.add_argument("--out", type=Path, default=ROOT / "out" / "bench_compaction")
+    p.add_argument("--reuse", action="store_true", help="keep finished ok jobs")
+    p.add_argument("--study", type=Path, default=STUDY, help="study file (for smoke tests)")
+    p.add_argument("--no-liggghts", action="store_true", help="YADE only")
+    args = p.parse_args(argv)
+    setup_id = 17 if args.quick else 16
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    # (column, simulator, axial_divisions, runner, jobs directory)
+    variants = [] if args.no_liggghts else [("liggghts", "liggghts", 1, run_default, "jobs")]
+    variants.append(("yade", "yade", 1, run_default, "jobs"))
+    variants += [
+        (f"yade_stl_ax{a}", "yade", a, run_yade_stl, f"jobs_stl_ax{a}") for a in args.axial
+    ]
+    rows: dict[str, dict[str, Any]] = {}
+    for column, sim, axial, runner, where in variants:
+        study = load_study(study_variant(args.study, args.out, axial, args.laws))
+        sel = jobs.select(
+            jobs.expand(study), setup=[setup_id], psd=["MP"], seed=[study.seeds[0]],
+            simulator=[sim],
+        )  # fmt: skip
+        for job, jobdir, _ in jobs.prepare(sel, args.out / where):
+            print(f"running {job.law:12s} {column:14s} {jobdir}", flush=True)
+            t0 = time.perf_counter()
+            res = runner(jobdir, args.threads, args.reuse)
+            rows.setdefault(job.law, {})[column] = {
+                "status": res["status"],
+                "failure_reason": res.get("failure_reason"),
+                "wall_time": res.get("wall_time"),
+                "n_steps": res.get("n_steps"),
+                "steps_per_second": res.get("steps_per_second"),
+                "max_punch_force": res.get("max_punch_force"),
+                "porosity_final": res.get("porosity_final"),
+                "eliminated_contacts_percent": res.get("eliminated_contacts_percent"),
+                "jobdir": str(jobdir),
+            }
+            print(
+                f"  -> {res['status']} {res.get('wall_time') or 0:.1f} s "
+                f"(elapsed {time.perf_counter() - t0:.0f} s) {res.get('failure_reason') or ''}",
+                flush=True,
+            )
+
+    columns = [v[0] for v in variants]
+    print(f"\nsetup {setup_id} MP, seed 1, YADE threads {args.threads}; wall time [s]")
+    print(f"{'law':12s} " + " ".join(f"{c:>14s}" for c in columns) + f" {'yade/liggghts':>14s}")
+    for law, r in rows.items():
+
+        def wall(x: dict[str, Any]) -> str:
+            if not x:
+                return "-"
+            return f"{x['wall_time']:.1f}" if x["status"] == "ok" else "failed"
+
+        lig, yade = r.get("liggghts", {}), r.get("yade", {})
+        ratio = None
+        if lig.get("status") == "ok" and yade.get("status") == "ok":
+            ratio = yade["wall_time"] / lig["wall_time"]
+        r["ratio_yade_liggghts"] = ratio
+        cells = " ".join(f"{wall(r.get(c, {})):>14s}" for c in columns)
+        print(f"{law:12s} {cells} {'-' if ratio is None else f'{ratio:.2f}':>14s}")
+    summary = {"setup": setup_id, "threads": args.threads, "columns": columns, "laws": rows}
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    print(f"\nsummary: {args.out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
