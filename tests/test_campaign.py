@@ -153,3 +153,15 @@ def test_bad_study_is_rejected(tmp_path):
     res = cli("run", study, "--out", tmp_path / "out")
     assert res.returncode == 2 and "psds.MP.count" in res.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_run_job_with_a_relative_path(tmp_path):
+    """Simulators run inside the job directory: a relative path must still work."""
+    study = tiny_study(tmp_path)
+    out = tmp_path / "out"
+    sel = J.select(J.expand(load_study(study)), setup=[17], law=["linear"], seed=[1])
+    for _, d, _ in J.prepare(sel, out):
+        res = subprocess.run([sys.executable, "-m", "comparison", "run-job", d.name],
+                             cwd=out, capture_output=True, text=True, timeout=600)
+        assert res.returncode == 0, res.stdout + res.stderr
+        assert json.loads((d / "results.json").read_text())["status"] == "ok"

@@ -109,7 +109,7 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     ``<jobs dir>/_settled/<hash>/``, shared by every job that starts from the
     same bed) and compacts from it.
     """
-    jobdir = Path(jobdir)
+    jobdir = Path(jobdir).resolve()  # simulators run inside it: no relative paths
     options = options or RunOptions()
     setup = load_setup(jobdir)
     spec = setup["spec"]
