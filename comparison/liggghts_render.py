@@ -28,6 +28,7 @@ What lives here, used by the contact deck and later by the die-compaction deck:
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -395,3 +396,16 @@ def square_mesh_stl(centre: Vector, normal: Vector, half_size: float, name: str 
     vertices, faces = square_mesh_vertices(centre, normal, half_size)
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
     return stl_text(mesh, name)
+
+
+_ERROR_LINE = re.compile(r"^(ERROR.*)$", re.MULTILINE)
+
+
+def log_error(log: Path) -> str | None:
+    """The first ``ERROR ...`` line of a LIGGGHTS log, or None."""
+    try:
+        text = log.read_text(errors="replace")
+    except OSError:
+        return None
+    m = _ERROR_LINE.search(text)
+    return m.group(1).strip() if m else None

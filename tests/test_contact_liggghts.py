@@ -29,6 +29,7 @@ import pytest
 from comparison import laws
 from comparison import liggghts_render as lr
 from comparison.contact import liggghts_backend as lb
+from comparison.contact.layout import wall_square
 from comparison.contact.runner import COLUMNS, expected_columns, run_contact
 from comparison.contact.scenario import (
     ContactMaterial,
@@ -226,7 +227,7 @@ def test_material_lines_cover_every_type_pair():
 
 def test_wall_square_keeps_contact_inside_one_triangle():
     s = load_scenario(ROOT / "configs" / "contact" / "oblique_spin_sphere_wall.yaml")
-    centre, half = lb._wall_square(s, s.bodies[1])
+    centre, half = wall_square(s)
     n, u, w = lr.plane_basis(s.bodies[1].normal)
     rel = np.asarray(s.bodies[0].position) - centre
     a, b = rel @ u, rel @ w

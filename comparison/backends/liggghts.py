@@ -65,7 +65,6 @@ at exactly the snapshot steps.
 from __future__ import annotations
 
 import math
-import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -678,18 +677,6 @@ def _csv(frame: pd.DataFrame) -> str:
 # ------------------------------------------------------------------ running
 
 
-_ERROR_LINE = re.compile(r"^(ERROR.*)$", re.MULTILINE)
-
-
-def _log_error(log: Path) -> str | None:
-    try:
-        text = log.read_text(errors="replace")
-    except OSError:
-        return None
-    m = _ERROR_LINE.search(text)
-    return m.group(1).strip() if m else None
-
-
 def _outputs(pl: Plan) -> list[str]:
     names = [THERMO_FILE, *(snapshot_dump(n) for n in pl.snapshots)]
     return [*names, SETTLED_DUMP] if pl.mode == "settle" else names
@@ -726,7 +713,7 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
     started = time.perf_counter()
     outcome = run_liggghts(jobdir / DECK, jobdir, log=log, timeout=options.timeout)
     info["wall_time"] = time.perf_counter() - started
-    error = _log_error(log)
+    error = lr.log_error(log)
     if error:
         raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
     if outcome.returncode != 0:

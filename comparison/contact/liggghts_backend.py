@@ -34,16 +34,15 @@ plane) to sphere 1, positive repulsive; ``tangential_force`` = |F − (F·n)n|.
 
 from __future__ import annotations
 
-import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from comparison import liggghts_render as lr
+from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
-from comparison.contact.scenario import Scenario, SphereBody, WallBody
+from comparison.contact.scenario import Scenario
 from comparison.errors import ReadError, SimulationFailed
 from comparison.simulators import run_liggghts, version
 
@@ -59,46 +58,15 @@ DUMP_COLUMNS = (
 )  # fmt: skip
 #: Each float of the dump with 17 significant digits: doubles round-trip exactly.
 DUMP_FORMAT = " ".join(["%d", "%d"] + ["%.17g"] * (len(DUMP_COLUMNS) - 2))
-#: Half side of the wall square in sphere radii (at least), see :func:`_wall_square`.
-WALL_HALF_SIZE_RADII = 10.0
-
-
-@dataclass(frozen=True)
-class Schedule:
-    """Step counts of a scenario: ``rows`` output rows after the one at step 0."""
-
-    every: int
-    rows: int
-
-    @property
-    def steps(self) -> int:
-        """Total number of steps, ``rows * every``."""
-        return self.rows * self.every
-
-
-def schedule(scenario: Scenario) -> Schedule:
-    """Output every round(output_interval/dt) steps; round(duration/output_interval) rows."""
-    every = round(scenario.output_interval / scenario.dt)
-    rows = round(scenario.duration / scenario.output_interval)
-    return Schedule(every, rows)
 
 
 # ------------------------------------------------------------------ rendering
 
 
-def _spheres(scenario: Scenario) -> list[SphereBody]:
-    return [b for b in scenario.bodies if isinstance(b, SphereBody)]
-
-
-def _wall(scenario: Scenario) -> WallBody | None:
-    b = scenario.bodies[1]
-    return b if isinstance(b, WallBody) else None
-
-
 def check_runnable(scenario: Scenario) -> None:
     """Geometric checks the schema cannot make; raises :class:`SimulationFailed`."""
     s1 = scenario.bodies[0]
-    wall = _wall(scenario)
+    wall = layout.wall(scenario)
     if wall is not None:
         n, _, _ = lr.plane_basis(wall.normal)
         dist = float(np.dot(np.subtract(s1.position, wall.point), n))
@@ -122,40 +90,10 @@ def check_runnable(scenario: Scenario) -> None:
             )
 
 
-def _speed_bound(scenario: Scenario) -> float:
-    """An upper bound of any sphere speed during the run (for the box size)."""
-    spheres = _spheres(scenario)
-    v = max(
-        float(np.linalg.norm(b.velocity)) + float(np.linalg.norm(b.angular_velocity)) * b.radius
-        for b in spheres
-    )
-    g = float(np.linalg.norm(scenario.gravity))
-    return 2.0 * v + g * scenario.duration
-
-
-def _wall_square(scenario: Scenario, wall: WallBody) -> tuple[np.ndarray, float]:
-    """Centre and half side of the wall square.
-
-    Sphere 1's initial projection on the plane sits at (+h/2, −h/2) in the
-    square's (u, w) frame: h/2 from two edges and h/√2 from the diagonal the two
-    triangles share, so the contact stays inside one triangle (no edge contact,
-    LIGGGHTS's ``area_ratio`` is 1). ``h`` is at least
-    :data:`WALL_HALF_SIZE_RADII` radii and twice the in-plane travel bound.
-    """
-    s1 = scenario.bodies[0]
-    n, u, w = lr.plane_basis(wall.normal)
-    p0 = np.asarray(s1.position, float)
-    proj = p0 - float(np.dot(p0 - np.asarray(wall.point, float), n)) * n
-    travel = _speed_bound(scenario) * scenario.duration
-    half = max(WALL_HALF_SIZE_RADII * s1.radius, 2.0 * (travel + 2.0 * s1.radius))
-    centre = proj - 0.5 * half * u + 0.5 * half * w
-    return centre, half
-
-
 def _box(scenario: Scenario, extra_points: np.ndarray | None) -> lr.Box:
-    spheres = _spheres(scenario)
+    spheres = layout.spheres(scenario)
     rmax = max(b.radius for b in spheres)
-    reach = _speed_bound(scenario) * scenario.duration
+    reach = layout.speed_bound(scenario) * scenario.duration
     pts = [
         np.asarray(b.position, float) + s * (reach + 2.0 * rmax)
         for b in spheres
@@ -178,15 +116,15 @@ def render(scenario: Scenario, *, wall_cohesion: bool = False) -> dict[str, str]
     """
     check_runnable(scenario)
     model = lr.granular_model(scenario.law, scenario.friction_cap, scenario.cohesion_energy_density)
-    sched = schedule(scenario)
+    sched = layout.schedule(scenario)
     mats = [scenario.materials[b.material] for b in scenario.bodies]
     young = [m.young for m in mats]
-    wall = _wall(scenario)
+    wall = layout.wall(scenario)
     files: dict[str, str] = {}
     walls: list[str] = []
     mesh_points = None
     if wall is not None:
-        centre, half = _wall_square(scenario, wall)
+        centre, half = layout.wall_square(scenario)
         files[WALL_STL] = lr.square_mesh_stl(tuple(centre), wall.normal, half, name="wall")
         mesh_points, _ = lr.square_mesh_vertices(tuple(centre), wall.normal, half)
         walls = [
@@ -209,7 +147,7 @@ def render(scenario: Scenario, *, wall_cohesion: bool = False) -> dict[str, str]
             b.velocity,
             b.angular_velocity,
         )
-        for i, b in enumerate(_spheres(scenario))
+        for i, b in enumerate(layout.spheres(scenario))
     ]
     rmin = min(a.radius for a in atoms)
     title = (
@@ -316,8 +254,8 @@ def contact_frame(dump: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     Raises :class:`ReadError` if the dump does not hold exactly the expected
     snapshots (steps 0, every, ..., steps) of every sphere.
     """
-    sched = schedule(scenario)
-    spheres = _spheres(scenario)
+    sched = layout.schedule(scenario)
+    spheres = layout.spheres(scenario)
     want = np.arange(sched.rows + 1, dtype=np.int64) * sched.every
     per_atom = {}
     for k in range(1, len(spheres) + 1):
@@ -333,7 +271,7 @@ def contact_frame(dump: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     g = np.asarray(scenario.gravity, float)
     force = a1[["fx", "fy", "fz"]].to_numpy() - a1["mass"].to_numpy()[:, None] * g
     r1 = spheres[0].radius
-    wall = _wall(scenario)
+    wall = layout.wall(scenario)
     if wall is None:
         x2 = per_atom[2][["x", "y", "z"]].to_numpy()
         d = x1 - x2
@@ -372,18 +310,6 @@ def contact_frame(dump: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
 # ------------------------------------------------------------------ running
 
 
-_ERROR_LINE = re.compile(r"^(ERROR.*)$", re.MULTILINE)
-
-
-def _log_error(log: Path) -> str | None:
-    try:
-        text = log.read_text(errors="replace")
-    except OSError:
-        return None
-    m = _ERROR_LINE.search(text)
-    return m.group(1).strip() if m else None
-
-
 def simulate(
     scenario: Scenario,
     workdir: str | Path,
@@ -404,7 +330,7 @@ def simulate(
     dump_path = workdir / DUMP
     dump_path.unlink(missing_ok=True)
     outcome = run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
-    error = _log_error(log)
+    error = lr.log_error(log)
     if error:
         raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
     if outcome.returncode != 0:
@@ -420,7 +346,7 @@ def simulate(
         steps = np.concatenate(
             [
                 dump["step"].to_numpy()[~finite],
-                np.flatnonzero(~finite_rows) * schedule(scenario).every,
+                np.flatnonzero(~finite_rows) * layout.schedule(scenario).every,
             ]
         )
         step = int(steps.min())
@@ -430,7 +356,7 @@ def simulate(
             log=str(log),
         )
     model = lr.granular_model(scenario.law, scenario.friction_cap, scenario.cohesion_energy_density)
-    sched = schedule(scenario)
+    sched = layout.schedule(scenario)
     meta = {
         "simulator": "liggghts",
         "version": version("liggghts"),
@@ -440,8 +366,8 @@ def simulate(
         "output_interval": scenario.output_interval,
         "steps": sched.steps,
         "cohesion_energy_density": scenario.cohesion_energy_density,
-        "geometry": "sphere-wall" if _wall(scenario) is not None else "sphere-sphere",
-        "liggghts": model.meta(wall_cohesion=wall_cohesion if _wall(scenario) else None),
+        "geometry": "sphere-wall" if layout.wall(scenario) is not None else "sphere-sphere",
+        "liggghts": model.meta(wall_cohesion=wall_cohesion if layout.wall(scenario) else None),
         "wall_time": round(outcome.wall_time, 3),
     }
     return ContactRun(frame, meta)

@@ -41,7 +41,6 @@ force), ``shear_elastic``, ``shear_force``, ``sliding``, ``n_contacts`` and
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -50,8 +49,9 @@ import pandas as pd
 
 from comparison import laws
 from comparison import liggghts_render as lr
+from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
-from comparison.contact.scenario import Scenario, SphereBody, WallBody
+from comparison.contact.scenario import Scenario
 from comparison.errors import ReadError, SimulationFailed
 from comparison.io import write_text_atomic
 from comparison.schema import to_plain
@@ -63,68 +63,18 @@ RAW = "yade_contact.csv"
 SUMMARY = "yade_summary.json"
 LOG = "yade.log"
 #: Half side of the wall square in sphere radii (at least), as the LIGGGHTS backend.
-WALL_HALF_SIZE_RADII = 10.0
 #: Diagnostic columns of the raw output that the frame keeps.
 DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
 
 
-@dataclass(frozen=True)
-class Schedule:
-    """Output every ``every`` steps; ``rows`` rows after the one at step 0."""
-
-    every: int
-    rows: int
-
-    @property
-    def steps(self) -> int:
-        """Total number of steps, ``rows * every``."""
-        return self.rows * self.every
-
-
-def schedule(scenario: Scenario) -> Schedule:
-    """``every = round(output_interval/dt)``, ``rows = round(duration/output_interval)``."""
-    return Schedule(
-        round(scenario.output_interval / scenario.dt),
-        round(scenario.duration / scenario.output_interval),
-    )
-
-
-def _spheres(scenario: Scenario) -> list[SphereBody]:
-    return [b for b in scenario.bodies if isinstance(b, SphereBody)]
-
-
-def _wall(scenario: Scenario) -> WallBody | None:
-    b = scenario.bodies[1]
-    return b if isinstance(b, WallBody) else None
-
-
-def _speed_bound(scenario: Scenario) -> float:
-    v = max(
-        float(np.linalg.norm(b.velocity)) + float(np.linalg.norm(b.angular_velocity)) * b.radius
-        for b in _spheres(scenario)
-    )
-    return 2.0 * v + float(np.linalg.norm(scenario.gravity)) * scenario.duration
-
-
 def wall_square(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (4, 3) and faces (2, 3) of the wall: a two-triangle square.
-
-    Same layout as the LIGGGHTS backend: sphere 1's initial projection on the
-    plane sits at (+h/2, −h/2) in the square's (u, w) frame, inside one
-    triangle, h/√2 from the shared diagonal (no edge contact), with ``h`` at
-    least :data:`WALL_HALF_SIZE_RADII` radii and twice the in-plane travel bound.
-    """
-    wall = _wall(scenario)
-    if wall is None:
+    """Vertices (4, 3) and faces (2, 3) of the wall: the two-triangle square of
+    :func:`comparison.contact.layout.wall_square`, the same as LIGGGHTS's."""
+    w = layout.wall(scenario)
+    if w is None:
         raise ValueError("the scenario has no wall")
-    s1 = scenario.bodies[0]
-    n, u, w = lr.plane_basis(wall.normal)
-    p0 = np.asarray(s1.position, float)
-    proj = p0 - float(np.dot(p0 - np.asarray(wall.point, float), n)) * n
-    travel = _speed_bound(scenario) * scenario.duration
-    half = max(WALL_HALF_SIZE_RADII * s1.radius, 2.0 * (travel + 2.0 * s1.radius))
-    centre = proj - 0.5 * half * u + 0.5 * half * w
-    return lr.square_mesh_vertices(tuple(centre), wall.normal, half)
+    centre, half = layout.wall_square(scenario)
+    return lr.square_mesh_vertices(tuple(centre), w.normal, half)
 
 
 def render(
@@ -142,12 +92,12 @@ def render(
     ``callback_cap`` (force (True) or forbid (False) the friction cap in the
     callback; None: the model's choice).
     """
-    sched = schedule(scenario)
+    sched = layout.schedule(scenario)
     plain = to_plain(scenario)
     plain["friction_cap"] = laws.resolve_cap(scenario.law, scenario.friction_cap)
     wall = None
-    if _wall(scenario) is not None:
-        wall_body = _wall(scenario)
+    if layout.wall(scenario) is not None:
+        wall_body = layout.wall(scenario)
         assert wall_body is not None
         n, _, _ = lr.plane_basis(wall_body.normal)
         dist = float(np.dot(np.subtract(scenario.bodies[0].position, wall_body.point), n))
@@ -193,7 +143,7 @@ def contact_frame(
     raw: pd.DataFrame, scenario: Scenario, *, wall_cohesion: bool = False
 ) -> pd.DataFrame:
     """The ``contact.csv`` history (plus diagnostics) from the raw output."""
-    sched = schedule(scenario)
+    sched = layout.schedule(scenario)
     want = np.arange(sched.rows + 1, dtype=np.int64) * sched.every
     steps = raw["step"].to_numpy()
     if not np.array_equal(steps, want):
@@ -201,11 +151,11 @@ def contact_frame(
             f"YADE output has {len(steps)} rows, expected steps 0..{sched.steps} every "
             f"{sched.every} ({len(want)} rows)"
         )
-    spheres = _spheres(scenario)
+    spheres = layout.spheres(scenario)
     x1 = raw[["x1", "y1", "z1"]].to_numpy()
     force = raw[["fx1", "fy1", "fz1"]].to_numpy()
     r1 = spheres[0].radius
-    wall = _wall(scenario)
+    wall = layout.wall(scenario)
     if wall is None:
         r2: float | None = spheres[1].radius
         d = x1 - raw[["x2", "y2", "z2"]].to_numpy()
@@ -314,7 +264,7 @@ def simulate(
             "(timestep too large?)",
             log=str(log),
         )
-    sched = schedule(scenario)
+    sched = layout.schedule(scenario)
     meta = {
         "simulator": "yade",
         "version": version("yade"),
@@ -324,7 +274,7 @@ def simulate(
         "output_interval": scenario.output_interval,
         "steps": sched.steps,
         "cohesion_energy_density": scenario.cohesion_energy_density,
-        "geometry": "sphere-wall" if _wall(scenario) is not None else "sphere-sphere",
+        "geometry": "sphere-wall" if layout.wall(scenario) is not None else "sphere-sphere",
         "yade": {
             "engines": summary["engines"],
             "model": summary["model"],

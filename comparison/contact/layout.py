@@ -1,0 +1,76 @@
+"""What both contact backends derive from a scenario in the same way.
+
+The output schedule and the wall square: sphere 1's initial projection on the
+wall plane sits at (+h/2, −h/2) in the square's (u, w) frame, h/2 from two
+edges and h/√2 from the diagonal the two triangles share, so the contact
+stays inside one triangle (no edge contact; LIGGGHTS's ``area_ratio`` is 1);
+the half side ``h`` is at least :data:`WALL_HALF_SIZE_RADII` radii and twice
+the in-plane travel bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from comparison import liggghts_render as lr
+from comparison.contact.scenario import Scenario, SphereBody, WallBody
+
+#: Half side of the wall square in sphere radii (at least).
+WALL_HALF_SIZE_RADII = 10.0
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Output every ``every`` steps; ``rows`` rows after the one at step 0."""
+
+    every: int
+    rows: int
+
+    @property
+    def steps(self) -> int:
+        """Total number of steps, ``rows * every``."""
+        return self.rows * self.every
+
+
+def schedule(scenario: Scenario) -> Schedule:
+    """``every = round(output_interval/dt)``, ``rows = round(duration/output_interval)``."""
+    return Schedule(
+        round(scenario.output_interval / scenario.dt),
+        round(scenario.duration / scenario.output_interval),
+    )
+
+
+def spheres(scenario: Scenario) -> list[SphereBody]:
+    """The scenario's spheres (one or two)."""
+    return [b for b in scenario.bodies if isinstance(b, SphereBody)]
+
+
+def wall(scenario: Scenario) -> WallBody | None:
+    """The wall, if the second body is one."""
+    b = scenario.bodies[1]
+    return b if isinstance(b, WallBody) else None
+
+
+def speed_bound(scenario: Scenario) -> float:
+    """An upper bound of any sphere speed during the run [m/s]."""
+    v = max(
+        float(np.linalg.norm(b.velocity)) + float(np.linalg.norm(b.angular_velocity)) * b.radius
+        for b in spheres(scenario)
+    )
+    return 2.0 * v + float(np.linalg.norm(scenario.gravity)) * scenario.duration
+
+
+def wall_square(scenario: Scenario) -> tuple[np.ndarray, float]:
+    """Centre and half side of the wall square (see the module docstring)."""
+    w = wall(scenario)
+    if w is None:
+        raise ValueError("the scenario has no wall")
+    s1 = scenario.bodies[0]
+    n, u, v = lr.plane_basis(w.normal)
+    p0 = np.asarray(s1.position, float)
+    proj = p0 - float(np.dot(p0 - np.asarray(w.point, float), n)) * n
+    travel = speed_bound(scenario) * scenario.duration
+    half = max(WALL_HALF_SIZE_RADII * s1.radius, 2.0 * (travel + 2.0 * s1.radius))
+    return proj - 0.5 * half * u + 0.5 * half * v, half
