@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from comparison.commands.study import load_jobs
 from comparison.errors import InputError
 
 CAMPAIGN_FILE = "campaign.json"
@@ -67,20 +68,6 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_reproduce)
 
 
-def _jobs(args: argparse.Namespace) -> tuple[object, list]:
-    from comparison.jobs import expand, select
-    from comparison.study import check_packings, load_study
-
-    study = load_study(args.study)
-    check_packings(study)  # before anything is written
-    jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,
-                  simulator=args.simulator, seed=args.seed)
-    if not jobs:
-        raise InputError("the filters select no job", file=str(args.study),
-                         fix="check --setup/--psd/--law/--simulator/--seed against the study")
-    return study, jobs
-
-
 def _record_campaign(out: Path, study_path: Path, study: object) -> None:
     from comparison.io import write_json_atomic
     from comparison.schema import to_plain
@@ -106,7 +93,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.jobs < 1 or args.threads < 1:
         raise InputError("--jobs and --threads must be >= 1")
-    study, jobs = _jobs(args)
+    study, jobs = load_jobs(args)
     args.out.mkdir(parents=True, exist_ok=True)
     _record_campaign(args.out, args.study, study)
     summary = run_campaign(
@@ -158,7 +145,7 @@ def _batch_table(args: argparse.Namespace) -> int:
     from comparison.batch import batch_command, collect, run_batch, write_batch_table
     from comparison.jobs import prepare
 
-    _study, jobs = _jobs(args)
+    _study, jobs = load_jobs(args)
     yade_jobs = [j for j in jobs if j.simulator == "yade"]
     if not yade_jobs:
         raise InputError("no YADE job selected", file=str(args.study),

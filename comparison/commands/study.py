@@ -45,19 +45,24 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_prepare)
 
 
-def _load_jobs(args: argparse.Namespace) -> list[Any]:
+def load_jobs(args: argparse.Namespace) -> tuple[Any, list[Any]]:
+    """The study and its jobs selected by the filter options.
+
+    Commands that write (``--out``) pack every bed first, so a study whose
+    particles do not fit fails before anything is written.
+    """
     from comparison.jobs import expand, select
     from comparison.study import check_packings, load_study
 
     study = load_study(args.study)
     if getattr(args, "out", None) is not None:
-        check_packings(study)  # before anything is written
+        check_packings(study)
     jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,
                   simulator=args.simulator, seed=args.seed)
     if not jobs:
         raise InputError("the filters select no job", file=str(args.study),
                          fix="check --setup/--psd/--law/--simulator/--seed against the study")
-    return jobs
+    return study, jobs
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -76,7 +81,7 @@ def _validate(args: argparse.Namespace) -> int:
 def _plan(args: argparse.Namespace) -> int:
     from comparison.jobs import plan_row
 
-    rows = [plan_row(j) for j in _load_jobs(args)]
+    rows = [plan_row(j) for j in load_jobs(args)[1]]
     if args.json:
         json.dump(rows, sys.stdout, indent=1)
         sys.stdout.write("\n")
@@ -94,7 +99,7 @@ def _plan(args: argparse.Namespace) -> int:
 def _prepare(args: argparse.Namespace) -> int:
     from comparison.jobs import prepare
 
-    jobs = _load_jobs(args)
+    _study, jobs = load_jobs(args)
     written = kept = 0
     for _job, _directory, new in prepare(jobs, args.out):
         written += new
