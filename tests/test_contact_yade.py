@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from scipy.integrate import solve_ivp
+from analytic import impact
 
 from comparison import laws
 from comparison.contact import yade_backend
@@ -117,27 +117,6 @@ def _signed_overlap(df: pd.DataFrame) -> np.ndarray:
     return R_GLASS - x1[:, 2]
 
 
-def impact_ode(ystar, rstar, mstar, v, e, clip):
-    """Rebound/impact velocity ratio of a damped Hertz collision (laws.hertz_normal_force)."""
-
-    def rhs(t, y):
-        return [
-            y[1],
-            -laws.hertz_normal_force(y[0], y[1], ystar, rstar, mstar, e, clip=clip) / mstar,
-        ]
-
-    def apart(t, y):
-        return y[0]
-
-    apart.terminal = True
-    apart.direction = -1
-    tc = 3.0 * laws.hertz_impact(ystar, rstar, mstar, v).contact_time
-    sol = solve_ivp(
-        rhs, (0.0, tc), [1e-18, v], events=apart, rtol=1e-11, atol=1e-20, max_step=tc / 3000
-    )
-    return -sol.y_events[0][0][1] / v
-
-
 # ------------------------------------------------------------------ elastic Hertz
 
 
@@ -226,8 +205,8 @@ def test_restitution_half(tmp_path, geometry):
         )
         rstar, mstar, v = R_GLASS, m, 1.0
     assert df["overlap"].iloc[-1] == 0.0
-    clipped = impact_ode(ystar, rstar, mstar, v, 0.5, clip=True)
-    unclipped = impact_ode(ystar, rstar, mstar, v, 0.5, clip=False)
+    clipped = impact(ystar, rstar, mstar, v, 0.5, clip=True)[3] / v
+    unclipped = impact(ystar, rstar, mstar, v, 0.5, clip=False)[3] / v
     assert unclipped == pytest.approx(0.5, rel=1e-6)  # LIGGGHTS's model gives e exactly
     assert clipped == pytest.approx(0.5503, abs=1e-4)
     assert ratio == pytest.approx(clipped, rel=1e-3)  # measured: 2e-5 (ss), 3e-5 (sw)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from analytic import impact
 
 from comparison import laws
 
@@ -178,42 +178,10 @@ def test_hertz_normal_force_clipping():
     assert elastic == pytest.approx(4 / 3 * 1e8 * math.sqrt(1e-3) * 1e-6**1.5)
 
 
-def _impact(ystar, rstar, mstar, v, e, clip):
-    """Integrate m* δ'' = −F(δ, δ') from first touch to separation; (t_c, δmax, Fmax, v_out)."""
-
-    def rhs(t, y):
-        return [
-            y[1],
-            -laws.hertz_normal_force(y[0], y[1], ystar, rstar, mstar, e, clip=clip) / mstar,
-        ]
-
-    def apart(t, y):
-        return y[0]
-
-    apart.terminal = True
-    apart.direction = -1
-    t_scale = (mstar**2 / (ystar**2 * rstar * v)) ** 0.2
-    sol = solve_ivp(
-        rhs,
-        (0.0, 20 * t_scale),
-        [1e-18, v],
-        events=apart,
-        rtol=1e-11,
-        atol=1e-20,
-        dense_output=True,
-        max_step=t_scale / 200,
-    )
-    tc = sol.t_events[0][0]
-    t = np.linspace(0.0, tc, 20001)
-    d, vd = sol.sol(t)
-    f = laws.hertz_normal_force(d, vd, ystar, rstar, mstar, e, clip=clip)
-    return tc, d.max(), np.max(f), -sol.y_events[0][0][1]
-
-
 def test_hertz_impact_matches_ode():
     ystar, rstar, mstar, v = laws.effective_young(4.8e10, 0.25), 5e-3, 5.2e-3, 10.0
     ana = laws.hertz_impact(ystar, rstar, mstar, v)
-    tc, dmax, fmax, vout = _impact(ystar, rstar, mstar, v, 1.0, False)
+    tc, dmax, fmax, vout = impact(ystar, rstar, mstar, v, 1.0, False)
     assert ana.max_overlap == pytest.approx(dmax, rel=1e-6)
     assert ana.peak_force == pytest.approx(fmax, rel=1e-6)
     assert ana.contact_time == pytest.approx(tc, rel=1e-4)  # 2.8683: 5 significant digits
@@ -224,9 +192,9 @@ def test_hertz_impact_matches_ode():
 def test_liggghts_damping_gives_the_restitution(e):
     """Unclipped (LIGGGHTS) Hertz damping reproduces e exactly; YADE's clipping raises it."""
     ystar, rstar, mstar, v = 1.3e8, 5e-4, 1e-5, 0.5
-    *_, vout = _impact(ystar, rstar, mstar, v, e, False)
+    *_, vout = impact(ystar, rstar, mstar, v, e, False)
     assert vout / v == pytest.approx(e, rel=1e-6)
-    *_, vout_clipped = _impact(ystar, rstar, mstar, v, e, True)
+    *_, vout_clipped = impact(ystar, rstar, mstar, v, e, True)
     assert vout_clipped / v > e + 0.001
 
 
