@@ -47,12 +47,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
-LAW_NAMES: tuple[str, ...] = ("none", "sjkr", "sjkr2", "sjkr2_paper", "linear")
-CAP_NAMES: tuple[str, ...] = ("hertz", "hertz_minus_cohesion")
+#: The law and friction-cap names, as types for the schemas and as tuples.
+LawName = Literal["none", "sjkr", "sjkr2", "sjkr2_paper", "linear"]
+CapName = Literal["hertz", "hertz_minus_cohesion"]
+LAW_NAMES: tuple[str, ...] = get_args(LawName)
+CAP_NAMES: tuple[str, ...] = get_args(CapName)
 
 #: Default friction cap per law, following the 2018 study: the LIGGGHTS laws as
 #: LIGGGHTS 3.3.1 computed them, linear cohesion as EDEM.

@@ -27,6 +27,8 @@ import yaml
 from comparison.errors import InputError
 
 Check = Callable[[Any], str | None]
+#: A 3-vector in a schema (a YAML list of three numbers).
+Vector = tuple[float, float, float]
 
 
 class FrozenDict(dict):

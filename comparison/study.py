@@ -17,9 +17,11 @@ from typing import Literal
 import numpy as np
 
 from comparison import laws
+from comparison.laws import CapName, LawName
 from comparison.schema import (
     FrozenDict,
     Located,
+    Vector,
     all_of,
     describe,
     in_range,
@@ -31,10 +33,7 @@ from comparison.schema import (
     unique,
 )
 
-Vector = tuple[float, float, float]
-LawName = Literal["none", "sjkr", "sjkr2", "sjkr2_paper", "linear"]
 SimulatorName = Literal["yade", "liggghts"]
-CapName = Literal["hertz", "hertz_minus_cohesion"]
 
 
 @dataclass(frozen=True)

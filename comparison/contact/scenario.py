@@ -10,8 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from comparison.laws import CapName, LawName
 from comparison.schema import (
     Located,
+    Vector,
     in_range,
     load,
     non_empty,
@@ -19,10 +21,6 @@ from comparison.schema import (
     positive,
     spec,
 )
-
-LawName = Literal["none", "sjkr", "sjkr2", "sjkr2_paper", "linear"]
-CapName = Literal["hertz", "hertz_minus_cohesion"]
-Vector = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
