@@ -11,7 +11,8 @@ InteractionLoop used and adds its forces before they are integrated
     ForceResetter
     InsertionSortCollider([Bo1_Sphere_Aabb, Bo1_Facet_Aabb])
     [PyRunner(iterPeriod=1, initRun=True)]        # callback.before(): cap "tan" mode only
-    InteractionLoop([Ig2_Sphere_Sphere_ScGeom, Ig2_Facet_Sphere_ScGeom(hertzian=True)],
+    InteractionLoop([Ig2_Sphere_Sphere_ScGeom(avoidGranularRatcheting=False),
+                     Ig2_Facet_Sphere_ScGeom(hertzian=True)],
                     [Ip2_FrictMat_FrictMat_MindlinPhys(betan=b, betas=b)],
                     [Law2_ScGeom_MindlinPhys_Mindlin])
     PyRunner(iterPeriod=1, initRun=True)          # callback() (not for plain HM)
@@ -83,9 +84,10 @@ Shear history: YADE's Mindlin increments the shear *force* with the current
 stiffness (Fs += −ks(δ) vs dt); LIGGGHTS stores the shear *displacement* and
 multiplies it by the current stiffness (Fs = −kt(δ) Σ vs dt). They differ
 while the overlap changes under a tangential load (at first touch YADE's
-elastic force lags, so the contact starts sliding a few steps later). YADE
-also uses the radius, not r − δ/2, as the lever of the spins in the relative
-sphere–sphere velocity. Neither is changed here.
+elastic force lags, so the contact starts sliding a few steps later). This
+is not changed here. The relative velocity is LIGGGHTS's: the Ig2 runs with
+``avoidGranularRatcheting=False`` (lever r − δ/2, no scaling; see
+:func:`interaction_loop`).
 
 Requirements: the spheres are bodies ``0 .. n-1`` (appended before anything
 else) and are never erased while the callback runs; facets may be erased.
@@ -305,7 +307,15 @@ def set_friction_angles(
 
 
 def interaction_loop(model: ContactModel) -> Any:
-    """The InteractionLoop: sphere–sphere and sphere–facet Hertz–Mindlin."""
+    """The InteractionLoop: sphere–sphere and sphere–facet Hertz–Mindlin.
+
+    ``avoidGranularRatcheting=False`` gives LIGGGHTS's kinematics: YADE's default
+    (True) scales the sliding velocity from translation by (r1+r2)/(r1+r2-δ) and
+    takes the full radius as the spins' lever, which makes the tangential spring
+    and the shear damping 10–25 % stiffer at the overlaps of a compacted bed
+    (δ/R ≈ 0.2–0.4); with False both use the lever r − δ/2, as LIGGGHTS's
+    ``surface_model_default`` does, and the factor 1.
+    """
     from yade import (
         Ig2_Facet_Sphere_ScGeom,
         Ig2_Sphere_Sphere_ScGeom,
@@ -316,7 +326,10 @@ def interaction_loop(model: ContactModel) -> Any:
 
     beta = model.beta
     return InteractionLoop(
-        [Ig2_Sphere_Sphere_ScGeom(), Ig2_Facet_Sphere_ScGeom(hertzian=True)],
+        [
+            Ig2_Sphere_Sphere_ScGeom(avoidGranularRatcheting=False),
+            Ig2_Facet_Sphere_ScGeom(hertzian=True),
+        ],
         [Ip2_FrictMat_FrictMat_MindlinPhys(betan=beta, betas=beta)],
         [Law2_ScGeom_MindlinPhys_Mindlin()],
     )
