@@ -130,6 +130,9 @@ class GranularModel:
     law: str
     cap: str
     mapping: laws.LiggghtsCohesion
+    #: Clip the Hertz + damping normal force at >= 0 (``limitForce on``; YADE's Mindlin
+    #: always clips). LIGGGHTS's default is off.
+    clip: bool = False
 
     @property
     def cohesion(self) -> str | None:
@@ -158,14 +161,18 @@ class GranularModel:
         return " ".join(args)
 
     def settings_args(self, *, cohesion: bool = True) -> str:
-        """The model settings: ``tangential_reduce on`` or nothing.
+        """The model settings: ``tangential_reduce on``, ``limitForce on``, or nothing.
 
         ``tangential_reduce`` is a setting of the cohesion model, so it exists
-        only with one; LIGGGHTS's default is ``off``.
+        only with one; ``limitForce`` one of the Hertz model. LIGGGHTS's defaults
+        are ``off``.
         """
+        out = []
         if cohesion and self.cohesion is not None and self.tangential_reduce:
-            return "tangential_reduce on"
-        return ""
+            out.append("tangential_reduce on")
+        if self.clip:
+            out.append("limitForce on")
+        return " ".join(out)
 
     def pair_style(self) -> str:
         """The ``pair_style gran ...`` line (model selection, then settings)."""
@@ -201,21 +208,24 @@ class GranularModel:
             "tangential_reduce": self.tangential_reduce,
             "cohesion_energy_density": self.energy_density,
             "pair_style": self.pair_style().split(None, 1)[1],
+            "limit_force": self.clip,
         }
         if wall_cohesion is not None:
             out["wall_cohesion"] = bool(wall_cohesion and self.cohesion is not None)
         return out
 
 
-def granular_model(law: str, cap: str | None, k: float) -> GranularModel:
+def granular_model(law: str, cap: str | None, k: float, *, clip: bool = False) -> GranularModel:
     """The contact model of ``law`` with friction cap ``cap`` (None: the law's default).
+
+    ``clip`` clips the Hertz + damping normal force at >= 0 (``limitForce on``).
 
     ``k`` is the scenario's cohesion energy density; the value written into the
     deck is :attr:`GranularModel.energy_density` (half of ``k`` for
     ``sjkr2_paper``, see :func:`comparison.laws.liggghts_cohesion`).
     """
     resolved = laws.resolve_cap(law, cap)
-    return GranularModel(law, resolved, laws.liggghts_cohesion(law, resolved, k))
+    return GranularModel(law, resolved, laws.liggghts_cohesion(law, resolved, k), clip)
 
 
 # ------------------------------------------------------------------ materials

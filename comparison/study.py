@@ -66,6 +66,12 @@ class Interactions:
         check=non_negative,
     )
     wall_cohesion: bool = spec("apply cohesion to particle-wall contacts too", default=False)
+    clip_normal_force: bool = spec(
+        "clip the Hertz + damping normal force at >= 0 in both simulators (YADE's Mindlin "
+        "always does, LIGGGHTS with `limitForce on`); false: the viscous part may attract at "
+        "the end of a contact, as LIGGGHTS 3.8 and EDEM compute it",
+        default=False,
+    )
 
 
 @dataclass(frozen=True)

@@ -108,6 +108,7 @@ from typing import Any
 import numpy as np
 
 from comparison import laws
+from comparison import yade_walls as walls_mod
 
 #: tan(phi) of a material whose contacts the callback caps: YADE never slides them.
 UNCAPPED_TAN = 1.0e15
@@ -230,6 +231,19 @@ class ContactModel:
         """False for plain Hertz–Mindlin (no cohesion, YADE's own cap, clipping kept)."""
         return self.k > 0.0 or self.k_wall > 0.0 or self.caps_in_callback or self.unclip_normal
 
+    def wall_material(self, young: float, poisson: float) -> walls_mod.WallMaterial:
+        """The particle–wall contact parameters of a LIGGGHTS mesh wall (:mod:`yade_walls`)."""
+        return walls_mod.WallMaterial(
+            young=young,
+            poisson=poisson,
+            friction=self.mu_wall,
+            restitution=self.restitution,
+            cohesion_energy_density=self.k_wall,
+            law=self.law,
+            cap=self.cap,
+            clip=not self.unclip_normal,
+        )
+
     def friction_angle(self, *, wall: bool) -> float:
         """``frictionAngle`` for a particle (``wall=False``) or wall material."""
         if wall:
@@ -346,6 +360,7 @@ def install(
     skin: float | None = None,
     name: str = "_cohesion_callback",
     verlet_dist: float = -0.5,
+    mesh_walls: Sequence[tuple[walls_mod.MeshWall, int | None]] = (),
 ) -> tuple[list[Any], CohesionCallback | None]:
     """The engine list of a run, and its callback (None for plain Hertz–Mindlin).
 
@@ -355,9 +370,12 @@ def install(
     facets that always move together (a punch, the die), so that the callback
     reads one velocity per group. ``extra_engines`` go
     after the callback, before the NewtonIntegrator (a recorder there sees the
-    complete force). The callback is registered as ``__main__.<name>`` for its
-    PyRunner. Assign the list to ``O.engines``; set ``O.dt`` yourself. To
-    switch models mid-run call this again and :func:`set_friction_angles`.
+    complete force). ``mesh_walls`` are walls whose contacts the callback computes
+    as LIGGGHTS's meshes (:mod:`comparison.yade_walls`), each with the id of a
+    facet body it moves with (None: fixed); their YADE facets must not interact.
+    The callback is registered as ``__main__.<name>`` for its PyRunner. Assign the
+    list to ``O.engines``; set ``O.dt`` yourself. To switch models mid-run call this
+    again and :func:`set_friction_angles`.
     """
     from yade import (
         Bo1_Facet_Aabb,
@@ -376,9 +394,14 @@ def install(
         interaction_loop(model),
     ]
     callback = None
-    if model.needs_callback:
+    if model.needs_callback or mesh_walls:
         callback = CohesionCallback(
-            model, radii, facet_ids=facet_ids, rigid_groups=rigid_groups, skin=skin
+            model,
+            radii,
+            facet_ids=facet_ids,
+            rigid_groups=rigid_groups,
+            skin=skin,
+            mesh_walls=mesh_walls,
         )
         setattr(__main__, name, callback)
         if callback.mode == "tan":  # the friction of each contact is set before the loop
@@ -413,6 +436,7 @@ class CohesionCallback:
         facet_ids: Sequence[int] = (),
         rigid_groups: Sequence[Sequence[int]] = (),
         skin: float | None = None,
+        mesh_walls: Sequence[tuple[walls_mod.MeshWall, int | None]] = (),
     ) -> None:
         from yade import O, utils
 
@@ -480,6 +504,15 @@ class CohesionCallback:
         self._x_prev: np.ndarray | None = None
         self._iter_prev = -2
         self._dt_prev = 0.0
+        self._x_before: np.ndarray | None = None
+        #: LIGGGHTS mesh walls: (wall, anchor facet id or None, anchor position at start)
+        self.mesh_walls: dict[str, tuple[walls_mod.MeshWall, int | None, np.ndarray]] = {}
+        for wall, anchor in mesh_walls:
+            p0 = np.zeros(3)
+            if anchor is not None:
+                p = O.bodies[anchor].state.pos
+                p0 = np.array([p[0], p[1], p[2]]) - wall.offset
+            self.mesh_walls[wall.name] = (wall, anchor, p0)
         # counters
         self.calls = 0
         self.calls_before = 0
@@ -501,9 +534,9 @@ class CohesionCallback:
             self.cpu_seconds += time.thread_time() - c0
             return
         x = self.positions()
-        v = self._velocities(x) if (self.unclip or self.capped) else None
+        v = self._velocities(x) if (self.unclip or self.capped or self.mesh_walls) else None
         fx = np.zeros((self.size, 3))  # one row per body
-        tq = None
+        tq = np.zeros((self.n, 3)) if self.mesh_walls else None
         walls = False
         if self.capped:
             tq = np.zeros((self.n, 3))
@@ -514,8 +547,11 @@ class CohesionCallback:
         else:
             if self.k > 0.0 or self.unclip:
                 self._pairs(x, v, fx)
-            if self.k_wall > 0.0 or self.unclip:
+            if (self.k_wall > 0.0 or self.unclip) and self.facet_ids:
                 walls = self._walls(x, v, fx)
+        if self.mesh_walls:
+            assert v is not None and tq is not None
+            self._mesh_wall_forces(x, v, fx, tq)
         self._apply(fx, tq, walls)
         self.calls += 1
         self.seconds += time.perf_counter() - t0
@@ -535,7 +571,7 @@ class CohesionCallback:
         """
         t0 = time.perf_counter()
         c0 = time.thread_time()
-        x = self.positions()
+        x = self._x_before = self.positions()
         v = self._velocities(x)
         fx = np.zeros((self.size, 3))
         out = self._pairs(x, v, fx, hertz=True)
@@ -626,9 +662,44 @@ class CohesionCallback:
                         tq,
                     )
         walls = False
-        if self.unclip:  # wall contacts: their geometry of this step exists only now
+        if self.unclip and self.facet_ids:  # YADE's facet contacts: their geometry exists now
             walls = self._walls(None, self._v_last, fx)
+        if self.mesh_walls:  # the positions have not moved since before()
+            assert self._x_before is not None and self._v_last is not None
+            self._mesh_wall_forces(self._x_before, self._v_last, fx, tq)
         self._apply(fx, tq, walls)
+
+    def remove_wall(self, name: str) -> None:
+        """Stop computing the contacts of mesh wall ``name`` (e.g. the matrix removed)."""
+        self.mesh_walls.pop(name, None)
+
+    def wall(self, name: str) -> walls_mod.MeshWall:
+        """The mesh wall ``name`` (its :attr:`~comparison.yade_walls.MeshWall.force` etc.)."""
+        return self.mesh_walls[name][0]
+
+    def _mesh_wall_forces(
+        self, x: np.ndarray, v: np.ndarray, fx: np.ndarray, tq: np.ndarray
+    ) -> None:
+        """The LIGGGHTS mesh contacts of every mesh wall, added to ``fx`` and ``tq``."""
+        omega = self._O
+        xs = np.ascontiguousarray(x.T)
+        vs = np.ascontiguousarray(v.T)
+        dt = omega.dt
+        for wall, anchor, p0 in self.mesh_walls.values():
+            if anchor is not None:
+                s = omega.bodies[anchor].state
+                p, u = s.pos, s.vel
+                wall.offset = np.array([p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]])
+                wall.velocity = np.array([u[0], u[1], u[2]])
+            c = wall.contacts(xs, self.radius)
+            spin = np.empty((c.sphere.size, 3))
+            for k, i in enumerate(c.sphere.tolist()):
+                w = omega.bodies[i].state.angVel
+                spin[k, 0], spin[k, 1], spin[k, 2] = w[0], w[1], w[2]
+            f, t = wall.forces(c, vs, spin, self.radius, self.mass, self.young, self.poisson, dt)
+            if c.sphere.size:
+                _accumulate(fx, c.sphere, f.T)
+                _accumulate(tq, c.sphere, t.T)
 
     def positions(self) -> np.ndarray:
         """Sphere centres as a (3, n) array, read in bulk (the spheres are bodies 0..n-1)."""
@@ -654,6 +725,10 @@ class CohesionCallback:
             "skin": self.skin,
             "cap_corrections": self.corrections,
             "cohesive_contacts_last": self.cohesive_contacts,
+            "mesh_walls": {
+                name: {"contacts_last": w.n_contacts, "rebuilds": w.rebuilds}
+                for name, (w, _, _) in self.mesh_walls.items()
+            },
         }
 
     # ---------------------------------------------------------- helpers

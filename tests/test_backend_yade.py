@@ -122,9 +122,13 @@ def test_punch_force_sign_and_peak(ran, law):
     setup = setup_of(d)
     ts = timeseries(d)
     comp = stage_rows(ts, setup, "compaction")
-    # the particles push the upper punch up (positive) and the lower punch down
-    assert comp["punch_force"].max() > 1.0
-    assert comp["punch_force"].min() >= 0.0 and comp["lower_punch_force"].min() >= 0.0
+    # the particles push the upper punch up (positive) and the lower punch down; unclipped
+    # (clip_normal_force false, as LIGGGHTS) a separating contact's damping may pull a
+    # little at its end: at most a hundred-thousandth of the peak here
+    peak_force = comp["punch_force"].max()
+    assert peak_force > 1.0
+    assert comp["punch_force"].min() >= -1e-5 * peak_force
+    assert comp["lower_punch_force"].min() >= -1e-5 * peak_force
     t_max = next(s for s in setup["derived"]["schedule"] if s["name"] == "compaction")["end"]
     assert res["max_punch_force_time"] == pytest.approx(t_max, abs=1.5e-3)
     peak = comp.loc[comp["punch_force"].idxmax()]
@@ -176,8 +180,12 @@ def test_settling_weight_rests_on_the_lower_punch(ran):
     ts = timeseries(d)
     settle = stage_rows(ts, setup, "settling")
     assert (settle["punch_force"] == 0.0).all()  # the bed never reaches the upper punch
-    assert (settle["lower_punch_force"] >= 0.0).all()
-    assert settle["lower_punch_force"].max() > 0.0
+    # unclipped (as LIGGGHTS) a particle bouncing off the punch pulls on it briefly at the
+    # end of its impact; the bed's weight dominates
+    low = settle["lower_punch_force"]
+    assert low.max() > 0.0
+    assert low.min() >= -0.5 * low.max()
+    assert low.iloc[-5:].mean() > 0.0
 
 
 def test_vtk_output(ran):
@@ -203,7 +211,7 @@ def test_matrix_removal_and_escapes(ran):
     # after the matrix removal the punches are their STL facets, which the bed touches
     d = ran["sjkr2"][0]
     run = json.loads((d / "raw" / "yade_run.json").read_text())
-    assert run["surfaces"] == "plane"
+    assert run["surfaces"] == "mesh"
     assert "sphere-lower_punch" in run["interaction_counts"]["final"]
     rest = stage_rows(timeseries(d), setup_of(d), "rest")
     assert (rest["lower_punch_force"].iloc[2:] > 0).sum() >= 3

@@ -21,10 +21,11 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
       ForceResetter
       InsertionSortCollider([Bo1_Sphere_Aabb, Bo1_Facet_Aabb], verletDist=0.2 r_min,
                             avoidSelfInteractionMask=0b10)
-      InteractionLoop([Ig2_Sphere_Sphere_ScGeom, Ig2_Facet_Sphere_ScGeom(hertzian=True)],
+      InteractionLoop([Ig2_Sphere_Sphere_ScGeom(avoidGranularRatcheting=False),
+                       Ig2_Facet_Sphere_ScGeom(hertzian=True)],
                       [Ip2_FrictMat_FrictMat_MindlinPhys(betan=b, betas=b)],
                       [Law2_ScGeom_MindlinPhys_Mindlin])
-      PyRunner(iterPeriod=1, initRun=True)   # cohesion callback (not for law none)
+      PyRunner(iterPeriod=1, initRun=True)   # cohesion callback and the mesh walls
       TranslationEngine(upper punch facets, axis +z, velocity of the stage)
       NewtonIntegrator(damping=0, gravity)
 
@@ -42,20 +43,15 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
   steps are run with ``O.step()`` in a loop: ``O.run(n, True)`` polls for its end
   every 40 ms, which cost more than the simulation of a small job.
 
-Punch faces (``--punch-surface``). YADE's ``Ig2_Facet_Sphere_ScGeom`` gives a sphere
-one contact per facet within reach, edges and vertices included. The punch STL files
-are fans: all n triangles share the centre vertex, so a sphere near the centre gets
-up to n (74 at 0.01 mm tolerance) contacts, whose tangential springs together with
-its rotation make it spin up (1e4-1e5 rad/s) once the bed is compressed; the kinetic
-energy of the bed then grows 1000-fold (LIGGGHTS, which merges a mesh's contacts,
-stays quiet). ``plane`` (default): while the matrix is there each punch touches the
-particles through one facet in the plane of its STL face that covers the whole die
-footprint (inside the die the same flat face); the STL facets move along, and take
-over at matrix removal (the disc and its rim matter once particles can leave the
-die). ``stl``: the STL fans throughout. The matrix facets are the STL's; a sphere
-pressed into the wall touches 3-5 of its narrow triangles (diagonals and edges), which
-makes the wall stiffer than LIGGGHTS's and lets wall spheres spin up too in the last
-millimetre of the study's (89 % solid) compaction.
+Walls (``--surfaces``). ``mesh`` (default): the matrix and both punches meet the
+particles as LIGGGHTS's meshes do, computed by the cohesion callback from the same STL
+files (:mod:`comparison.yade_walls`: one contact per coplanar surface, edge and corner
+contacts only where LIGGGHTS's mesh topology makes them active, LIGGGHTS's Hertz +
+shear-history force); their YADE facets stay in the scene without interacting (they
+move with the punch and go to the VTK files). ``stl``: YADE's own facet contacts on the
+STL triangles, which give a sphere one contact per triangle within reach, edges and
+vertices included (a sphere near a punch's fan centre gets up to one per fan
+triangle, a sphere pressed into the die wall 3-5): kept to show that difference.
 
 Output (``comparison.results``, columns from ``comparison.formats``):
 ``raw/timeseries.csv`` at every save interval, ``raw/snapshot_<name>.csv`` at the
@@ -121,7 +117,7 @@ import numpy as np  # noqa: E402
 from yade import O, utils, ymport  # noqa: E402
 from yade.wrapper import TranslationEngine  # noqa: E402
 
-from comparison import yade_cohesion  # noqa: E402
+from comparison import yade_cohesion, yade_walls  # noqa: E402
 from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
     MODES,
     SETTLED_COLUMNS,
@@ -137,8 +133,8 @@ EXIT_INPUT, EXIT_NAN = 2, 3
 #: Body masks: spheres meet spheres and facets; facets (same mask, in the collider's
 #: avoidSelfInteractionMask) never pair with facets.
 SPHERE_MASK, FACET_MASK, SELF_AVOID_MASK, DISABLED_MASK = 0b01, 0b11, 0b10, 0
-#: How the punch faces meet the particles while the matrix is there (module doc).
-SURFACES = ("plane", "stl")
+#: How the walls meet the particles (module doc, "Walls").
+SURFACES = ("mesh", "stl")
 #: Margin of the domain box in largest particle diameters (= the LIGGGHTS backend's).
 BOX_MARGIN_DIAMETERS = 4.0
 
@@ -186,7 +182,7 @@ def parse_options(argv: list[str]) -> argparse.Namespace:
             dest="surfaces",
             default=SURFACES[0],
             choices=SURFACES,
-            help="facets particles touch while the matrix is there (see the module doc)",
+            help="mesh: LIGGGHTS's mesh contacts; stl: YADE's facet contacts (module doc)",
         )
         p.add_argument(
             "--verlet-radii",
@@ -394,6 +390,7 @@ class Compaction:
             restitution=inter["restitution"],
             friction_cap=spec["friction_cap"],
             wall_cohesion=bool(inter["wall_cohesion"]),
+            unclip_normal=not bool(inter["clip_normal_force"]),
         )
         self.iter_offset = 0
         self.rows = []
@@ -470,36 +467,36 @@ class Compaction:
         got = {k: len(v) for k, v in self.stl.items()}
         if got != expected:
             raise InputProblem(f"facet counts {got} differ from setup.json {expected}")
-        #: the facets particles touch now, per part (see "Contact surfaces")
-        self.facets = dict(self.stl)
-        self.planes: dict[str, list[int]] = {}
-        if opts.surfaces == "plane":
-            self.planes["lower_punch"] = [self.punch_plane("lower_punch", wall)]
-            self.planes["upper_punch"] = [self.punch_plane("upper_punch", wall)]
-            self.planes["matrix"] = self.wall_planes(wall)
-            for name, ids in self.planes.items():
-                for i in self.stl[name]:
-                    O.bodies[i].mask = DISABLED_MASK
-                self.facets[name] = ids
         upper_stl = self.stl["upper_punch"]
         self.upper_ref = O.bodies[upper_stl[0]].state.pos[2]
         self.upper_z0 = float(spec["geometry"]["initial_gap"])
         self.punch = TranslationEngine(
-            ids=upper_stl + self.planes.get("upper_punch", []),
-            translationAxis=(0, 0, 1),
-            velocity=0.0,
-            label="punch",
+            ids=upper_stl, translationAxis=(0, 0, 1), velocity=0.0, label="punch"
         )
-        facet_ids = [i for v in [*self.stl.values(), *self.planes.values()] for i in v]
         self.verlet = opts.verlet_radii * float(self.radius.min())
+        mesh_walls = []
+        if opts.surfaces == "mesh":  # LIGGGHTS's mesh contacts, computed by the callback
+            material = self.model.wall_material(w["young"], w["poisson"])
+            skin = yade_cohesion.DEFAULT_SKIN_RADII * float(self.radius.min())
+            for name, ids in self.stl.items():
+                for i in ids:
+                    O.bodies[i].mask = DISABLED_MASK
+                tri = yade_walls.read_ascii_stl(self.jobdir / files[name])
+                wall = yade_walls.MeshWall(name, yade_walls.topology(tri), material, skin)
+                mesh_walls.append((wall, ids[0] if name == "upper_punch" else None))
+            facet_ids, groups = [], []
+        else:
+            facet_ids = [i for v in self.stl.values() for i in v]
+            groups = list(self.stl.values())
         engines, self.callback = yade_cohesion.install(
             self.model,
             self.radius.tolist(),
             facet_ids=facet_ids,
-            rigid_groups=[self.stl[k] + self.planes.get(k, []) for k in self.stl],
+            rigid_groups=groups,
             gravity=tuple(spec["process"]["gravity"]),
             extra_engines=[self.punch],
             verlet_dist=self.verlet,
+            mesh_walls=mesh_walls,
         )
         collider = [e for e in engines if type(e).__name__ == "InsertionSortCollider"]
         if len(collider) != 1:
@@ -518,122 +515,6 @@ class Compaction:
         else:
             self.vtk = None
 
-    def stl_points(self, ids: list[int]) -> list[tuple[float, float, float]]:
-        """Global vertex coordinates of facets ``ids``."""
-        out = []
-        for i in ids:
-            b = O.bodies[i]
-            p, q = b.state.pos, b.state.ori
-            for v in b.shape.vertices:
-                w = q * v
-                out.append((p[0] + w[0], p[1] + w[1], p[2] + w[2]))
-        return out
-
-    def facing(self, fid: int) -> Any:
-        """Global unit normal of facet ``fid``."""
-        b = O.bodies[fid]
-        return b.state.ori * b.shape.normal
-
-    def add_facet(
-        self, corners: list[tuple[float, float, float]], normal: Any, material: Any
-    ) -> int:
-        """A fixed facet through ``corners``, turned to face along ``normal``."""
-        a, b, c = (np.asarray(x) for x in corners)
-        if np.dot(np.cross(b - a, c - a), [normal[0], normal[1], normal[2]]) < 0:
-            corners = corners[::-1]
-        return O.bodies.append(utils.facet(corners, fixed=True, material=material, mask=FACET_MASK))
-
-    def punch_plane(self, name: str, material: Any) -> int:
-        """One facet in the plane of punch ``name`` covering the die's footprint."""
-        pts = self.stl_points(self.stl[name])
-        z = [q[2] for q in pts]
-        if max(z) - min(z) > 1e-9:
-            raise InputProblem(f"{name}: the punch face is not flat ({min(z)!r}..{max(z)!r})")
-        reach = max(
-            max(math.hypot(q[0], q[1]) for q in pts), 0.5 * self.spec["geometry"]["die_diameter"]
-        )
-        rc = 2.0 * 1.01 * reach  # equilateral, inscribed radius 1.01 * reach
-        zc = float(sum(z) / len(z))
-        corners = [
-            (rc * math.cos(a), rc * math.sin(a), zc)
-            for a in (math.pi / 2, math.pi / 2 + 2 * math.pi / 3, math.pi / 2 + 4 * math.pi / 3)
-        ]
-        return self.add_facet(corners, self.facing(self.stl[name][0]), material)
-
-    def wall_planes(self, material: Any) -> list[int]:
-        """One facet per side of the matrix polygon, covering that side's rectangle.
-
-        The STL triangles are grouped by their plane; each group's rectangle (width w
-        along the side, height h) lies inside a triangle with a base of 2w at the
-        rectangle's bottom and its apex 2h above it. Its parts beyond the side lie
-        behind the neighbouring sides, outside the cavity.
-        """
-        groups: list[tuple[Any, float, list[int]]] = []  # (normal, offset, facets)
-        for i in self.stl["matrix"]:
-            nv = np.array(list(self.facing(i)))
-            d = float(nv @ np.array(self.stl_points([i])[0]))
-            for gn, gd, members in groups:
-                if float(gn @ nv) > 1.0 - 1e-6 and abs(gd - d) < 1e-7:
-                    members.append(i)
-                    break
-            else:
-                groups.append((nv, d, [i]))
-        sides = self.setup["derived"].get("n_segments")
-        if sides is not None and len(groups) != sides:
-            raise InputProblem(f"matrix.stl: {len(groups)} planes, expected {sides} sides")
-        ids = []
-        for _, _, members in groups:
-            n = self.facing(members[0])
-            nv = np.array([n[0], n[1], n[2]])
-            if abs(nv[2]) > 1e-9:
-                raise InputProblem("matrix.stl: a wall facet is not vertical")
-            t = np.cross([0.0, 0.0, 1.0], nv)
-            t /= np.linalg.norm(t)
-            pts = np.array(self.stl_points(members))
-            u = pts @ t
-            zmin, zmax = float(pts[:, 2].min()), float(pts[:, 2].max())
-            u0, u1 = float(u.min()), float(u.max())
-            w, h = u1 - u0, zmax - zmin
-            origin = pts[0] - (pts[0] @ t) * t
-            origin[2] = 0.0
-
-            def at(uu: float, zz: float, origin: Any = origin, t: Any = t) -> tuple:
-                q = origin + uu * t
-                return (float(q[0]), float(q[1]), zz)
-
-            corners = [
-                at(u0 - 0.5 * w, zmin),
-                at(u1 + 0.5 * w, zmin),
-                at(0.5 * (u0 + u1), zmin + 2.0 * h),
-            ]
-            ids.append(self.add_facet(corners, n, material))
-        return ids
-
-    def swap_punch_planes(self) -> None:
-        """At matrix removal: the punches become their STL facets (the disc and its rim)."""
-        for name in ("lower_punch", "upper_punch"):
-            for pid in self.planes.pop(name, []):
-                O.bodies.erase(pid)
-            for i in self.stl[name]:
-                O.bodies[i].mask = FACET_MASK
-            self.facets[name] = self.stl[name]
-        self.punch.ids = self.stl["upper_punch"]
-        self.renew_collider()
-
-    def renew_collider(self) -> None:
-        """A fresh collider: it pairs bounds that overlap already (the re-enabled facets).
-
-        (``doSort`` does not: an insertion sort only pairs bounds that cross.)
-        """
-        old = self.collider
-        new = type(old)(
-            old.boundDispatcher.functors,
-            verletDist=old.verletDist,
-            avoidSelfInteractionMask=old.avoidSelfInteractionMask,
-        )
-        O.engines = [new if e is old else e for e in O.engines]
-        self.collider = new
-
     # ---------------------------------------------------------- measurements
 
     def positions(self) -> np.ndarray:
@@ -642,13 +523,16 @@ class Compaction:
         return np.array([cad(0)[0][:n], cad(1)[0][:n], cad(2)[0][:n]])
 
     def punch_z(self) -> float:
-        return self.upper_z0 + (
-            O.bodies[self.facets["upper_punch"][0]].state.pos[2] - self.upper_ref
-        )
+        return self.upper_z0 + (O.bodies[self.stl["upper_punch"][0]].state.pos[2] - self.upper_ref)
 
-    def facet_force_z(self, name: str) -> float:
+    def wall_force_z(self, name: str) -> float:
+        """z force the particles exert on wall ``name`` (last step)."""
+        if self.opts.surfaces == "mesh":
+            if name not in self.callback.mesh_walls:
+                return 0.0
+            return float(self.callback.wall(name).force[2])
         f = O.forces.f
-        return math.fsum(f(i)[2] for i in self.facets[name] if O.bodies[i] is not None)
+        return math.fsum(f(i)[2] for i in self.stl[name] if O.bodies[i] is not None)
 
     def check_and_park(self, step: int) -> None:
         """Fail on a non-finite state; take particles out that left the box."""
@@ -693,8 +577,8 @@ class Compaction:
         row = [
             step // p["save_every"] * p["save_interval"],  # = step * dt within an ulp
             self.punch_z(),
-            self.facet_force_z("upper_punch"),
-            0.0 - self.facet_force_z("lower_punch"),
+            self.wall_force_z("upper_punch"),
+            0.0 - self.wall_force_z("lower_punch"),
             ke,
             int(self.active.sum()),
         ]
@@ -743,14 +627,13 @@ class Compaction:
             numLabel=step,
             what={"velocity": "b.state.vel", "angular_velocity": "b.state.angVel"},
         )
-        # the STL geometry (not the contact planes standing in for it)
         facets = [i for v in self.stl.values() for i in v if O.bodies[i] is not None]
         self.vtk.exportFacets(ids=facets, numLabel=step)
 
     def interaction_counts(self) -> dict[str, dict[str, int]]:
         """Interactions by kind (potential = overlapping bounds only, real = in contact)."""
         n = len(self.sphere_ids)
-        group = {i: name for name, ids in self.facets.items() for i in ids}
+        group = {i: name for name, ids in self.stl.items() for i in ids}
         out = {}
         for inter in O.interactions.all(onlyReal=False):
             a, b = inter.id1, inter.id2
@@ -762,6 +645,9 @@ class Compaction:
                 kind = "facet-facet"
             c = out.setdefault(kind, [0, 0])
             c[0 if inter.isReal else 1] += 1
+        if self.callback is not None:  # the mesh walls' contacts (the callback's)
+            for name, (wall, _, _) in self.callback.mesh_walls.items():
+                out[f"sphere-{name}"] = [wall.n_contacts, 0]
         return {k: {"real": v[0], "potential": v[1]} for k, v in sorted(out.items())}
 
     # ---------------------------------------------------------- stage loop
@@ -779,10 +665,10 @@ class Compaction:
             )
         self.punch.velocity = float(s["punch_velocity"])
         if step >= self.plan["removal"] and not self.matrix_removed:
-            for i in {*self.stl["matrix"], *self.planes.pop("matrix", [])}:
+            for i in self.stl["matrix"]:
                 O.bodies.erase(i)
-            self.facets["matrix"] = []
-            self.swap_punch_planes()
+            if self.callback is not None:
+                self.callback.remove_wall("matrix")
             self.matrix_removed = True
 
     def at_event(self, step: int) -> None:

@@ -309,8 +309,12 @@ def _material_types(setup: dict[str, Any]) -> dict[str, int]:
 def mapping(setup: dict[str, Any]) -> lr.GranularModel:
     """The LIGGGHTS contact model of the job's law and friction cap."""
     spec = setup["spec"]
+    inter = spec["interactions"]
     return lr.granular_model(
-        spec["law"], spec["friction_cap"], spec["interactions"]["cohesion_energy_density"]
+        spec["law"],
+        spec["friction_cap"],
+        inter["cohesion_energy_density"],
+        clip=bool(inter["clip_normal_force"]),
     )
 
 
