@@ -134,6 +134,92 @@ def equivalence_table(ok: pd.DataFrame, margins: Margins) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+# ---------------------------------------------------------------- bulk parity
+
+#: Bulk-parity targets, YADE against LIGGGHTS on the same job (same law, setup, PSD,
+#: seed and creation): metric -> (unit of the difference, tolerance).
+PARITY = {
+    "max_punch_force": ("% of LIGGGHTS", 2.0),
+    "eliminated_contacts_percent": ("points", 0.5),
+    "porosity_final": ("points", 0.5),
+}
+PAIR_KEY = ["creation", "setup", "psd", "law", "seed"]
+
+
+def cross_simulator(ok: pd.DataFrame) -> pd.DataFrame:
+    """YADE − LIGGGHTS per matched job (same creation, setup, PSD, law and seed).
+
+    Columns ``<metric>_yade``, ``<metric>_liggghts``, ``d_<metric>`` (the force in
+    percent of LIGGGHTS's, the others in points) and ``parity`` (every difference
+    within :data:`PARITY`).
+    """
+    if ok.empty or not {"yade", "liggghts"} <= set(ok["simulator"]):
+        return pd.DataFrame()
+    frame = ok.copy()
+    frame["creation"] = frame["creation"].fillna("per-simulator")
+    sides = {
+        sim: frame[frame["simulator"] == sim].set_index(PAIR_KEY)[list(PARITY)]
+        for sim in ("yade", "liggghts")
+    }
+    both = sides["yade"].join(sides["liggghts"], how="inner", lsuffix="_yade",
+                              rsuffix="_liggghts")  # fmt: skip
+    if both.empty:
+        return pd.DataFrame()
+    within = np.ones(len(both), dtype=bool)
+    for metric, (_, tol) in PARITY.items():
+        y, g = both[f"{metric}_yade"], both[f"{metric}_liggghts"]
+        d = 100.0 * (y - g) / g if metric == "max_punch_force" else y - g
+        both[f"d_{metric}"] = d
+        within &= (d.abs() <= tol).to_numpy()
+    both["parity"] = np.where(within, "ok", "outside")
+    return both.reset_index().sort_values(PAIR_KEY, kind="stable").reset_index(drop=True)
+
+
+def settling_effect(cross: pd.DataFrame) -> pd.DataFrame:
+    """What settling adds: the YADE − LIGGGHTS difference per-simulator minus shared.
+
+    One row per (setup, PSD, law, seed) run under both creation protocols: the
+    shared difference is the contact models' alone (one settled bed), the
+    per-simulator one adds each code's own settling.
+    """
+    if cross.empty or not {"shared", "per-simulator"} <= set(cross["creation"]):
+        return pd.DataFrame()
+    key = ["setup", "psd", "law", "seed"]
+    cols = [f"d_{m}" for m in PARITY]
+    shared = cross[cross["creation"] == "shared"].set_index(key)[cols]
+    own = cross[cross["creation"] == "per-simulator"].set_index(key)[cols]
+    both = own.join(shared, how="inner", lsuffix="_per_simulator", rsuffix="_shared")
+    for c in cols:
+        both[f"{c}_settling"] = both[f"{c}_per_simulator"] - both[f"{c}_shared"]
+    return both.reset_index()
+
+
+def _parity_section(ok: pd.DataFrame) -> str:
+    cross = cross_simulator(ok)
+    if cross.empty:
+        return ("<h2>YADE against LIGGGHTS, job by job</h2><p>No job finished in both "
+                "simulators.</p>")
+    tol = "; ".join(f"{m.replace('_', ' ')} within {t:g} {u}" for m, (u, t) in PARITY.items())
+    n_ok = int((cross["parity"] == "ok").sum())
+    fmt = {c: "{:.4g}" for c in cross.columns if c not in [*PAIR_KEY, "parity"]}
+    text = (
+        "<h2>YADE against LIGGGHTS, job by job</h2>"
+        f"<p>Matched jobs: the same law, setup, PSD, seed and creation protocol. Parity "
+        f"targets: {html.escape(tol)}. {n_ok} of {len(cross)} matched pairs are within "
+        "every target. With <code>creation: shared</code> both codes compact the same "
+        "settled bed, so a difference there is the contact models' (or the harness's); "
+        "per-simulator creation adds each code's own settling.</p>" + _table(cross, fmt)
+    )
+    effect = settling_effect(cross)
+    if not effect.empty:
+        fmt = {c: "{:.3g}" for c in effect.columns if c.startswith("d_")}
+        text += ("<h3>What settling adds</h3><p>The YADE − LIGGGHTS difference with "
+                 "per-simulator creation minus the same difference from the shared bed: "
+                 "the part of the cross-simulator difference that the settling stage "
+                 "makes.</p>" + _table(effect, fmt))
+    return text
+
+
 # ---------------------------------------------------------------- paper findings
 
 
@@ -432,6 +518,10 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
            "<p>No finished jobs.</p>"))
     if len(eq):
         write_text_atomic(report / "equivalence.csv", eq.to_csv(index=False))
+    sections.append(_parity_section(ok))
+    cross = cross_simulator(ok)
+    if len(cross):
+        write_text_atomic(report / "parity.csv", cross.to_csv(index=False))
     findings = paper_findings(ok) if len(ok) else []
     sections.append("<h2>The paper's findings, checked</h2>" + (_table(pd.DataFrame(
         [{"statement": f.statement, "verdict": f.verdict, "evidence": f.evidence}

@@ -46,7 +46,7 @@ process:
   settle_simulator: liggghts    # who settles the bed when creation is shared
   settling_cohesion: true       # the law acts from creation on, as in the paper
 
-psds:                           # reconstruction: shared/reference/ENGINE-FACTS.md
+psds:                           # reconstructed from the paper: README, "Particle lists"
   MP:
     diameters: [0.0021]
     mass_fractions: [1.0]

@@ -136,3 +136,47 @@ def test_report_folder_is_self_contained(campaign):
 def test_report_on_an_empty_campaign(tmp_path):
     path = report(tmp_path)
     assert "No finished jobs" in path.read_text()
+
+
+def _parity_frame(rows):
+    cols = ["creation", "setup", "psd", "law", "seed", "simulator", "max_punch_force",
+            "eliminated_contacts_percent", "porosity_final"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def test_cross_simulator_differences_by_hand():
+    from comparison.report import cross_simulator, settling_effect
+
+    ok = _parity_frame([
+        ("shared", 17, "MP", "linear", 1, "liggghts", 4000.0, -1.0, 22.0),
+        ("shared", 17, "MP", "linear", 1, "yade", 4060.0, -0.6, 22.4),  # +1.5 %, ok
+        ("shared", 17, "MP", "sjkr", 1, "liggghts", 4000.0, -3.0, 21.0),
+        ("shared", 17, "MP", "sjkr", 1, "yade", 4100.0, -3.0, 21.0),  # +2.5 %: outside
+        ("shared", 17, "MP", "sjkr2", 1, "liggghts", 4000.0, -2.0, 21.0),
+        ("shared", 17, "MP", "sjkr2", 1, "yade", 4000.0, -2.0, 21.6),  # 0.6 points
+        ("per-simulator", 17, "MP", "linear", 1, "liggghts", 4000.0, -1.0, 22.0),
+        ("per-simulator", 17, "MP", "linear", 1, "yade", 3600.0, -2.0, 22.0),  # -10 %
+        ("per-simulator", 16, "MP", "linear", 1, "yade", 3600.0, -2.0, 22.0),  # unmatched
+    ])  # fmt: skip
+    cross = cross_simulator(ok)
+    assert len(cross) == 4
+    lin = cross[(cross["law"] == "linear") & (cross["creation"] == "shared")].iloc[0]
+    assert lin["d_max_punch_force"] == pytest.approx(1.5)
+    assert lin["d_eliminated_contacts_percent"] == pytest.approx(0.4)
+    assert lin["d_porosity_final"] == pytest.approx(0.4)
+    assert lin["parity"] == "ok"
+    verdicts = dict(zip(cross["creation"] + "/" + cross["law"], cross["parity"], strict=True))
+    assert verdicts == {"shared/linear": "ok", "shared/sjkr": "outside",
+                        "shared/sjkr2": "outside", "per-simulator/linear": "outside"}
+    effect = settling_effect(cross)
+    assert len(effect) == 1  # linear is the only law under both protocols
+    assert effect.iloc[0]["d_max_punch_force_settling"] == pytest.approx(-11.5)
+    assert effect.iloc[0]["d_eliminated_contacts_percent_settling"] == pytest.approx(-1.4)
+
+
+def test_cross_simulator_needs_both_simulators():
+    from comparison.report import cross_simulator, settling_effect
+
+    ok = _parity_frame([("shared", 17, "MP", "linear", 1, "yade", 1.0, 0.0, 20.0)])
+    assert cross_simulator(ok).empty
+    assert settling_effect(cross_simulator(ok)).empty
