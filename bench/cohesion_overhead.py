@@ -166,12 +166,12 @@ def report(res: dict) -> None:
     )
     print(
         f"{'variant':40s} {'cpu ms':>7s} {'ratio':>6s} {'wall ms':>7s} {'ratio':>6s} "
-        f"{'cb cpu us':>9s} {'rebuilds':>8s} {'slides/step':>11s}"
+        f"{'cb us':>9s} {'rebuilds':>8s} {'slides/step':>11s}"
     )
     for name, r in rows.items():
         cpu = statistics.median(a / b for a, b in zip(r["cpu_ms"], plain["cpu_ms"], strict=True))
         wall = statistics.median(a / b for a, b in zip(r["ms"], plain["ms"], strict=True))
-        cb = r.get("callback_cpu_us")
+        cb = r.get("callback_us")
         cb_txt = "-" if cb is None else f"{cb:.0f}"
         print(
             f"{name:40s} {statistics.median(r['cpu_ms']):7.3f} {cpu:6.2f} "
@@ -304,9 +304,6 @@ def inner(inp: Path, out: Path) -> None:
                 s1 = cb.stats()
                 calls = s1["calls"] - s0["calls"]
                 r.setdefault("cb_us", []).append(1e6 * (s1["seconds"] - s0["seconds"]) / calls)
-                r.setdefault("cb_cpu_us", []).append(
-                    1e6 * (s1["cpu_seconds"] - s0["cpu_seconds"]) / calls
-                )
                 r.setdefault("rebuild_list", []).append(
                     s1["verlet_rebuilds"] - s0["verlet_rebuilds"]
                 )
@@ -321,7 +318,6 @@ def inner(inp: Path, out: Path) -> None:
     for r in results.values():
         if "cb_us" in r:
             r["callback_us"] = statistics.median(r.pop("cb_us"))
-            r["callback_cpu_us"] = statistics.median(r.pop("cb_cpu_us"))
             r["rebuilds"] = max(r.pop("rebuild_list"))
             r["slides_per_step"] = round(statistics.median(r.pop("slides")), 1)
     out.write_text(

@@ -517,7 +517,6 @@ class CohesionCallback:
         self.calls = 0
         self.calls_before = 0
         self.seconds = 0.0
-        self.cpu_seconds = 0.0
         self.rebuilds = 0
         self.corrections = 0
         self.cohesive_contacts = 0
@@ -526,12 +525,10 @@ class CohesionCallback:
 
     def __call__(self) -> None:
         t0 = time.perf_counter()
-        c0 = time.thread_time()
         if self.mode == "tan":
             self._after_tan()
             self.calls += 1
             self.seconds += time.perf_counter() - t0
-            self.cpu_seconds += time.thread_time() - c0
             return
         x = self.positions()
         v = self._velocities(x) if (self.unclip or self.capped or self.mesh_walls) else None
@@ -555,7 +552,6 @@ class CohesionCallback:
         self._apply(fx, tq, walls)
         self.calls += 1
         self.seconds += time.perf_counter() - t0
-        self.cpu_seconds += time.thread_time() - c0
 
     def before(self) -> None:
         """Mode "tan", before the InteractionLoop: forces, and each contact's tan(phi).
@@ -570,7 +566,6 @@ class CohesionCallback:
         (:meth:`__call__`), by correction.
         """
         t0 = time.perf_counter()
-        c0 = time.thread_time()
         x = self._x_before = self.positions()
         v = self._velocities(x)
         fx = np.zeros((self.size, 3))
@@ -602,7 +597,6 @@ class CohesionCallback:
                 self._pending = (x, sel, cap[new], delta[sel], dv[:, sel] / dist[sel])
         self.calls_before += 1
         self.seconds += time.perf_counter() - t0
-        self.cpu_seconds += time.thread_time() - c0
 
     def _after_tan(self) -> None:
         """Mode "tan", after the InteractionLoop: cap the contacts that started now."""
@@ -714,13 +708,15 @@ class CohesionCallback:
         return out
 
     def stats(self) -> dict[str, Any]:
-        """Calls, time spent (wall and CPU), Verlet rebuilds, cap corrections."""
+        """Calls, wall time spent, Verlet rebuilds, cap corrections.
+
+        (No CPU clock: ``time.thread_time`` costs ~10 µs a call on this kind of
+        virtual machine, a fifth of a small job's step.)
+        """
         return {
             "calls": self.calls,
             "seconds": self.seconds,
-            "cpu_seconds": self.cpu_seconds,
             "us_per_call": 1e6 * self.seconds / self.calls if self.calls else None,
-            "cpu_us_per_call": 1e6 * self.cpu_seconds / self.calls if self.calls else None,
             "verlet_rebuilds": self.rebuilds,
             "skin": self.skin,
             "cap_corrections": self.corrections,
