@@ -72,6 +72,12 @@ class Interactions:
         "the end of a contact, as LIGGGHTS 3.8 and EDEM compute it",
         default=False,
     )
+    yade_secant_shear: bool = spec(
+        "YADE only: rescale each sphere-sphere contact's elastic shear force to the stiffness "
+        "of its current overlap every step, i.e. LIGGGHTS's shear history (stored "
+        "displacement x current stiffness) instead of YADE's sum of increments",
+        default=False,
+    )
 
 
 @dataclass(frozen=True)

@@ -149,6 +149,13 @@ class ContactModel:
     unclip_normal:
         Add back the attractive part of the Hertz + damping normal force that
         YADE clips, as LIGGGHTS 3.8 (see the module doc). Off by default.
+    secant_shear:
+        Give sphere–sphere contacts LIGGGHTS's shear history: before each step
+        the callback rescales every contact's elastic shear force by
+        k_s(δ_now)/k_s(δ_prev) = sqrt(δ_now/δ_prev), so that it is the stored
+        displacement times the current stiffness (LIGGGHTS) rather than YADE's
+        sum of increments at the stiffness of each step. One Python write per
+        contact and step. Off by default.
     callback_cap:
         Cap the contacts in the callback (see the module doc). None (default):
         only for ``hertz_minus_cohesion`` with a cohesive law. True with
@@ -166,6 +173,7 @@ class ContactModel:
     wall_cohesion_energy_density: float | None = None
     unclip_normal: bool = False
     callback_cap: bool | None = None
+    secant_shear: bool = False
 
     def __post_init__(self) -> None:
         laws.check_law(self.law)
@@ -229,7 +237,13 @@ class ContactModel:
     @property
     def needs_callback(self) -> bool:
         """False for plain Hertz–Mindlin (no cohesion, YADE's own cap, clipping kept)."""
-        return self.k > 0.0 or self.k_wall > 0.0 or self.caps_in_callback or self.unclip_normal
+        return (
+            self.k > 0.0
+            or self.k_wall > 0.0
+            or self.caps_in_callback
+            or self.unclip_normal
+            or self.secant_shear
+        )
 
     def wall_material(self, young: float, poisson: float) -> walls_mod.WallMaterial:
         """The particle–wall contact parameters of a LIGGGHTS mesh wall (:mod:`yade_walls`)."""
@@ -266,6 +280,7 @@ class ContactModel:
             "betan": self.beta,
             "betas": self.beta,
             "unclip_normal": self.unclip_normal,
+            "secant_shear": self.secant_shear,
             "cap_in_callback": self.caps_in_callback,
             "wall_cap_in_callback": self.caps_walls_in_callback,
         }
@@ -404,7 +419,7 @@ def install(
             mesh_walls=mesh_walls,
         )
         setattr(__main__, name, callback)
-        if callback.mode == "tan":  # the friction of each contact is set before the loop
+        if callback.mode == "tan" or model.secant_shear:  # contacts set before the loop
             engines.insert(
                 2,
                 PyRunner(
@@ -451,6 +466,9 @@ class CohesionCallback:
         #: set as its tan(phi) before the InteractionLoop (:meth:`before`);
         #: "correct": contacts capped after the InteractionLoop (needed for walls)
         self.mode = "bulk" if not self.capped else ("correct" if self.walls_capped else "tan")
+        self.secant = model.secant_shear
+        if self.secant and self.mode == "correct":
+            raise ValueError("secant_shear does not combine with capping walls in the callback")
         self._pending: tuple[Any, ...] | None = None
         self._v_last: np.ndarray | None = None
         self.radius = np.asarray(radii, dtype=float)
@@ -567,9 +585,16 @@ class CohesionCallback:
         """
         t0 = time.perf_counter()
         x = self._x_before = self.positions()
+        if self.mode != "tan":  # secant shear only; the forces come after the loop
+            self._secant(self._pair_overlaps(x), lookup=True)
+            self.calls_before += 1
+            self.seconds += time.perf_counter() - t0
+            return
         v = self._velocities(x)
         fx = np.zeros((self.size, 3))
         out = self._pairs(x, v, fx, hertz=True)
+        if out is not None and self.secant:
+            self._secant(out[0], lookup=False)
         self._apply(fx, None, False)  # the ForceResetter has run: add the forces now
         self._pending = None
         if out is not None:
@@ -597,6 +622,49 @@ class CohesionCallback:
                 self._pending = (x, sel, cap[new], delta[sel], dv[:, sel] / dist[sel])
         self.calls_before += 1
         self.seconds += time.perf_counter() - t0
+
+    def _pair_overlaps(self, x: np.ndarray) -> np.ndarray:
+        """Overlap r_i + r_j − |x_i − x_j| of every Verlet pair (rebuilt as needed)."""
+        ref = self._ref
+        if ref is None or float(np.abs(x - ref).max()) > self._half_skin_component:
+            self._rebuild(x)
+        npairs = self._pi.size
+        dv = (x.ravel()[self._flat_i] - x.ravel()[self._flat_j]).reshape(3, npairs)
+        return self._rsum - np.sqrt(np.einsum("ij,ij->j", dv, dv))
+
+    def _secant(self, delta: np.ndarray, *, lookup: bool) -> None:
+        """Rescale each sphere–sphere contact's elastic shear force to the current overlap.
+
+        Before the InteractionLoop, ``geom.penetrationDepth`` still holds the
+        overlap of the previous step, ``delta`` (per Verlet pair) is this step's;
+        k_s ∝ sqrt(δ), so shearElastic *= sqrt(δ/δ_prev) makes YADE's history
+        LIGGGHTS's (stored displacement × current stiffness). ``lookup`` finds the
+        interactions of new contacts (mode "tan" registers them after the loop).
+        """
+        wrappers = self._wrappers
+        interactions = self._O.interactions
+        pi, pj = self._pi, self._pj
+        for r, d in zip(np.flatnonzero(delta > 0.0).tolist(), delta[delta > 0.0].tolist(),
+                        strict=True):  # fmt: skip
+            inter = wrappers[r]
+            if inter is None:
+                if not lookup:
+                    continue
+                i, j = int(pi[r]), int(pj[r])
+                if not interactions.has(i, j):
+                    continue
+                inter = interactions[i, j]
+                if not inter.isReal:
+                    continue
+                wrappers[r] = inter
+            try:
+                prev = inter.geom.penetrationDepth
+                phys = inter.phys
+            except AttributeError:  # a stale wrapper (the contact ended): look it up again
+                wrappers[r] = None
+                continue
+            if prev > 0.0:
+                phys.shearElastic = phys.shearElastic * math.sqrt(d / prev)
 
     def _after_tan(self) -> None:
         """Mode "tan", after the InteractionLoop: cap the contacts that started now."""
@@ -872,7 +940,7 @@ class CohesionCallback:
                 ),
                 shape=(self.n, pi.size),
             )
-        if self.mode == "tan":  # keep the interaction wrappers of the pairs that stay
+        if self.mode == "tan" or self.secant:  # keep the wrappers of the pairs that stay
             old = getattr(self, "_wrappers", None)
             keep = {}
             if old is not None:

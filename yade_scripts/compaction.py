@@ -391,6 +391,7 @@ class Compaction:
             friction_cap=spec["friction_cap"],
             wall_cohesion=bool(inter["wall_cohesion"]),
             unclip_normal=not bool(inter["clip_normal_force"]),
+            secant_shear=bool(inter["yade_secant_shear"]),
         )
         self.iter_offset = 0
         self.rows = []
