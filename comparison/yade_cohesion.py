@@ -477,6 +477,9 @@ class CohesionCallback:
         self._live = -1
         self._live_seen = -2
         self._facets_live: list[int] = []
+        #: True when nothing moves the spheres (no NewtonIntegrator: the frozen-state
+        #: tool); the velocities are then read from the bodies every step
+        self.positions_frozen = False
         self._x_prev: np.ndarray | None = None
         self._iter_prev = -2
         self._dt_prev = 0.0
@@ -663,7 +666,12 @@ class CohesionCallback:
         omega = self._O
         it, dt = omega.iter, omega.dt
         prev = self._x_prev
-        if prev is not None and it == self._iter_prev + 1 and dt == self._dt_prev:
+        if (
+            prev is not None
+            and not self.positions_frozen
+            and it == self._iter_prev + 1
+            and dt == self._dt_prev
+        ):
             v = (x - prev) / dt
         else:  # first call (or a gap): read them
             v = np.empty((3, self.n))

@@ -609,6 +609,12 @@ class Compaction:
             ids.append(self.add_facet(corners, n, material))
         return ids
 
+    def remove_matrix(self) -> None:
+        """Erase the die: every body standing for the matrix (its STL facets, its planes)."""
+        for i in {*self.stl["matrix"], *self.planes.pop("matrix", [])}:
+            O.bodies.erase(i)
+        self.facets["matrix"] = []
+
     def swap_punch_planes(self) -> None:
         """At matrix removal: the punches become their STL facets (the disc and its rim)."""
         for name in ("lower_punch", "upper_punch"):
@@ -779,9 +785,7 @@ class Compaction:
             )
         self.punch.velocity = float(s["punch_velocity"])
         if step >= self.plan["removal"] and not self.matrix_removed:
-            for i in {*self.stl["matrix"], *self.planes.pop("matrix", [])}:
-                O.bodies.erase(i)
-            self.facets["matrix"] = []
+            self.remove_matrix()
             self.swap_punch_planes()
             self.matrix_removed = True
 

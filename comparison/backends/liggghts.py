@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -441,9 +441,19 @@ def _blocks(setup: dict[str, Any], pl: Plan, model: lr.GranularModel, vtk: bool)
 
 
 def render(
-    setup: dict[str, Any], mode: str, atoms: list[lr.Atom], *, vtk: bool = False
+    setup: dict[str, Any],
+    mode: str,
+    atoms: list[lr.Atom],
+    *,
+    vtk: bool = False,
+    edit: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, str]:
-    """The input set ``{filename: text}`` of a job: the deck and its data file."""
+    """The input set ``{filename: text}`` of a job: the deck and its data file.
+
+    ``edit``, if given, may change the template context (``compaction.in.j2``'s
+    names: ``meshes``, ``wall_gran``, ``body_forces``, ``blocks``, ...) before the
+    deck is rendered: other tools (:mod:`comparison.frozen`) reuse the deck this way.
+    """
     spec = setup["spec"]
     pl = plan(setup, mode)
     model = mapping(setup)
@@ -528,8 +538,7 @@ def render(
         )
     title = f"die compaction, study {setup.get('study', '?')}, law {spec['law']}, mode {mode}"
     keywords = list(THERMO_COLUMNS)
-    deck = lr.render_template(
-        "compaction.in.j2",
+    context: dict[str, Any] = dict(
         title=title,
         deck=DECK,
         data_file=DATA_FILE,
@@ -553,6 +562,9 @@ def render(
         vtk=vtk_lines,
         blocks=_blocks(setup, pl, model, vtk),
     )
+    if edit is not None:
+        edit(context)
+    deck = lr.render_template("compaction.in.j2", **context)
     data_title = f"job {setup.get('job_id', '?')}: {len(atoms)} particles, mode {mode}"
     data = lr.data_file(atoms, n_types, _box(setup, atoms), data_title)
     return {DECK: deck, DATA_FILE: data}

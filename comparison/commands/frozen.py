@@ -1,0 +1,66 @@
+"""``cohesion-study frozen JOBDIR --gap G [--state FILE] [--velocities] [--histories]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the ``frozen`` subcommand."""
+    p = sub.add_parser(
+        "frozen",
+        help="forces of one frozen state in both simulators, and their differences",
+        description="Compute one step of contact forces of one state (the job's snapshot "
+        "at the gap, or --state FILE) in YADE and in LIGGGHTS, nothing moving, and write "
+        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/frozen.py).",
+    )
+    p.add_argument("jobdir", type=Path, help="a prepared job directory (its setup.json)")
+    p.add_argument("--gap", required=True, type=float, help="upper punch face height [m]")
+    p.add_argument(
+        "--state",
+        type=Path,
+        default=None,
+        help="state CSV (id,radius,density,material,x,y,z,vx,vy,vz,wx,wy,wz); "
+        "default: the job's snapshot at the gap",
+    )
+    p.add_argument("--velocities", action="store_true", help="keep the state's v and ω")
+    p.add_argument(
+        "--histories",
+        action="store_true",
+        help="let each contact build a tangential history over frozen steps",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output directory")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from comparison.errors import SimulationFailed
+    from comparison.frozen import FROZEN_JSON, Options, run
+
+    options = Options(
+        gap=args.gap, velocities=args.velocities, histories=args.histories, state=args.state
+    )
+    try:
+        report = run(args.jobdir, args.out, options)
+    except SimulationFailed as err:
+        log = f" (log: {err.log})" if err.log else ""
+        print(f"cohesion-study: frozen: {err.reason}{log}", file=sys.stderr)
+        return 1
+    g = report["particles"]
+    w = report["walls"]
+    print(
+        f"{args.out / FROZEN_JSON}: {report['n_particles']} particles, mean contact force "
+        f"{report['mean_contact_force']:.4g} N; max |dF| / mean: away from the die "
+        f"{_g(g['away_from_die']['max_dF_relative'])}, at the die "
+        f"{_g(g['at_die']['max_dF_relative'])}; punch {_g(w['punch_force']['relative_difference'])}"
+        f", lower punch {_g(w['lower_punch_force']['relative_difference'])}, radial die "
+        f"{_g(w['die_radial_force']['relative_difference'])} relative; "
+        f"{'all within tolerance' if report['passed'] else 'NOT all within tolerance'}"
+    )
+    return 0 if report["passed"] else 1
+
+
+def _g(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3g}"
