@@ -215,8 +215,17 @@ def state_csv(state: pd.DataFrame) -> str:
 # ------------------------------------------------------------------ pure measures
 
 
-def mean_contact_force(state: pd.DataFrame, setup: dict[str, Any]) -> tuple[float, int]:
-    """(mean Hertz normal force k_n·δ over sphere–sphere contacts [N], contact count)."""
+@dataclass(frozen=True)
+class ContactScale:
+    """The state's sphere–sphere contacts: how many, their mean Hertz force, deepest overlap."""
+
+    mean_force: float
+    n_contacts: int
+    max_overlap_fraction: float  # max δ / min(r_i, r_j)
+
+
+def mean_contact_force(state: pd.DataFrame, setup: dict[str, Any]) -> ContactScale:
+    """The mean Hertz normal force k_n·δ [N] over the state's sphere–sphere contacts."""
     mats = setup["spec"]["materials"]
     x = state[["x", "y", "z"]].to_numpy(float)
     r = state["radius"].to_numpy(float)
@@ -227,11 +236,15 @@ def mean_contact_force(state: pd.DataFrame, setup: dict[str, Any]) -> tuple[floa
     touch = delta > 0.0
     i, j, delta = i[touch], j[touch], delta[touch]
     if not delta.size:
-        return 0.0, 0
+        return ContactScale(0.0, 0, 0.0)
     ystar = 1.0 / ((1.0 - poisson[i] ** 2) / young[i] + (1.0 - poisson[j] ** 2) / young[j])
     rstar = r[i] * r[j] / (r[i] + r[j])
     _, kn = laws.hertz_stiffness(ystar, rstar, delta)  # type: ignore[arg-type]
-    return float(np.mean(np.asarray(kn) * delta)), int(delta.size)
+    return ContactScale(
+        float(np.mean(np.asarray(kn) * delta)),
+        int(delta.size),
+        float(np.max(delta / np.minimum(r[i], r[j]))),
+    )
 
 
 def radial_die_force(xy: np.ndarray, die_forces: np.ndarray) -> np.ndarray:
@@ -498,7 +511,8 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     missing = {k: sorted(set(state["id"]) - set(f.index)) for k, f in forces.items()}
     if any(missing.values()):
         raise SimulationFailed(f"particles missing from the output: {missing}")
-    scale, n_contacts = mean_contact_force(state, setup)
+    contacts = mean_contact_force(state, setup)
+    scale = contacts.mean_force
     if not scale > 0.0:
         raise InputError(
             "the state has no sphere–sphere contact: nothing to compare",
@@ -519,7 +533,8 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
         "steps": options.steps,
         "timestep": float(spec["timestep"]),
         "n_particles": len(state),
-        "n_sphere_contacts": n_contacts,
+        "n_sphere_contacts": contacts.n_contacts,
+        "max_overlap_fraction": contacts.max_overlap_fraction,
         "punch_z": {"yade": yade_info["with_die"]["punch_z"],
                     "liggghts": walls["liggghts"]["punch_z"]},
         "yade_interactions": yade_info["with_die"]["interaction_counts"],
@@ -538,6 +553,7 @@ __all__ = [
     "HISTORY_STEPS",
     "PARTICLES_CSV",
     "TOLERANCES",
+    "ContactScale",
     "Options",
     "check_gap",
     "compare",

@@ -51,6 +51,14 @@ def parse(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def face_z(job: Any) -> float:
+    """Height of the upper punch face the particles touch (its facets are flat)."""
+    z = [q[2] for q in job.stl_points(job.facets["upper_punch"])]
+    if max(z) - min(z) > 1e-12:
+        raise compaction.InputProblem(f"the upper punch face is not flat ({min(z)!r}..{max(z)!r})")
+    return math.fsum(z) / len(z)
+
+
 def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], dict[str, Any]]:
     """Build the scene, freeze it, run the steps; per-particle forces and the punch forces."""
     opts = compaction.parse_options(
@@ -58,11 +66,13 @@ def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], d
     )
     job = compaction.Compaction(opts)
     job.build()
-    dz = args.gap - job.punch_z()
+    # the face the particles touch goes to the gap exactly: ymport.stl reads the STL in
+    # single precision (0.01 becomes 0.009999999776482582), job.punch_z() counts from it
+    dz = args.gap - face_z(job)
     for i in job.punch.ids:
         O.bodies[i].state.pos += Vector3(0.0, 0.0, dz)
-    if abs(job.punch_z() - args.gap) > 1e-12 * args.gap:
-        raise RuntimeError(f"punch at {job.punch_z()!r}, expected {args.gap!r}")
+    if abs(face_z(job) - args.gap) > 1e-14 * args.gap:
+        raise RuntimeError(f"punch face at {face_z(job)!r}, expected {args.gap!r}")
     if not die:
         job.remove_matrix()
     # nothing moves: no NewtonIntegrator (then the collider needs exact bounds, verletDist
@@ -87,7 +97,7 @@ def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], d
     info = {
         "punch_force": job.facet_force_z("upper_punch"),
         "lower_punch_force": 0.0 - job.facet_force_z("lower_punch"),
-        "punch_z": job.punch_z(),
+        "punch_z": face_z(job),
         "steps": args.steps,
         "dt": O.dt,
         "interaction_counts": job.interaction_counts(),
