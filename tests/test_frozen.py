@@ -361,6 +361,22 @@ def test_die_wall_forces(at_rest, moving):
 
 @pytest.mark.yade
 @pytest.mark.liggghts
+def test_state_from_a_yade_run(tmp_path):
+    """The state may come from either code's run: here YADE's own max_compaction snapshot."""
+    job = _jobs(tmp_path, simulator="yade")["sjkr2"]
+    res = run_job(job, RunOptions())
+    assert res["status"] == "ok", res.get("failure_reason")
+    for velocities, tol in ((False, "particles_at_rest"), (True, "particles_moving")):
+        r = _frozen(job, tmp_path / f"v{velocities:d}", velocities=velocities, histories=velocities)
+        assert r["state"].endswith("snapshot_max_compaction.csv")
+        assert r["particles"]["at_die"]["n"] >= 5 and r["particles"]["away_from_die"]["n"] >= 5
+        assert r["particles"]["away_from_die"]["max_dF_relative"] <= F.TOLERANCES[tol], _describe(r)
+        for key in ("punch_force", "lower_punch_force"):
+            assert r["walls"][key]["relative_difference"] <= F.TOLERANCES["walls"], _describe(r)
+
+
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_cli_writes_both_files_and_exits_by_the_checks(at_rest):
     report = at_rest["linear"]
     assert report["_exit"] == (0 if report["passed"] else 1)
