@@ -9,17 +9,25 @@ state; nothing moves in either code (LIGGGHTS: the compaction deck without
 job's timestep: one by default, so every contact is new and its tangential history
 is v_t·dt in both codes; with ``--histories`` :data:`HISTORY_STEPS` steps, so that
 every contact carries the history of that many steps at its frozen relative
-velocity (N·v_t·dt while it sticks, the Coulomb cap once it slides).
+velocity (N·v_t·dt while it sticks, the Coulomb cap once it slides). The punches are
+at rest in both codes. With spins the two histories part: YADE turns a contact's shear
+history about its normal by dt·n·(ω1 + ω2)/2 every step (``ScGeom::rotate``), LIGGGHTS
+3.8 only projects it onto the tangent plane (``tangential_model_history.h``), a
+difference linear in the spin (measured in ``tests/test_frozen.py``).
 
 Why histories are built in place and not transferred: LIGGGHTS 3.8 has no input
 command that sets a contact's shear history. ``fix contacthistory`` (and
 ``contacthistory/mesh`` for walls) fills it only from the pair/wall force loop or
 from a binary restart file (``fix_contact_history.cpp``: ``restart_peratom = 1``,
-``unpack_restart``); ``compute pair/gran/local ... history`` can read it out. A
-state with a history taken from a run could therefore go LIGGGHTS → YADE
-(``MindlinPhys.shearElastic = −k_t·shear``) only, with LIGGGHTS evaluated inside
-the run that made the history; the reverse needs a restart file written by hand or a
-LIGGGHTS built with a fix that sets histories.
+``unpack_restart``); the ``set`` command knows no history. It can be read out:
+``compute pair/gran/local id force history`` with ``dump local`` gives id1, id2, a
+periodic flag, the force and the three shear-displacement components per pair
+(checked; ``wall/gran/local`` does the same per mesh triangle). A history taken from a
+run could therefore go LIGGGHTS → YADE only (``MindlinPhys.shearElastic = −k_t·shear``
+after a first vanishing step has created YADE's interactions, the punch triangles'
+histories summed onto YADE's one punch facet), with LIGGGHTS evaluated inside the run
+that made the history (the job's deck cut at the snapshot step); the reverse needs a
+restart file written by hand or a LIGGGHTS built with a fix that sets histories.
 
 The state: ``--state FILE`` (:data:`comparison.formats.SETTLED_COLUMNS`), or the
 job's own snapshot at ``G`` (``raw/snapshot_compaction_start.csv`` at the initial
@@ -43,7 +51,9 @@ What is compared (``DIR/frozen.json``, ``DIR/frozen_particles.csv``):
 
 The tolerances (:data:`TOLERANCES`) are issue 8's: per-particle |ΔF| ≤ 1e-5 of the
 mean contact force at rest, ≤ 1e-4 with velocities; punch, lower-punch and die forces
-≤ 1e-4 relative.
+≤ 1e-4 relative. ``frozen.json`` holds ``checks`` (value, tolerance, passed) and
+``passed``; the command exits 0 when every check passes, 1 when one does not or a
+simulator fails, 2 on bad input.
 """
 
 from __future__ import annotations
