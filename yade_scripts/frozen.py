@@ -52,8 +52,19 @@ def parse(argv: list[str]) -> argparse.Namespace:
 
 
 def face_z(job: Any) -> float:
-    """Height of the upper punch face the particles touch (its facets are flat)."""
-    z = [q[2] for q in job.stl_points(job.facets["upper_punch"])]
+    """Height of the upper punch face the particles touch.
+
+    Mesh walls (the default) read the STL text in double precision and follow the
+    punch facets' displacement: ``job.punch_z()``. YADE's own facets (``--surfaces stl``)
+    come from ``ymport.stl``, which reads single precision (0.01 becomes
+    0.009999999776482582): their vertices.
+    """
+    if job.opts.surfaces == "mesh":
+        return float(job.punch_z())
+    z = []
+    for i in job.stl["upper_punch"]:
+        b = O.bodies[i]
+        z += [b.state.pos[2] + (b.state.ori * v)[2] for v in b.shape.vertices]
     if max(z) - min(z) > 1e-12:
         raise compaction.InputProblem(f"the upper punch face is not flat ({min(z)!r}..{max(z)!r})")
     return math.fsum(z) / len(z)
@@ -66,8 +77,7 @@ def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], d
     )
     job = compaction.Compaction(opts)
     job.build()
-    # the face the particles touch goes to the gap exactly: ymport.stl reads the STL in
-    # single precision (0.01 becomes 0.009999999776482582), job.punch_z() counts from it
+    # the face the particles touch goes to the gap exactly (see face_z)
     dz = args.gap - face_z(job)
     for i in job.punch.ids:
         O.bodies[i].state.pos += Vector3(0.0, 0.0, dz)
@@ -95,8 +105,8 @@ def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], d
         if O.bodies[i].state.pos != x0[i]:
             raise RuntimeError(f"particle {pid} moved during the frozen steps")
     info = {
-        "punch_force": job.facet_force_z("upper_punch"),
-        "lower_punch_force": 0.0 - job.facet_force_z("lower_punch"),
+        "punch_force": job.wall_force_z("upper_punch"),
+        "lower_punch_force": 0.0 - job.wall_force_z("lower_punch"),
         "punch_z": face_z(job),
         "steps": args.steps,
         "dt": O.dt,
