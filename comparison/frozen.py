@@ -266,7 +266,7 @@ def radial_die_force(xy: np.ndarray, die_forces: np.ndarray) -> np.ndarray:
 
 
 def relative(a: float, b: float) -> float:
-    """|a − b| / |b| (0 when both vanish, inf when only ``b`` does)."""
+    """|a − b| / |b| (0 when both vanish, inf when only ``b`` does; None in frozen.json)."""
     if a == b:
         return 0.0
     return abs(a - b) / abs(b) if b != 0.0 else math.inf
@@ -553,9 +553,21 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
                      "liggghts": simulators.version("liggghts")},
         **summary,
     }
+    report = _finite(report)
     write_text_atomic(out / PARTICLES_CSV, state_csv(frame))
     write_json_atomic(out / FROZEN_JSON, report)
     return report
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None (strict JSON)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 __all__ = [

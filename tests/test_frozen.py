@@ -7,9 +7,9 @@ whose ``max_compaction`` snapshot is the frozen state. Issue 8's tolerances: per
 particle |ΔF| ≤ 1e-5 of the mean contact force at rest, ≤ 1e-4 with velocities and
 histories; punch, lower-punch and die forces ≤ 1e-4 relative.
 
-``test_die_wall_forces`` measures the die wall: it fails until YADE's die-wall
-contacts are LIGGGHTS's (one facet per polygon side extended beyond the side, as
-now, makes wall spheres touch several facets).
+``test_die_wall_forces`` measures the die wall per particle and radially (it failed,
+by 4.6-22 % radially, while YADE's die was one facet per polygon side extended beyond
+the side; it passes with the die as LIGGGHTS's mesh).
 """
 
 from __future__ import annotations
@@ -341,7 +341,7 @@ def test_spinning_histories_turn_in_yade_only(spinning, moving):
 @pytest.mark.yade
 @pytest.mark.liggghts
 def test_die_wall_forces(at_rest, moving):
-    """Die-wall forces per particle and radial die force (waits for YADE's die-wall model)."""
+    """Die-wall forces per particle and the radial die force, at rest and moving."""
     failures = []
     for name, r, tol in (
         ("at rest", at_rest["sjkr2"], F.TOLERANCES["particles_at_rest"]),
