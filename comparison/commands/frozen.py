@@ -14,14 +14,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="forces of one frozen state in both simulators, and their differences",
         description="Compute one step of contact forces of one state (the job's snapshot "
         "at the gap, or --state FILE) in YADE and in LIGGGHTS, nothing moving, and write "
-        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/frozen.py).",
+        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/frozen.py). Exit 0 "
+        "when every difference is within issue 8's tolerances, 1 when not (or a simulator "
+        "failed), 2 on bad input.",
     )
     p.add_argument("jobdir", type=Path, help="a prepared job directory (its setup.json)")
-    p.add_argument("--gap", required=True, type=float, help="upper punch face height [m]")
+    p.add_argument(
+        "--gap", required=True, type=float, metavar="G", help="upper punch face height [m]"
+    )
     p.add_argument(
         "--state",
         type=Path,
         default=None,
+        metavar="FILE",
         help="state CSV (id,radius,density,material,x,y,z,vx,vy,vz,wx,wy,wz); "
         "default: the job's snapshot at the gap",
     )
@@ -29,9 +34,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--histories",
         action="store_true",
-        help="let each contact build a tangential history over frozen steps",
+        help="run 50 frozen steps: each contact builds a tangential history at its "
+        "frozen relative velocity (histories cannot be given to LIGGGHTS 3.8)",
     )
-    p.add_argument("--out", required=True, type=Path, help="output directory")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
     p.set_defaults(func=_run)
 
 
