@@ -34,7 +34,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--histories",
         action="store_true",
-        help="run 50 frozen steps: each contact builds a tangential history at its "
+        help="run HISTORY_STEPS (comparison/frozen.py) frozen steps: each contact builds "
+        "a tangential history at its "
         "frozen relative velocity (histories cannot be given to LIGGGHTS 3.8)",
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
