@@ -201,7 +201,7 @@ def check_gap(state: pd.DataFrame, gap: float, die_diameter: float) -> None:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(
-            f"particle {int(state['id'].iloc[i])} (z = {z[i]!r} m, r = {r[i]!r} m, "
+            f"particle {int(state['id'].iloc[i])} (z = {float(z[i])!r} m, r = {float(r[i])!r} m, "
             f"{int(bad.sum())} in all) lies outside the die with the punch at {gap!r} m",
             key="--gap",
             fix="give the gap the state was taken at",

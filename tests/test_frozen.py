@@ -25,6 +25,7 @@ from tiny import tiny_study
 
 from comparison import frozen as F
 from comparison import jobs as J
+from comparison import laws
 from comparison.backends import RunOptions, load_setup, run_job
 from comparison.cli import main as cli
 from comparison.errors import InputError
@@ -208,8 +209,8 @@ def _spinning_state(job: Path, path: Path, amplitude: float) -> Path:
     return path
 
 
-def _frozen(job: Path, target: Path, **options: object) -> dict:
-    F.run(job, target, F.Options(gap=GAP, **options))  # type: ignore[arg-type]
+def _frozen(job: Path, target: Path, gap: float = GAP, **options: object) -> dict:
+    F.run(job, target, F.Options(gap=gap, **options))  # type: ignore[arg-type]
     report = json.loads((target / F.FROZEN_JSON).read_text())
     report["_dir"] = str(target)
     return report
@@ -384,3 +385,40 @@ def test_cli_writes_both_files_and_exits_by_the_checks(at_rest):
     assert len(frame) == report["n_particles"] == 24
     assert {"dF", "dT", "at_die", "fx_yade", "tz_liggghts", "die_radial_yade"} <= set(frame)
     assert (Path(report["_dir"]) / F.STATE_FILE).is_file()
+
+
+@pytest.mark.yade
+@pytest.mark.liggghts
+def test_separating_contact_keeps_its_shear_force_in_liggghts_only(prepared, tmp_path):
+    """A measured difference: a tensile (separating) contact's shear force.
+
+    Two spheres in the middle of the die, barely overlapping and flying apart, so that
+    Hertz + damping is negative. With ``clip_normal_force`` false YADE's callback
+    restores the normal force, but YADE caps the shear force at tan φ times its own
+    clipped normal force, i.e. at 0; LIGGGHTS caps it at μ|F_HM − F_coh|. The whole
+    difference is tangential, and it is LIGGGHTS's shear force.
+    """
+    job = prepared["sjkr2"]
+    setup = load_setup(job)
+    spec = setup["spec"]
+    assert spec["interactions"]["clip_normal_force"] is False
+    r, delta = 1.05e-3, 2e-6
+    state = _state([(0.0, 0.0, 3e-3, r), (0.0, 0.0, 3e-3 + 2 * r - delta, r)])
+    state.loc[1, ["vx", "vz"]] = [0.5, 1.0]  # sphere 2 leaves upwards and slides along x
+    m = spec["materials"]["material1"]
+    mass = 3000.0 * 4.0 / 3.0 * math.pi * r**3
+    fhm = laws.hertz_normal_force(
+        delta, -1.0, laws.effective_young(m["young"], m["poisson"]), 0.5 * r, 0.5 * mass,
+        spec["interactions"]["restitution"],
+    )
+    assert fhm < 0.0  # the contact is tensile
+    path = tmp_path / "separating.csv"
+    path.write_text(F.state_csv(state))
+    report = _frozen(job, tmp_path / "out", gap=8e-3, velocities=True, state=path)
+    frame = pd.read_csv(Path(report["_dir"]) / F.PARTICLES_CSV).set_index("id")
+    fy = frame.loc[2, ["fx_yade", "fy_yade", "fz_yade"]].to_numpy(float)
+    fl = frame.loc[2, ["fx_liggghts", "fy_liggghts", "fz_liggghts"]].to_numpy(float)
+    assert fl[2] == pytest.approx(fy[2], rel=1e-9)  # the normal force (along z) agrees
+    assert abs(fy[0]) < 1e-12 * abs(fl[2])  # YADE: no shear force
+    assert abs(fl[0]) > 0.05 * abs(fl[2])  # LIGGGHTS: its shear force, against the sliding
+    assert fl[0] < 0.0
