@@ -262,6 +262,11 @@ def inner(inp: Path, out: Path) -> None:
         variants[f"sjkr2 / {cap} + unclip"] = yc.ContactModel(
             "sjkr2", k, mu, e, friction_cap=cap, unclip_normal=True
         )
+    # LIGGGHTS's shear history (yade_secant_shear), on top of the unclipped default
+    for law, cap in (("linear", "hertz"), ("sjkr2", "hertz_minus_cohesion")):
+        variants[f"{law} / {cap} + unclip + secant"] = yc.ContactModel(
+            law, k, mu, e, friction_cap=cap, unclip_normal=True, secant_shear=True
+        )
     __main__._bench_noop = lambda: None
     results: dict[str, dict] = {name: {"ms": [], "cpu_ms": []} for name in variants}
     names = list(variants)
