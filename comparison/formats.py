@@ -6,9 +6,13 @@ the column lists exist once. Units are SI.
 
 from __future__ import annotations
 
-#: raw/timeseries.csv: one row per save interval.
+#: raw/timeseries.csv: one row per save interval. ``kinetic_energy`` is the total,
+#: translational (sum of m v^2 / 2) plus rotational (sum of I w^2 / 2), of the particles.
 TIMESERIES_COLUMNS = ["time", "punch_z", "punch_force", "lower_punch_force",
-                      "kinetic_energy", "n_particles"]
+                      "kinetic_energy", "kinetic_energy_translational",
+                      "kinetic_energy_rotational", "n_particles"]
+#: Columns raw output written before they existed lacks (readers treat them as optional).
+TIMESERIES_OPTIONAL = ("kinetic_energy_translational", "kinetic_energy_rotational")
 #: raw/snapshot_<name>.csv: particle state at the named instants.
 SNAPSHOT_COLUMNS = ["id", "radius", "x", "y", "z", "vx", "vy", "vz"]
 #: Instants at which backends write snapshots.

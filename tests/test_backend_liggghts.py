@@ -290,6 +290,8 @@ def test_timeseries_keeps_the_first_row_of_each_step():
     first = ts.iloc[0]  # from the zero-length step, not the compaction run's setup row
     assert first["lower_punch_force"] == 0.00030303652106356709
     assert first["kinetic_energy"] == pytest.approx(1.3142674076243777e-06, rel=1e-15)
+    assert first["kinetic_energy_translational"] == 1.1687054460181907e-06  # c_ke
+    assert first["kinetic_energy_rotational"] == 1.4556196160618716e-07  # c_erot
     assert ts["n_particles"].tolist() == [32] * len(ts)
     short = [b[b["step"] < 15000] for b in blocks]
     with pytest.raises(L.ReadError, match="stops before step 15000"):

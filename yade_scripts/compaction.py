@@ -449,6 +449,8 @@ class Compaction:
         assert self.sphere_ids == list(range(len(spheres)))
         self.particle_ids = [p["id"] for p in particles]
         self.radius = np.array([p["radius"] for p in particles])
+        self.mass = np.array([b.state.mass for b in spheres])
+        self.inertia = np.array([b.state.inertia[0] for b in spheres])
         self.density = [p["density"] for p in particles]
         self.material = [p["material"] for p in particles]
         self.active = np.ones(len(spheres), dtype=bool)
@@ -687,8 +689,19 @@ class Compaction:
             self.parked += 1
             act[i] = False
 
+    def kinetic_energies(self) -> tuple[float, float]:
+        """Translational and rotational kinetic energy of the active spheres [J]."""
+        ids = np.flatnonzero(self.active).tolist()
+        bodies = O.bodies
+        v = np.array([tuple(bodies[i].state.vel) for i in ids]).reshape(-1, 3)
+        w = np.array([tuple(bodies[i].state.angVel) for i in ids]).reshape(-1, 3)
+        trans = 0.5 * float(self.mass[ids] @ (v * v).sum(axis=1))
+        rot = 0.5 * float(self.inertia[ids] @ (w * w).sum(axis=1))
+        return trans, rot
+
     def record(self, step: int) -> None:
-        ke = utils.kineticEnergy()
+        ke = utils.kineticEnergy()  # YADE's total, = trans + rot (a test checks)
+        ke_trans, ke_rot = self.kinetic_energies()
         p = self.plan
         row = [
             step // p["save_every"] * p["save_interval"],  # = step * dt within an ulp
@@ -696,6 +709,8 @@ class Compaction:
             self.facet_force_z("upper_punch"),
             0.0 - self.facet_force_z("lower_punch"),
             ke,
+            ke_trans,
+            ke_rot,
             int(self.active.sum()),
         ]
         if not all(math.isfinite(v) for v in row):

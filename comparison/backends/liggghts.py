@@ -28,7 +28,8 @@ exert on it (``mesh_module_stress.cpp`` negates the force on the particle, so it
 is positive pushing the punch up: the sign of ``punch_force``). The lower punch's
 ``f_lower_punch[3]`` is negative when the bed pushes it down, so
 ``lower_punch_force = -f_lower_punch[3]``. ``kinetic_energy`` is ``compute ke``
-(translational) plus ``compute erotate/sphere``; ``n_particles`` is the thermo
+(translational, also ``kinetic_energy_translational``) plus ``compute erotate/sphere``
+(``kinetic_energy_rotational``); ``n_particles`` is the thermo
 ``atoms`` count (atoms leaving the box are lost: ``thermo_modify lost ignore``).
 
 Stages run as separate ``run`` commands of ``round(duration/dt)`` steps (setup
@@ -644,6 +645,8 @@ def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
             "punch_force": t["upper_punch_fz"].to_numpy(float),
             "lower_punch_force": -t["lower_punch_fz"].to_numpy(float),
             "kinetic_energy": (t["ke_translational"] + t["ke_rotational"]).to_numpy(float),
+            "kinetic_energy_translational": t["ke_translational"].to_numpy(float),
+            "kinetic_energy_rotational": t["ke_rotational"].to_numpy(float),
             "n_particles": t["atoms"].to_numpy(np.int64),
         }
     )[results.TIMESERIES_COLUMNS]
