@@ -2,7 +2,8 @@
 
 ``collect(DIR)`` reads every ``DIR/<job_id>/setup.json`` and, where present,
 ``results.json``; a job without results is listed with status ``missing``, a
-failed one with its reason — nothing is dropped. The table is written to
+failed one with its reason — nothing is dropped. A finished job whose results.json
+predates the stability keys gets them evaluated from its timeseries. The table is written to
 ``DIR/results.csv``; in pandas: ``pd.read_csv("DIR/results.csv")``.
 """
 
@@ -14,7 +15,7 @@ from typing import Any
 
 import pandas as pd
 
-from comparison import results
+from comparison import results, stability
 from comparison.io import write_text_atomic
 
 TABLE_FILE = "results.csv"
@@ -25,7 +26,9 @@ DEFINITION = ["job_id", "setup", "psd", "law", "friction_cap", "simulator", "see
 #: Columns taken from results.json.
 MEASURED = ["status", "failure_reason", "max_punch_force", "max_punch_force_time",
             "eliminated_contacts_percent", "contacts_t1", "contacts_t2", "porosity_initial",
-            "porosity_final", "particles_lost", "kinetic_energy_final", "wall_time", "n_steps",
+            "porosity_final", "particles_lost", "kinetic_energy_final", "stable",
+            "instability_gap", "peak_kinetic_energy", "peak_kinetic_energy_rotational",
+            "wall_time", "n_steps",
             "steps_per_second", "simulator_version", "package_version", "git_commit", "host",
             "threads", "creation", "started", "finished", "settled_by", "settle_wall_time"]
 
@@ -49,8 +52,22 @@ def job_row(jobdir: Path) -> dict[str, Any] | None:
     except (OSError, json.JSONDecodeError):
         res = None
     if res:
+        if res.get("status") == "ok" and "stable" not in res:
+            res = {**res, **stability_of(jobdir, setup)}  # a job finished before the keys
         row.update({k: res.get(k) for k in MEASURED})
     return row
+
+
+def stability_of(jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
+    """The stability keys of a finished job, evaluated from its timeseries (None if absent)."""
+    raw = jobdir / results.RAW_DIR / results.RAW_TIMESERIES
+    for path in (jobdir / results.TIMESERIES_FILE, raw):
+        try:
+            ts = pd.read_csv(path)
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError):
+            continue
+        return stability.of_timeseries(ts, setup).as_dict()
+    return dict.fromkeys(stability.RESULT_KEYS)
 
 
 def collect(out: Path, *, write: bool = True) -> pd.DataFrame:

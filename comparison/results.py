@@ -9,7 +9,8 @@ LIGGGHTS dumps by the backend):
     height) [m], ``punch_force`` (z force the particles exert on the upper
     punch, positive pushing it up) [N], ``lower_punch_force`` [N] (same sign
     convention, positive pushing it down), ``kinetic_energy`` [J] (translational
-    + rotational, particles), ``n_particles`` (particles still in the domain).
+    + rotational, particles; the parts as ``kinetic_energy_translational`` and
+    ``kinetic_energy_rotational``), ``n_particles`` (particles still in the domain).
 ``raw/snapshot_<name>.csv``
     particle state at the named instants (:data:`SNAPSHOTS`), columns
     ``id, radius, x, y, z, vx, vy, vz``.
@@ -28,6 +29,11 @@ contacts
     particle–particle pairs with a positive overlap, counted from the snapshots
     at matrix removal + ``contact_times`` (0.01 s and 0.05 s);
     ``eliminated_contacts_percent`` = 100 (N₁ − N₂)/N₁ (paper §2.3).
+stability
+    ``stable``, ``instability_gap`` [m] (None when stable), ``peak_kinetic_energy`` [J]
+    and the other keys of :mod:`comparison.stability`, from the timeseries alone
+    (:func:`comparison.stability.of_timeseries`: existing job directories can be
+    re-evaluated).
 particles lost
     particles below the lower punch face minus one diameter, or outside the
     domain, at the end.
@@ -42,7 +48,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS
+from comparison import stability
+from comparison.formats import (
+    SNAPSHOT_COLUMNS,
+    SNAPSHOTS,
+    TIMESERIES_COLUMNS,
+    TIMESERIES_OPTIONAL,
+)
 from comparison.io import write_json_atomic, write_text_atomic
 
 __all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
@@ -58,6 +70,7 @@ RESULT_KEYS = (
     "friction_cap", "max_punch_force", "eliminated_contacts_percent", "contacts_t1",
     "contacts_t2", "porosity_initial", "porosity_final", "particles_lost",
     "kinetic_energy_final", "wall_time", "n_steps", "steps_per_second",
+    *stability.RESULT_KEYS,
 )
 
 
@@ -165,10 +178,12 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     """
     spec, derived = setup["spec"], setup["derived"]
     ts = pd.read_csv(jobdir / RAW_DIR / RAW_TIMESERIES)
-    missing = [c for c in TIMESERIES_COLUMNS if c not in ts.columns]
+    missing = [c for c in TIMESERIES_COLUMNS if c not in ts.columns
+               and c not in TIMESERIES_OPTIONAL]
     if missing:
         raise ValueError(f"raw timeseries lacks columns {missing}")
-    if not np.isfinite(ts[TIMESERIES_COLUMNS].to_numpy(float)).all():
+    present = [c for c in TIMESERIES_COLUMNS if c in ts.columns]
+    if not np.isfinite(ts[present].to_numpy(float)).all():
         raise ValueError("raw timeseries holds NaN or infinite values")
     ts["punch_gap"] = ts["punch_z"]  # lower punch face at z = 0
     stages = derived["schedule"]
@@ -203,13 +218,15 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
         "porosity_final": porosity(snaps["max_compaction"], area, 0.0, gap_final),
         "particles_lost": lost,
         "kinetic_energy_final": float(ts["kinetic_energy"].iloc[-1]),
+        **stability.of_timeseries(ts, setup).as_dict(),
         "wall_time": wall_time,
         "n_steps": n_steps,
         "steps_per_second": n_steps / wall_time if wall_time > 0 else None,
         **{k: v for k, v in run_info.items() if k not in ("wall_time", "n_steps")},
     }
     out = ts[["time", "stage", "punch_z", "punch_gap", "punch_force", "lower_punch_force",
-              "kinetic_energy", "n_particles"]]
+              *(c for c in TIMESERIES_COLUMNS if c.startswith("kinetic_energy") and c in ts),
+              "n_particles"]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
     write_json_atomic(jobdir / RESULTS_FILE, results)
     return results
