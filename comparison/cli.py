@@ -23,7 +23,7 @@ EXIT_INPUT = 2
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from comparison.commands import campaign, contact, study
+    from comparison.commands import campaign, contact, converge, study
 
     parser = argparse.ArgumentParser(
         prog="cohesion-study",
@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_parsers(sub)
     contact.add_parser(sub)
     campaign.add_parsers(sub)
+    converge.add_parser(sub)
     return parser
 
 

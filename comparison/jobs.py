@@ -99,7 +99,7 @@ class Job:
     @functools.cached_property
     def job_id(self) -> str:
         """Content hash of :attr:`spec` (16 hex digits)."""
-        return hashlib.sha256(canonical_json(self.spec).encode()).hexdigest()[:16]
+        return spec_id(self.spec)
 
     @property
     def setup_particles(self) -> int:
@@ -120,6 +120,11 @@ class Job:
             compaction_gap=p.compaction_gap, retraction_gap=p.retraction_gap,
             punch_speed=self.setup.punch_speed, rest_time=p.rest_time,
         )
+
+
+def spec_id(spec: dict[str, Any]) -> str:
+    """The job id of a resolved setup: the first 16 hex digits of its SHA-256."""
+    return hashlib.sha256(canonical_json(spec).encode()).hexdigest()[:16]
 
 
 def expand(study: Study) -> list[Job]:
