@@ -63,10 +63,10 @@ def stability_of(jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
     raw = jobdir / results.RAW_DIR / results.RAW_TIMESERIES
     for path in (jobdir / results.TIMESERIES_FILE, raw):
         try:
-            ts = pd.read_csv(path)
-        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError):
-            continue
-        return stability.of_timeseries(ts, setup).as_dict()
+            return stability.of_timeseries(pd.read_csv(path), setup).as_dict()
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, KeyError,
+                ValueError, StopIteration):
+            continue  # no usable series here: the keys stay None
     return dict.fromkeys(stability.RESULT_KEYS)
 
 

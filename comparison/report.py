@@ -252,6 +252,102 @@ def paper_findings(ok: pd.DataFrame) -> list[Finding]:
     return out
 
 
+# ---------------------------------------------------------------- stability, dt convergence
+
+
+def flagged_unstable(df: pd.DataFrame) -> pd.Series:
+    """Per job: True when its results say ``stable`` is false (None/missing: False)."""
+    if "stable" not in df:
+        return pd.Series(False, index=df.index)
+    return df["stable"].map(lambda x: x is not None and not pd.isna(x) and not bool(x))
+
+
+def unstable_sentence(ok: pd.DataFrame) -> str:
+    """One sentence listing the finished jobs flagged unstable (or saying there are none)."""
+    bad = ok[flagged_unstable(ok)]
+    if bad.empty:
+        return ("No finished job is flagged unstable (kinetic energy against the punch's "
+                "work, comparison.stability).")
+    items = []
+    for _, r in bad.sort_values(["setup", "psd", "model", "seed"]).iterrows():
+        gap = r.get("instability_gap")
+        where = f" below {1000.0 * float(gap):.1f} mm" if gap is not None and not pd.isna(
+            gap) else ""
+        items.append(f"{r['job_id']} (setup {r['setup']}, {r['psd']}, {r['model']}, seed "
+                     f"{r['seed']}{where})")
+    return (f"{len(bad)} of {len(ok)} finished jobs are flagged unstable — their kinetic "
+            "energy grew without a matching punch work (comparison.stability), so their "
+            "numbers are not physics: " + "; ".join(items) + ".")
+
+
+def timestep_convergence(ok: pd.DataFrame, out: Path) -> pd.DataFrame:
+    """The timestep setups' jobs with stability and dt convergence (converge.json if run)."""
+    from comparison import converge
+
+    sel = ok[ok["setup"].isin(FACTORS["timestep"][0])]
+    sel = sel.assign(_unstable=flagged_unstable(sel)).sort_values(
+        ["setup", "psd", "model", "seed"])
+    rows = []
+    for _, r in sel.iterrows():
+        rec = converge.load(out, r["job_id"])
+        verdicts = {m["metric"]: m["verdict"] for m in rec["metrics"]} if rec else {}
+        force = next((m for m in rec["metrics"] if m["metric"] == "max_punch_force"),
+                     None) if rec else None
+        rows.append({
+            "job_id": r["job_id"], "setup": r["setup"], "psd": r["psd"], "model": r["model"],
+            "seed": r["seed"], "rayleigh_percent": r["rayleigh_percent"],
+            "max_punch_force": r["max_punch_force"],
+            "stable": "unstable" if r["_unstable"] else "stable",
+            "force change at dt/2": force["changes"][0] if force and force["changes"][0]
+            is not None else math.nan,
+            "max force dt-converged": verdicts.get("max_punch_force", "not measured"),
+            "all metrics dt-converged": ("converged" if rec["converged"] else
+                                         "not converged") if rec else "not measured",
+        })
+    return pd.DataFrame(rows)
+
+
+def figure5_paragraph(tc: pd.DataFrame) -> str:
+    """What stability and dt convergence say about the paper's Figure 5 finding."""
+    lead = ("The paper's Figure 5 finds that the max punch force falls as the timestep grows "
+            "beyond ~15 % of the Rayleigh time. ")
+    if tc.empty:
+        return lead + ("Not testable here: no finished job of the timestep setups 1–6. On the "
+                       "MP bed we measured that LIGGGHTS runs at 10–15 % Rayleigh already turn "
+                       "unstable late in compaction (kinetic energy, mostly spin, growing "
+                       "x50–x600) and then lose 4–50 % of their peak force against dt/2: "
+                       "run these setups and `cohesion-study converge` on them before reading "
+                       "Figure 5 as physics.")
+    unstable = tc[tc["stable"] == "unstable"]
+    not_conv = tc[tc["max force dt-converged"] == "not converged"]
+    measured = tc[tc["max force dt-converged"] != "not measured"]
+    parts = [lead]
+    if len(unstable):
+        pct = sorted({round(float(x), 1) for x in unstable["rayleigh_percent"]})
+        parts.append(f"{len(unstable)} of {len(tc)} of our timestep-setup jobs are flagged "
+                     f"unstable (at {', '.join(f'{x:g}' for x in pct)} % Rayleigh). ")
+    else:
+        parts.append(f"None of our {len(tc)} timestep-setup jobs is flagged unstable. ")
+    if len(measured):
+        parts.append(f"Of {len(measured)} jobs rerun at dt/2, {len(not_conv)} have a max force "
+                     "that is not dt-converged (2 % tolerance). ")
+    else:
+        parts.append("Their dt convergence is not measured; run `cohesion-study converge "
+                     "DIR/<job_id>` on them. ")
+    if len(unstable) or len(not_conv):
+        parts.append("Where the force falls with the timestep in runs that are unstable or not "
+                     "dt-converged, the fall is a numerical artifact of the instability, not a "
+                     "physical effect of the timestep, and such runs must not be used to pick "
+                     "a 'good enough' timestep.")
+    elif len(measured) == len(tc):
+        parts.append("Every job is stable and dt-converged: a fall of the force with the "
+                     "timestep in these runs would not be explained by instability.")
+    else:
+        parts.append("Stability alone does not prove convergence: the finding stays open until "
+                     "the larger-timestep jobs are rerun at dt/2.")
+    return "".join(parts)
+
+
 # ---------------------------------------------------------------- figures
 
 
@@ -405,6 +501,8 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
         sections.append("<p>Failed and missing jobs are listed, never dropped:</p>" + _table(
             bad[["job_id", "setup", "psd", "law", "simulator", "seed", "status",
                  "failure_reason"]].fillna("")))
+    if len(ok):
+        sections.append(f"<p>{html.escape(unstable_sentence(ok))}</p>")
     figures = []
     for factor in FACTORS:
         name = f"effect_{factor}.png"
@@ -436,11 +534,21 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
     sections.append("<h2>The paper's findings, checked</h2>" + (_table(pd.DataFrame(
         [{"statement": f.statement, "verdict": f.verdict, "evidence": f.evidence}
          for f in findings])) if findings else "<p>No finished jobs.</p>"))
+    tc = timestep_convergence(ok, out) if len(ok) else pd.DataFrame()
+    sections.append(
+        "<h2>Stability and timestep convergence (setups 1–6)</h2>"
+        + (_table(tc, {"rayleigh_percent": "{:.1f}", "max_punch_force": "{:.0f}",
+                       "force change at dt/2": "{:+.2%}"}) if len(tc) else
+           "<p>No finished job of the timestep setups 1–6: dt convergence not measured; "
+           "run them, then <code>cohesion-study converge DIR/&lt;job_id&gt;</code>.</p>")
+        + (f"<p>{html.escape(figure5_paragraph(tc))}</p>"))
     if len(ok):
         summary = ok.groupby(["setup", "psd", "model"])[
             ["max_punch_force", "eliminated_contacts_percent", "porosity_initial",
              "porosity_final", "wall_time"]].agg(["mean", "std", "count"])
         summary.columns = [f"{a} {b}" for a, b in summary.columns]
+        summary["unstable jobs"] = ok.assign(_u=flagged_unstable(ok)).groupby(
+            ["setup", "psd", "model"])["_u"].sum()
         sections.append("<h2>Results per setup, PSD and model (over seeds)</h2>"
                         + _table(summary.reset_index(), dict.fromkeys(summary.columns,
                                                                        "{:.4g}")))
