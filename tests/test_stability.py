@@ -165,25 +165,31 @@ def test_old_raw_timeseries_without_stages_or_parts():
 # ------------------------------------------------------------------ real runs
 
 
+SIMULATORS = [pytest.param("liggghts", marks=pytest.mark.liggghts),
+              pytest.param("yade", marks=pytest.mark.yade)]
+
+
 @pytest.fixture(scope="module")
-def tiny_job(tmp_path_factory) -> Path:
+def tiny_jobs(tmp_path_factory) -> dict[str, Path]:
+    """The tiny study's setup-17 linear job of each simulator: {simulator: job dir}."""
     root = tmp_path_factory.mktemp("stab")
-    study = load_study(tiny_study(root, [("simulators: [yade, liggghts]",
-                                          "simulators: [liggghts]")]))
+    study = load_study(tiny_study(root))
     sel = jobs.select(jobs.expand(study), setup=[17], law=["linear"], seed=[1])
-    return next(d for _, d, _ in jobs.prepare(sel, root / "jobs"))
+    return {job.simulator: d for job, d, _ in jobs.prepare(sel, root / "jobs")}
 
 
-@pytest.mark.liggghts
-def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_job, tmp_path):
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_jobs, simulator,
+                                                                  tmp_path):
     camp = tmp_path / "camp"
-    jobdir = camp / tiny_job.name
-    shutil.copytree(tiny_job, jobdir)
+    jobdir = camp / tiny_jobs[simulator].name
+    shutil.copytree(tiny_jobs[simulator], jobdir)
     res = run_job(jobdir)
     assert res["status"] == "ok", res["failure_reason"]
     for key in stability.RESULT_KEYS:
         assert key in res
     assert res["stable"] is True and res["instability_gap"] is None
+    assert res["max_energy_ratio"] < 0.5  # measured: 0.11 (YADE), 0.25 (LIGGGHTS)
     assert res["peak_kinetic_energy"] > res["peak_kinetic_energy_rotational"] > 0
     # a results.json written before the keys existed: collect evaluates the timeseries
     stored = json.loads((jobdir / results.RESULTS_FILE).read_text())
@@ -194,11 +200,11 @@ def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_job, tmp_
     assert row["peak_kinetic_energy"] == pytest.approx(res["peak_kinetic_energy"], rel=1e-12)
 
 
-@pytest.mark.liggghts
-def test_real_tiny_run_at_setup_6_timestep_is_flagged(tiny_job, tmp_path):
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_real_tiny_run_at_setup_6_timestep_is_flagged(tiny_jobs, simulator, tmp_path):
     """dt = 6.25e-6 s (setup 6's MP timestep, 29 % Rayleigh): the tiny bed spins up."""
     jobdir = tmp_path / "coarse"
-    shutil.copytree(tiny_job, jobdir)
+    shutil.copytree(tiny_jobs[simulator], jobdir)
     setup = json.loads((jobdir / "setup.json").read_text())
     setup["spec"]["timestep"] = 6.25e-6
     (jobdir / "setup.json").write_text(json.dumps(setup))
