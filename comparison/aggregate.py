@@ -61,7 +61,7 @@ def job_row(jobdir: Path) -> dict[str, Any] | None:
 def stability_of(jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
     """The stability keys of a finished job, evaluated from its timeseries (None if absent)."""
     raw = jobdir / results.RAW_DIR / results.RAW_TIMESERIES
-    for path in (jobdir / results.TIMESERIES_FILE, raw):
+    for path in (raw, jobdir / results.TIMESERIES_FILE):  # raw: exact, as measure reads it
         try:
             return stability.of_timeseries(pd.read_csv(path), setup).as_dict()
         except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, KeyError,

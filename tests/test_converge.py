@@ -115,5 +115,10 @@ def test_converge_command_on_a_tiny_job(tmp_path, capsys):
     again = C.converge(jobdir, 3)
     assert [lv["job_id"] for lv in again["levels"]] == [lv["job_id"] for lv in record["levels"]]
     assert again["metrics"] == record["metrics"]
+    # an original whose results.json predates the stability keys: evaluated, not None
+    res = json.loads((jobdir / "results.json").read_text())
+    (jobdir / "results.json").write_text(json.dumps(
+        {k: v for k, v in res.items() if k not in ("stable", "peak_kinetic_energy")}))
+    assert C.converge(jobdir, 3)["metrics"] == record["metrics"]
     with pytest.raises(InputError, match="already a convergence level"):
         C.converge(out / record["levels"][1]["job_id"])
