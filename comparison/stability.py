@@ -45,9 +45,9 @@ compaction stage, whatever the verdict.
 Calibration (LIGGGHTS, linear law, seed 1). MP bed (556 spheres) at 0.1 m/s: dt = 1e-6 s
 stays stable (sustained ``eta`` at most 0.22 when loaded, growth x1.4); dt = 2e-6 s
 (10 % Rayleigh) grows from 8.7 mm on (rotational energy x600 in the last 0.5 mm, growth
-x45, max force 4 % below dt = 1e-6 s); dt = 2.5e-6 s from 12 mm (``eta`` up to 11, max
-force 48 % below); at 0.2 m/s dt = 3.125e-6 s from 13.6 mm (``eta`` 21, max force 48 %
-below). The tiny test die (24 spheres, 0.5 m/s): 1e-6 and 2e-6 s stable (sustained
+x48, max force 4 % below dt = 1e-6 s); dt = 2.5e-6 s from 12 mm (``eta`` up to 11, max
+force 49 % below dt/2); at 0.2 m/s dt = 3.125e-6 s from 12 mm (``eta`` 24, max force 49 %
+below dt/2). The tiny test die (24 spheres, 0.5 m/s): 1e-6 and 2e-6 s stable (sustained
 ``eta`` <= 0.05); 4e-6, 5e-6 and 6.25e-6 s flagged (sustained ``eta`` 3.2-8.3, max force
 63-74 % below dt = 1e-6 s).
 """
