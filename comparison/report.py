@@ -271,13 +271,13 @@ def unstable_sentence(ok: pd.DataFrame) -> str:
     items = []
     for _, r in bad.sort_values(["setup", "psd", "model", "seed"]).iterrows():
         gap = r.get("instability_gap")
-        where = f" below {1000.0 * float(gap):.1f} mm" if gap is not None and not pd.isna(
+        where = f", below {1000.0 * float(gap):.1f} mm" if gap is not None and not pd.isna(
             gap) else ""
         items.append(f"{r['job_id']} (setup {r['setup']}, {r['psd']}, {r['model']}, seed "
                      f"{r['seed']}{where})")
     return (f"{len(bad)} of {len(ok)} finished jobs are flagged unstable — their kinetic "
-            "energy grew without a matching punch work (comparison.stability), so their "
-            "numbers are not physics: " + "; ".join(items) + ".")
+            "energy grew without a matching punch work (comparison.stability), so what they "
+            "measure from that gap on is numerical, not physical: " + "; ".join(items) + ".")
 
 
 def timestep_convergence(ok: pd.DataFrame, out: Path) -> pd.DataFrame:
