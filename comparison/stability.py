@@ -24,8 +24,9 @@ unstable bed makes ``eta`` *rise* by orders of magnitude (dt = 2.5e-6 s: from 0.
 12 between gaps of 12.4 and 8.1 mm). So the run is unstable when
 
 * the rows are *loaded*: the punch-work term dominates, ``F v tau >= LOADED * 1/2 M v^2``
-  (before that the bed is pushed into shape and its energy is the bulk motion, with
-  bursts of ``eta`` ~ 1-4 when the punch first meets it), and
+  with F the highest force so far (before that the bed is pushed into shape and its
+  energy is the bulk motion, with bursts of ``eta`` ~ 1-4 when the punch first meets it;
+  a bed that blows apart loses its force, not its energy), and
 * the *sustained* ``eta`` (its minimum over :data:`SUSTAIN_ROWS` consecutive rows:
   rearrangement bursts last one row at the study's save interval) has risen above its
   *baseline*, the running minimum of the sustained ``eta`` over the loaded rows before
@@ -36,6 +37,10 @@ unstable bed makes ``eta`` *rise* by orders of magnitude (dt = 2.5e-6 s: from 0.
   - by :data:`RISE` times, to at least :data:`ETA_MAX`: more kinetic energy than the
     punch supplies, and rising (a bed still calming down from its pour when the punch
     meets it has a large but *falling* ``eta``).
+
+A single row with ``eta >= ETA_EXPLODE`` that grew :data:`GROWTH` times over every
+earlier compaction row flags the run too, loaded or not (a bed that blows apart within a
+save interval, then loses its particles).
 
 ``instability_gap`` is the punch gap at the last row before the first flagged row
 whose ``eta`` was within :data:`ONSET` times the baseline: where the growth left the
@@ -75,6 +80,10 @@ ETA_MIN = 0.03
 ETA_MAX = 1.0
 #: ... which flags a run when it also rose this many times over the baseline.
 RISE = 2.0
+#: ``eta`` of a single row that flags a run when it also grew :data:`GROWTH` times over
+#: every earlier compaction row: a bed blowing apart (stable runs: single rows up to ~13,
+#: a burst when the punch first meets the bed; a bed that explodes: 6e3).
+ETA_EXPLODE = 100.0
 #: Lowest baseline ``eta`` growth is measured from.
 ETA_FLOOR = 2e-3
 #: The onset is where ``eta`` was last within this factor of the baseline.
@@ -141,7 +150,9 @@ def assess(time: np.ndarray, gap: np.ndarray, force: np.ndarray, kinetic: np.nda
     share = float(rot[k_peak] / peak) if rot is not None and peak > 0 else None
     e_ref = reference_energy(v[idx], force[idx], mass, tau)
     eta = e / np.where(e_ref > 0.0, e_ref, math.inf)
-    loaded = LOADED * 0.5 * mass * v[idx] ** 2 <= np.clip(force[idx], 0.0, None) * v[idx] * tau
+    # loaded once the force has been high: an exploding bed's force collapses, its energy not
+    held = np.maximum.accumulate(np.clip(force[idx], 0.0, None))
+    loaded = LOADED * 0.5 * mass * v[idx] ** 2 <= held * v[idx] * tau
     n = len(idx)
     sustained = np.array([eta[max(0, i - SUSTAIN_ROWS + 1):i + 1].min()
                           if i + 1 >= SUSTAIN_ROWS else 0.0 for i in range(n)])
@@ -164,6 +175,13 @@ def assess(time: np.ndarray, gap: np.ndarray, force: np.ndarray, kinetic: np.nda
                 base_at_first = b
         if window_loaded:
             baseline = min(baseline, sustained[i])
+    # a bed blowing apart within a row or two, loaded or not (explosion)
+    prior = np.minimum.accumulate(np.concatenate([[math.inf], eta[:-1]]))
+    blown = np.flatnonzero((eta >= ETA_EXPLODE)
+                           & (eta >= GROWTH * np.maximum(prior, ETA_FLOOR)))
+    if blown.size and (first is None or blown[0] < first):
+        first = int(blown[0])  # the onset: where eta left the typical level before it
+        base_at_first = max(float(np.median(eta[:first])), ETA_FLOOR)
     gap_at = t_at = None
     if first is not None:
         j = first
@@ -197,6 +215,9 @@ def bed_mass(setup: dict[str, Any]) -> float:
 def of_timeseries(ts: Any, setup: dict[str, Any]) -> Stability:
     """:func:`assess` on a job's timeseries (``timeseries.csv`` with ``stage``, or the raw
     series with ``punch_z``, whose stages follow from the setup's schedule)."""
+    numeric = [c for c in ("time", "punch_gap", "punch_z", "punch_force", "kinetic_energy",
+                           "kinetic_energy_rotational") if c in ts]
+    ts = ts[np.isfinite(ts[numeric].to_numpy(float)).all(axis=1)]  # a failed run's NaN rows
     gap = ts["punch_gap"] if "punch_gap" in ts else ts["punch_z"]  # lower punch at z = 0
     time = ts["time"].to_numpy(float)
     if "stage" in ts:

@@ -135,6 +135,22 @@ def test_bursts_and_negligible_growth_are_not_flagged():
     assert judge(s, small).stable is False
 
 
+def test_a_bed_blowing_apart_in_one_row_is_flagged():
+    """Before the punch loads the bed: one row x1e4, then the energy leaves with particles."""
+    s = compaction_series()
+    e = quiet_energy(s, np.random.default_rng(4))
+    i = int(np.flatnonzero(s["gap"] < 0.0175)[0])  # unloaded still: F v tau < 1/2 M v^2
+    assert s["force"][i] * V * TAU < 0.5 * MASS * V**2
+    e[i] = 1e4 * 0.5 * MASS * V**2
+    e[i + 1:] = e[i] * np.exp(-np.arange(1, len(e) - i))  # decays: particles are lost
+    v = judge(s, e)
+    assert v.stable is False
+    assert v.instability_gap == pytest.approx(s["gap"][i - 1], abs=1e-9)
+    burst = quiet_energy(s, np.random.default_rng(4))  # a burst x50 at first contact: stable
+    burst[i] = 0.5 * stability.ETA_EXPLODE * 0.5 * MASS * V**2
+    assert judge(s, burst).stable is True
+
+
 def test_old_raw_timeseries_without_stages_or_parts():
     """The raw series (punch_z, no stage, no energy parts) gives the same verdict."""
     s = compaction_series()
@@ -215,3 +231,18 @@ def test_real_tiny_run_at_setup_6_timestep_is_flagged(tiny_jobs, simulator, tmp_
     assert gaps[0] <= res["instability_gap"] < gaps[1]
     assert res["max_energy_ratio"] > stability.ETA_MAX
     assert res["rotational_share_at_peak"] > 0.3
+
+
+@pytest.mark.liggghts
+def test_failed_run_keeps_its_stability(tiny_jobs, tmp_path):
+    """dt = 1e-5 s: the tiny bed blows apart and loses particles; the failure says why and
+    results.json still records the instability."""
+    jobdir = tmp_path / "blown"
+    shutil.copytree(tiny_jobs["liggghts"], jobdir)
+    setup = json.loads((jobdir / "setup.json").read_text())
+    setup["spec"]["timestep"] = 1e-5
+    (jobdir / "setup.json").write_text(json.dumps(setup))
+    res = run_job(jobdir)
+    assert res["status"] == "failed" and "escaped" in res["failure_reason"]
+    assert res["stable"] is False
+    assert res["peak_kinetic_energy"] > 1.0  # J: measured 5.8

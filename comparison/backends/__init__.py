@@ -269,6 +269,9 @@ def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, A
     extra = {k: v for k, v in info.items() if isinstance(v, str | int | float)}
     res = results.failed_results(setup["job_id"], spec["simulator"], spec["law"], reason,
                                  friction_cap=spec["friction_cap"], **extra)
+    from comparison.aggregate import stability_of  # whether it went unstable before failing
+
+    res.update(stability_of(jobdir, setup))
     if log:
         res["log"] = str(Path(log).relative_to(jobdir)) if Path(log).is_relative_to(jobdir) \
             else str(log)
