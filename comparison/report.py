@@ -280,13 +280,15 @@ def unstable_sentence(ok: pd.DataFrame) -> str:
             "measure from that gap on is numerical, not physical: " + "; ".join(items) + ".")
 
 
-def timestep_convergence(ok: pd.DataFrame, out: Path) -> pd.DataFrame:
-    """The timestep setups' jobs with stability and dt convergence (converge.json if run)."""
+def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
+    """The timestep setups' finished and failed jobs with stability and dt convergence
+    (from converge.json where ``cohesion-study converge`` ran)."""
     from comparison import converge
 
-    sel = ok[ok["setup"].isin(FACTORS["timestep"][0])]
-    sel = sel.assign(_unstable=flagged_unstable(sel)).sort_values(
-        ["setup", "psd", "model", "seed"])
+    sel = df[df["setup"].isin(FACTORS["timestep"][0]) & df["status"].isin(["ok", "failed"])]
+    sel = sel.assign(_unstable=flagged_unstable(sel), model=[
+        model_name(a, b) for a, b in zip(sel["law"], sel["simulator"], strict=True)]
+    ).sort_values(["setup", "psd", "model", "seed"])
     rows = []
     for _, r in sel.iterrows():
         rec = converge.load(out, r["job_id"])
@@ -295,8 +297,9 @@ def timestep_convergence(ok: pd.DataFrame, out: Path) -> pd.DataFrame:
                      None) if rec else None
         rows.append({
             "job_id": r["job_id"], "setup": r["setup"], "psd": r["psd"], "model": r["model"],
-            "seed": r["seed"], "rayleigh_percent": r["rayleigh_percent"],
-            "max_punch_force": r["max_punch_force"],
+            "seed": r["seed"], "rayleigh_percent": float(r["rayleigh_percent"]),
+            "status": r["status"], "max_punch_force": pd.to_numeric(
+                r["max_punch_force"], errors="coerce"),
             "stable": "unstable" if r["_unstable"] else "stable",
             "force change at dt/2": force["changes"][0] if force and force["changes"][0]
             is not None else math.nan,
@@ -318,6 +321,7 @@ def figure5_paragraph(tc: pd.DataFrame) -> str:
                        "x50–x600) and then lose 4–50 % of their peak force against dt/2: "
                        "run these setups and `cohesion-study converge` on them before reading "
                        "Figure 5 as physics.")
+    failed = tc[tc["status"] == "failed"]
     unstable = tc[tc["stable"] == "unstable"]
     not_conv = tc[tc["max force dt-converged"] == "not converged"]
     measured = tc[tc["max force dt-converged"] != "not measured"]
@@ -328,6 +332,10 @@ def figure5_paragraph(tc: pd.DataFrame) -> str:
                      f"unstable (at {', '.join(f'{x:g}' for x in pct)} % Rayleigh). ")
     else:
         parts.append(f"None of our {len(tc)} timestep-setup jobs is flagged unstable. ")
+    if len(failed):
+        pct = sorted({round(float(x), 1) for x in failed["rayleigh_percent"]})
+        parts.append(f"{len(failed)} failed outright (at {', '.join(f'{x:g}' for x in pct)} % "
+                     "Rayleigh; their reasons are listed above). ")
     if len(measured):
         parts.append(f"Of {len(measured)} jobs rerun at dt/2, {len(not_conv)} have a max force "
                      "that is not dt-converged (2 % tolerance). ")
@@ -534,7 +542,7 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
     sections.append("<h2>The paper's findings, checked</h2>" + (_table(pd.DataFrame(
         [{"statement": f.statement, "verdict": f.verdict, "evidence": f.evidence}
          for f in findings])) if findings else "<p>No finished jobs.</p>"))
-    tc = timestep_convergence(ok, out) if len(ok) else pd.DataFrame()
+    tc = timestep_convergence(df, out) if len(df) else pd.DataFrame()
     sections.append(
         "<h2>Stability and timestep convergence (setups 1–6)</h2>"
         + (_table(tc, {"rayleigh_percent": "{:.1f}", "max_punch_force": "{:.0f}",

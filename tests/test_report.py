@@ -143,24 +143,30 @@ def test_report_on_an_empty_campaign(tmp_path):
 
 @pytest.fixture(scope="module")
 def timestep_campaign(tmp_path_factory):
-    """Setups 1, 2, 5, 6 (MP, linear, LIGGGHTS, seed 1): the two coarse ones unstable; setup 6
-    rerun at dt/2 (converge.json), losing force; setup 1 rerun and converged."""
+    """Setups 1, 2, 4, 5, 6 (MP, linear, LIGGGHTS, seed 1): 5 and 6 unstable, 4 failed after
+    going unstable; setup 6 rerun at dt/2 (converge.json), losing force; setup 1 rerun and
+    converged."""
     from comparison import converge as C
 
     out = tmp_path_factory.mktemp("timestep")
     study = load_study(STUDY)
-    sel = J.select(J.expand(study), setup=[1, 2, 5, 6], psd=["MP"], law=["linear"],
+    sel = J.select(J.expand(study), setup=[1, 2, 4, 5, 6], psd=["MP"], law=["linear"],
                    simulator=["liggghts"], seed=[1])
     force = {1: 3860.0, 2: 3850.0, 5: 2600.0, 6: 2000.0}
     ids = {}
     for job, d, _ in J.prepare(sel, out):
+        ids[job.setup.id] = job.job_id
+        if job.setup.id == 4:
+            (d / "results.json").write_text(json.dumps({
+                "status": "failed", "failure_reason": "3 particles escaped the die",
+                "job_id": job.job_id, "stable": False, "instability_gap": 0.015}))
+            continue
         res = fake_results(job, force[job.setup.id], 1.0, 0.2)
         unstable = job.setup.id >= 5
         res.update(stable=not unstable, instability_gap=0.012 if unstable else None,
                    peak_kinetic_energy=0.05 if unstable else 1e-4,
                    peak_kinetic_energy_rotational=0.03 if unstable else 1e-5)
         (d / "results.json").write_text(json.dumps(res))
-        ids[job.setup.id] = job.job_id
         if job.setup.id in (1, 6):
             fine = {**res, "max_punch_force": 3860.0 if job.setup.id == 6 else 3861.0,
                     "stable": True, "instability_gap": None, "peak_kinetic_energy": 1e-4,
@@ -192,17 +198,18 @@ def test_timestep_convergence_table_and_figure5_paragraph(timestep_campaign):
     from comparison.report import figure5_paragraph, timestep_convergence
 
     out, _ = timestep_campaign
-    tc = timestep_convergence(ok_jobs(collect(out)), out).set_index("setup")
-    assert list(tc.index) == [1, 2, 5, 6]
+    tc = timestep_convergence(collect(out), out).set_index("setup")
+    assert list(tc.index) == [1, 2, 4, 5, 6]
+    assert tc.loc[4, "status"] == "failed" and tc.loc[4, "stable"] == "unstable"
     assert tc.loc[6, "max force dt-converged"] == "not converged"
     assert tc.loc[6, "force change at dt/2"] == pytest.approx((2000.0 - 3860.0) / 3860.0)
     assert tc.loc[1, "max force dt-converged"] == "converged"
     assert tc.loc[1, "all metrics dt-converged"] == "converged"
     assert tc.loc[2, "max force dt-converged"] == "not measured"
-    assert list(tc["stable"]) == ["stable", "stable", "unstable", "unstable"]
+    assert list(tc["stable"]) == ["stable", "stable", "unstable", "unstable", "unstable"]
     text = figure5_paragraph(tc.reset_index())
-    assert "2 of 4 of our timestep-setup jobs are flagged unstable (at 23.5, 29.4 % Rayleigh)" \
-        in text
+    assert ("3 of 5 of our timestep-setup jobs are flagged unstable (at 18.8, 23.5, 29.4 % "
+            "Rayleigh). 1 failed outright (at 18.8 % Rayleigh") in text
     assert "Of 2 jobs rerun at dt/2, 1 have a max force that is not dt-converged" in text
     assert "numerical artifact of the instability" in text
     stable_only = tc.loc[[1]].reset_index()
