@@ -14,8 +14,10 @@ Verdict per metric: ``converged`` when every change between neighbouring levels 
 within the metric's tolerance (:data:`TOLERANCES`), ``not converged`` otherwise (also
 when a level failed or lacks the value), ``not judged`` for the cost. The tolerances:
 
-* max punch force: 2 % relative. Halving a stable timestep changes the MP bed's peak
-  by 1e-4 (LIGGGHTS, 2e-6 -> 1e-6 s at 0.2 m/s); instabilities cost 4-50 %.
+* max punch force: 3 % relative. Measured (LIGGGHTS, MP, linear, seed 1): between
+  stable runs the peak moves by up to 1.9 % (2e-6 -> 1e-6 s at 0.2 m/s: 3884 -> 3961 N;
+  1.25e-6 vs 1e-6 s at 0.1 m/s: 3934 vs 3862 N; the trajectories are chaotic), while
+  runs flagged unstable lose 4 % (2e-6 s at 0.1 m/s, unstable below 8.7 mm) to 50 %.
 * porosities: 0.5 percentage points (the report's equivalence margin is 1 point).
 * eliminated contacts: 1 percentage point (the equivalence margin).
 * stable: the same verdict; instability gap: within 0.5 mm (or absent at both).
@@ -46,7 +48,7 @@ LEVELS = {2: (1, 2), 3: (1, 2, 4)}
 #: metric -> (kind, tolerance): ``relative`` |a - b| <= tol |b|; ``absolute``
 #: |a - b| <= tol; ``equal``; ``none`` (reported, not judged).
 TOLERANCES: dict[str, tuple[str, float]] = {
-    "max_punch_force": ("relative", 0.02),
+    "max_punch_force": ("relative", 0.03),
     "eliminated_contacts_percent": ("absolute", 1.0),
     "porosity_initial": ("absolute", 0.005),
     "porosity_final": ("absolute", 0.005),

@@ -312,6 +312,7 @@ def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
 
 def figure5_paragraph(tc: pd.DataFrame) -> str:
     """What stability and dt convergence say about the paper's Figure 5 finding."""
+    from comparison import converge
     lead = ("The paper's Figure 5 finds that the max punch force falls as the timestep grows "
             "beyond ~15 % of the Rayleigh time. ")
     if tc.empty:
@@ -337,8 +338,9 @@ def figure5_paragraph(tc: pd.DataFrame) -> str:
         parts.append(f"{len(failed)} failed outright (at {', '.join(f'{x:g}' for x in pct)} % "
                      "Rayleigh; their reasons are listed above). ")
     if len(measured):
+        tol = 100.0 * converge.TOLERANCES["max_punch_force"][1]
         parts.append(f"Of {len(measured)} jobs rerun at dt/2, {len(not_conv)} have a max force "
-                     "that is not dt-converged (2 % tolerance). ")
+                     f"that is not dt-converged ({tol:g} % tolerance). ")
     else:
         parts.append("Their dt convergence is not measured; run `cohesion-study converge "
                      "DIR/<job_id>` on them. ")

@@ -64,7 +64,7 @@ def test_table_changes_and_verdicts():
               ok(max_punch_force=3050.0, **{**base, "wall_time": 20.0})]
     rows = {r["metric"]: r for r in C.table(levels)}
     assert rows["max_punch_force"]["changes"] == [pytest.approx(-50.0 / 3050.0)]
-    assert rows["max_punch_force"]["verdict"] == "converged"  # 1.6 % < 2 %
+    assert rows["max_punch_force"]["verdict"] == "converged"  # 1.6 % < 3 %
     assert rows["wall_time"]["verdict"] == "not judged"
     assert rows["instability_gap"]["verdict"] == "converged"  # absent at both
     # a coarse level that loses force and turns unstable
@@ -81,6 +81,9 @@ def test_table_changes_and_verdicts():
     failed = {"status": "failed", "failure_reason": "NaN"}
     assert set(verdicts([failed, levels[1]]).values()) == {"not converged", "not judged"}
     assert C.within("absolute", 0.005, 0.204, 0.2) and not C.within("absolute", 0.005, 0.21, 0.2)
+    # the force tolerance sits above the measured stable scatter (1.9 %), below 4 % losses
+    assert C.within("relative", C.TOLERANCES["max_punch_force"][1], 3884.0, 3961.0)
+    assert not C.within("relative", C.TOLERANCES["max_punch_force"][1], 3708.0, 3862.0)
 
 
 @pytest.mark.liggghts
