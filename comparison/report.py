@@ -339,8 +339,16 @@ def figure5_paragraph(tc: pd.DataFrame) -> str:
                      "Rayleigh; their reasons are listed above). ")
     if len(measured):
         tol = 100.0 * converge.TOLERANCES["max_punch_force"][1]
-        parts.append(f"Of {len(measured)} jobs rerun at dt/2, {len(not_conv)} have a max force "
-                     f"that is not dt-converged ({tol:g} % tolerance). ")
+        verb = "has" if len(not_conv) == 1 else "have"
+        parts.append(f"Of {len(measured)} jobs rerun at dt/2, {len(not_conv)} {verb} a max "
+                     f"force that is not dt-converged ({tol:g} % tolerance). ")
+    done = tc[tc["status"] == "ok"]
+    steady, shaky = done[done["stable"] == "stable"], done[done["stable"] == "unstable"]
+    if len(steady) and len(shaky):
+        parts.append("Max force of the stable jobs: "
+                     f"{steady['max_punch_force'].min():.0f}–{steady['max_punch_force'].max():.0f}"
+                     f" N; of the unstable ones: {shaky['max_punch_force'].min():.0f}–"
+                     f"{shaky['max_punch_force'].max():.0f} N. ")
     else:
         parts.append("Their dt convergence is not measured; run `cohesion-study converge "
                      "DIR/<job_id>` on them. ")

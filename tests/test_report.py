@@ -210,7 +210,8 @@ def test_timestep_convergence_table_and_figure5_paragraph(timestep_campaign):
     text = figure5_paragraph(tc.reset_index())
     assert ("3 of 5 of our timestep-setup jobs are flagged unstable (at 18.8, 23.5, 29.4 % "
             "Rayleigh). 1 failed outright (at 18.8 % Rayleigh") in text
-    assert "Of 2 jobs rerun at dt/2, 1 have a max force that is not dt-converged" in text
+    assert "Of 2 jobs rerun at dt/2, 1 has a max force that is not dt-converged" in text
+    assert "stable jobs: 3850–3860 N; of the unstable ones: 2000–2600 N" in text
     assert "numerical artifact of the instability" in text
     stable_only = tc.loc[[1]].reset_index()
     assert "would not be explained by instability" in figure5_paragraph(stable_only)
