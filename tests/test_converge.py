@@ -125,3 +125,21 @@ def test_converge_command_on_a_tiny_job(tmp_path, capsys):
     assert C.converge(jobdir, 3)["metrics"] == record["metrics"]
     with pytest.raises(InputError, match="already a convergence level"):
         C.converge(out / record["levels"][1]["job_id"])
+
+
+@pytest.mark.yade
+def test_converge_a_tiny_yade_job(tmp_path):
+    root = tmp_path / "y"
+    root.mkdir()
+    study = load_study(tiny_study(root, [("simulators: [yade, liggghts]", "simulators: [yade]")]))
+    sel = jobs.select(jobs.expand(study), setup=[17], law=["linear"], seed=[1])
+    _, d, _ = next(iter(jobs.prepare(sel, root / "jobs")))
+    record = C.converge(d, 2, tmp_path / "levels")
+    assert [lv["status"] for lv in record["levels"]] == ["ok", "ok"]
+    fine = json.loads((tmp_path / "levels" / record["levels"][1]["job_id"] / "results.json")
+                      .read_text())
+    assert fine["simulator"] == "yade" and fine["stable"] is True
+    rows = {r["metric"]: r for r in record["metrics"]}
+    assert rows["stable"]["values"] == [True, True] and rows["stable"]["verdict"] == "converged"
+    assert rows["porosity_final"]["verdict"] == "converged"
+    assert (tmp_path / "levels" / "converge.csv").exists()
