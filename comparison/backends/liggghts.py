@@ -36,7 +36,7 @@ Stages run as separate ``run`` commands of ``round(duration/dt)`` steps (setup
 derived schedule): settling with the upper punch at rest; compaction with
 ``fix move/mesh ... linear 0 0 -v``; retraction with ``+v`` (a new fix: the
 mover is incremental, the mesh keeps its place and ``unfix`` zeroes the mesh
-velocity); at the start of rest the matrix is removed (ENGINE-FACTS: unfix the
+velocity); at the start of rest the matrix is removed (unfix the
 wall/gran, unfix the matrix mesh, re-issue wall/gran with the two punches; the
 wall contact history is lost). Runs are split further at the snapshot steps,
 where ``write_dump`` writes the state (x, v at that step) exactly (``%.17g``).
