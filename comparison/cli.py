@@ -23,7 +23,7 @@ EXIT_INPUT = 2
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from comparison.commands import campaign, contact, converge, study
+    from comparison.commands import campaign, contact, study
 
     parser = argparse.ArgumentParser(
         prog="cohesion-study",
@@ -31,10 +31,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    from comparison.commands import converge  # `converge` (its own module)
+
+    converge.add_parser(sub)
     study.add_parsers(sub)
     contact.add_parser(sub)
     campaign.add_parsers(sub)
-    converge.add_parser(sub)
     return parser
 
 
