@@ -31,6 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    from comparison.commands import converge  # `converge` (its own module)
+
+    converge.add_parser(sub)
     study.add_parsers(sub)
     contact.add_parser(sub)
     campaign.add_parsers(sub)
