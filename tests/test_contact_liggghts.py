@@ -4,7 +4,8 @@ Every test that runs LIGGGHTS runs it for real (one run takes ~0.4 s).
 
 Golden files: ``tests/golden/contact_liggghts/<config stem>/`` holds the rendered
 input set of every ``configs/contact/*.yaml`` (and ``<stem>+wall_cohesion/`` for
-the wall-cohesion variant of the wall configs); ``dump.small`` is a small real
+the wall-cohesion variant of the wall configs, ``<stem>+clip_normal_force/`` for
+the clipped variant of the oblique ones); ``dump.small`` is a small real
 LIGGGHTS dump for the parser tests. Regenerate all of them after an intended
 change with::
 
@@ -119,6 +120,9 @@ def _golden_cases():
     for p in CONFIGS:
         if isinstance(load_scenario(p).bodies[1], WallBody):
             cases.append((f"{p.stem}+wall_cohesion", p, True))
+    for p in CONFIGS:
+        if p.stem.startswith("oblique"):
+            cases.append((f"{p.stem}+clip_normal_force", p, False))
     return cases
 
 
@@ -137,7 +141,10 @@ def test_configs_exist():
     ("name", "path", "wall_cohesion"), _golden_cases(), ids=[c[0] for c in _golden_cases()]
 )
 def test_rendered_decks_match_golden(name, path, wall_cohesion):
-    files = lb.render(load_scenario(path), wall_cohesion=wall_cohesion)
+    scenario = load_scenario(path)
+    if name.endswith("+clip_normal_force"):
+        scenario = dataclasses.replace(scenario, clip_normal_force=True)
+    files = lb.render(scenario, wall_cohesion=wall_cohesion)
     folder = GOLDEN / name
     if REGEN:
         shutil.rmtree(folder, ignore_errors=True)
@@ -198,6 +205,13 @@ def test_model_lines_follow_laws_mapping(law, cap):
     assert model.energy_density == mapping.energy_density
     if law == "sjkr2_paper":
         assert model.energy_density == k / 2
+    assert "limitForce" not in pair + wall_plain + wall_coh  # LIGGGHTS 3.8's default: off
+    clipped = lr.granular_model(law, cap, k, limit_force=True)
+    # a setting of the Hertz normal model: pair and wall alike, after the meshes
+    assert clipped.pair_style() == pair + " limitForce on"
+    assert clipped.wall_gran("w", ["m"]) == wall_plain + " limitForce on"
+    assert clipped.wall_gran("w", ["m"], cohesion=True) == wall_coh + " limitForce on"
+    assert clipped.meta()["limit_force"] is True and model.meta()["limit_force"] is False
 
 
 def test_material_lines_cover_every_type_pair():

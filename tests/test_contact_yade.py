@@ -61,7 +61,10 @@ def scenario(
     every=1,
     gravity=(0, 0, 0),
     cap=None,
+    clip=True,
 ):
+    """A scenario document. ``clip`` (``clip_normal_force``) is on here, unlike the
+    scenario default: most tests check YADE's own (clipped) Mindlin force."""
     return {
         "law": law,
         "friction_cap": cap,
@@ -74,6 +77,7 @@ def scenario(
         "gravity": list(gravity),
         "materials": materials,
         "bodies": bodies,
+        "clip_normal_force": clip,
     }
 
 
@@ -167,12 +171,12 @@ def test_head_on_sphere_wall_matches_analytic_hertz(tmp_path):
 
 
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
-def test_restitution_half(tmp_path, geometry):
-    """e = 0.5: YADE's rebound ratio is 0.550, not 0.5, because it clips the normal force.
+def test_restitution_half_clipped(tmp_path, geometry):
+    """e = 0.5, ``clip_normal_force: true``: the rebound ratio is 0.550, not 0.5.
 
     LIGGGHTS's damping (laws.hertz_normal_force, unclipped) gives exactly e; with
-    YADE's clipping to >= 0 the ODE gives 0.55028 for any e = 0.5 impact, and
-    YADE reproduces that ODE to 1e-4.
+    the clipping to >= 0 (YADE's Mindlin, the callback adds nothing back) the ODE
+    gives 0.55028 for any e = 0.5 impact, and YADE reproduces that ODE to 1e-4.
     """
     m = 4 / 3 * math.pi * R_GLASS**3 * GLASS["density"]
     if geometry == "sphere-sphere":
@@ -185,6 +189,7 @@ def test_restitution_half(tmp_path, geometry):
             e=0.5,
             duration=2e-4,
             every=10,
+            clip=True,
         )
         df, _ = run(tmp_path, "ss", doc)
         ratio = -(df["vx1"].iloc[-1] - df["vx2"].iloc[-1]) / 2.0
@@ -197,6 +202,7 @@ def test_restitution_half(tmp_path, geometry):
             e=0.5,
             duration=2e-4,
             every=10,
+            clip=True,
         )
         df, _ = run(tmp_path, "sw", doc)
         ratio = df["vz1"].iloc[-1] / 1.0
@@ -218,7 +224,7 @@ def test_restitution_half(tmp_path, geometry):
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 @pytest.mark.parametrize("e", [0.2, 0.5])
 def test_unclipped_normal_force_gives_the_restitution(tmp_path, geometry, e):
-    """With unclip_normal the callback restores LIGGGHTS's attractive tail: ratio = e.
+    """Unclipped (the default) the callback restores LIGGGHTS's attractive tail: ratio = e.
 
     Measured at dt = tc/600: ratio/e - 1 = -1.1e-3 (e = 0.2), about -3e-4 (e = 0.5): the
     leapfrog's time-discretisation error (it shrinks with dt; LIGGGHTS's velocity Verlet
@@ -234,6 +240,7 @@ def test_unclipped_normal_force_gives_the_restitution(tmp_path, geometry, e):
             e=e,
             duration=2e-4,
             every=10,
+            clip=False,
         )
     else:
         doc = scenario(
@@ -242,8 +249,9 @@ def test_unclipped_normal_force_gives_the_restitution(tmp_path, geometry, e):
             e=e,
             duration=2e-4,
             every=10,
+            clip=False,
         )
-    df = simulate(tmp_path, geometry, doc, unclip_normal=True)
+    df = simulate(tmp_path, geometry, doc)
     if geometry == "sphere-sphere":
         ratio = -(df["vx1"].iloc[-1] - df["vx2"].iloc[-1]) / 2.0
     else:
@@ -436,7 +444,10 @@ def test_render_resolves_the_cap_and_builds_the_wall(tmp_path):
     assert out["scenario"]["friction_cap"] == "hertz_minus_cohesion"
     run_ = out["run"]
     assert (run_["every"], run_["rows"], run_["steps"]) == (2, 500, 1000)
-    assert run_["wall_cohesion"] is True and run_["unclip_normal"] is False
+    assert run_["wall_cohesion"] is True and run_["unclip_normal"] is False  # clipped
+    del doc["clip_normal_force"]  # the scenario default: unclipped, as LIGGGHTS 3.8
+    unclipped = yade_backend.render(load_scenario(write(tmp_path, "default", doc)))
+    assert unclipped["run"]["unclip_normal"] is True
     v = np.asarray(run_["wall"]["vertices"])
     assert np.allclose(v[:, 2], 0.0)  # in the plane through `point` with `normal`
     # sphere 1's projection lies inside the first triangle, away from the diagonal

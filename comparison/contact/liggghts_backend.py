@@ -63,6 +63,16 @@ DUMP_FORMAT = " ".join(["%d", "%d"] + ["%.17g"] * (len(DUMP_COLUMNS) - 2))
 # ------------------------------------------------------------------ rendering
 
 
+def model_of(scenario: Scenario) -> lr.GranularModel:
+    """The scenario's contact model (``limitForce on`` with ``clip_normal_force``)."""
+    return lr.granular_model(
+        scenario.law,
+        scenario.friction_cap,
+        scenario.cohesion_energy_density,
+        limit_force=scenario.clip_normal_force,
+    )
+
+
 def check_runnable(scenario: Scenario) -> None:
     """Geometric checks the schema cannot make; raises :class:`SimulationFailed`."""
     s1 = scenario.bodies[0]
@@ -112,10 +122,11 @@ def render(scenario: Scenario, *, wall_cohesion: bool = False) -> dict[str, str]
     restitution, friction and the cohesion energy density are the scenario's for
     every type pair. The wall is a ``fix mesh/surface`` of ``wall.stl`` with
     ``fix wall/gran`` without cohesion unless ``wall_cohesion`` (then with the
-    same cohesion model and energy density as the spheres).
+    same cohesion model and energy density as the spheres). With the scenario's
+    ``clip_normal_force`` both the pair style and the wall get ``limitForce on``.
     """
     check_runnable(scenario)
-    model = lr.granular_model(scenario.law, scenario.friction_cap, scenario.cohesion_energy_density)
+    model = model_of(scenario)
     sched = layout.schedule(scenario)
     mats = [scenario.materials[b.material] for b in scenario.bodies]
     young = [m.young for m in mats]
@@ -323,7 +334,7 @@ def simulate(
     scenario cannot be run, LIGGGHTS exits non-zero or writes ``ERROR``, the dump
     is incomplete, or the history holds a non-finite value.
     """
-    workdir = Path(workdir)
+    workdir = Path(workdir).resolve()  # the simulator runs in it: absolute paths only
     files = render(scenario, wall_cohesion=wall_cohesion)
     lr.write_files(files, workdir)
     log = workdir / LOG
@@ -355,7 +366,7 @@ def simulate(
             f"(t = {step * scenario.dt!r} s; timestep too large?)",
             log=str(log),
         )
-    model = lr.granular_model(scenario.law, scenario.friction_cap, scenario.cohesion_energy_density)
+    model = model_of(scenario)
     sched = layout.schedule(scenario)
     meta = {
         "simulator": "liggghts",
@@ -367,6 +378,7 @@ def simulate(
         "steps": sched.steps,
         "cohesion_energy_density": scenario.cohesion_energy_density,
         "geometry": "sphere-wall" if layout.wall(scenario) is not None else "sphere-sphere",
+        "clip_normal_force": scenario.clip_normal_force,
         "liggghts": model.meta(wall_cohesion=wall_cohesion if layout.wall(scenario) else None),
         "wall_time": round(outcome.wall_time, 3),
     }

@@ -80,6 +80,12 @@ class Scenario:
     wall_cohesion: bool = spec(
         "apply the law's cohesion to a sphere-wall contact too (off by default)", default=False
     )
+    clip_normal_force: bool = spec(
+        "clip the Hertz + damping normal force at >= 0 before cohesion is added (YADE's "
+        "Mindlin always does, LIGGGHTS with `limitForce on`); false (default): unclipped, "
+        "as LIGGGHTS 3.8's default, with an attractive viscous tail at the end of a contact",
+        default=False,
+    )
 
 
 def load_scenario(path: str | Path) -> Scenario:

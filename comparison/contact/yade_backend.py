@@ -22,8 +22,10 @@ LIGGGHTS), and the full-step v(n) = v(n-1/2) + a(n) dt/2 (omega likewise).
 At step 0 it records the given v(0) and then sets the stored velocity to
 v(0) − a(0) dt/2, so that YADE's first half-step is velocity Verlet's: the
 sequence x(n) is LIGGGHTS's even when a force acts at t = 0 (gravity, an
-initial overlap). Only difference left at step 0: YADE's shear history takes
-its first increment (v(0) dt) at step 0, LIGGGHTS's at step 1.
+initial overlap). A contact that exists at t = 0 gets its first shear
+increment (v(0) dt) in YADE's step 0 but in LIGGGHTS's step 1 (its step-0
+force does not advance the history); the script takes YADE's back at step 0
+(force, torque and history), so both histories start at step 1.
 
 The contact force on sphere 1 is its body force (YADE keeps gravity out of
 the force container); ``normal_force`` = F·n with n from body 2's centre (or
@@ -34,8 +36,10 @@ the plane; all three are 0 when not touching.
 Beyond :data:`comparison.contact.runner.COLUMNS` the frame carries diagnostics
 (``runner`` writes only the required columns; the raw CSV stays in the work
 directory): ``hertz_normal_force`` (YADE's clipped Hertz + damping normal
-force), ``shear_elastic``, ``shear_force``, ``sliding``, ``n_contacts`` and
-``cohesion_force`` (k A from the overlap, :func:`comparison.laws.cohesion_force`).
+force, always >= 0; the callback adds the attractive part unless the
+scenario's ``clip_normal_force``), ``shear_elastic``, ``shear_force``,
+``sliding``, ``n_contacts`` and ``cohesion_force`` (k A from the overlap,
+:func:`comparison.laws.cohesion_force`).
 """
 
 from __future__ import annotations
@@ -81,16 +85,17 @@ def render(
     scenario: Scenario,
     *,
     wall_cohesion: bool = False,
-    unclip_normal: bool = False,
     callback_cap: bool | None = None,
 ) -> dict[str, Any]:
     """The script's input document (written as ``scenario.json``).
 
-    The keyword options are those of :class:`comparison.yade_cohesion.ContactModel`
-    the scenario file has no key for: ``wall_cohesion`` (cohesion on the wall
-    too), ``unclip_normal`` (LIGGGHTS's unclipped normal force) and
-    ``callback_cap`` (force (True) or forbid (False) the friction cap in the
-    callback; None: the model's choice).
+    The scenario's ``clip_normal_force`` becomes the model's ``unclip_normal``
+    (its negation: YADE's Mindlin clips, the callback adds the attractive part
+    back unless the scenario clips). The keyword options are those of
+    :class:`comparison.yade_cohesion.ContactModel`: ``wall_cohesion`` (cohesion
+    on the wall too; the runner passes the scenario's key) and ``callback_cap``
+    (force (True) or forbid (False) the friction cap in the callback; None: the
+    model's choice).
     """
     sched = layout.schedule(scenario)
     plain = to_plain(scenario)
@@ -115,7 +120,7 @@ def render(
             "rows": sched.rows,
             "steps": sched.steps,
             "wall_cohesion": bool(wall_cohesion),
-            "unclip_normal": bool(unclip_normal),
+            "unclip_normal": not scenario.clip_normal_force,
             "callback_cap": callback_cap,
             "wall": wall,
             "raw_output": RAW,
@@ -219,7 +224,6 @@ def simulate(
     workdir: str | Path,
     *,
     wall_cohesion: bool = False,
-    unclip_normal: bool = False,
     callback_cap: bool | None = None,
     timeout: float = 600.0,
 ) -> ContactRun:
@@ -231,12 +235,11 @@ def simulate(
     Raises :class:`SimulationFailed` (reason, log path) if YADE exits non-zero,
     leaves no complete output, or the history holds a non-finite value.
     """
-    workdir = Path(workdir)
+    workdir = Path(workdir).resolve()  # the simulator runs in it: absolute paths only
     workdir.mkdir(parents=True, exist_ok=True)
     doc = render(
         scenario,
         wall_cohesion=wall_cohesion,
-        unclip_normal=unclip_normal,
         callback_cap=callback_cap,
     )
     write_text_atomic(workdir / INPUT, json.dumps(doc, indent=2, sort_keys=True) + "\n")
@@ -275,13 +278,13 @@ def simulate(
         "steps": sched.steps,
         "cohesion_energy_density": scenario.cohesion_energy_density,
         "geometry": "sphere-wall" if layout.wall(scenario) is not None else "sphere-sphere",
+        "clip_normal_force": scenario.clip_normal_force,
         "yade": {
             "engines": summary["engines"],
             "model": summary["model"],
             "materials": summary["materials"],
             "callback": summary["callback"],
             "facets": summary["facets"],
-            "normal_force_clipped": not unclip_normal,
         },
         "wall_time": round(outcome.wall_time, 3),
     }
