@@ -50,6 +50,8 @@ class Recorder:
 
     def __call__(self) -> None:
         step = O.iter
+        if step == 0:
+            _undo_first_shear_increment()
         if step % self.every == 0:
             self.rows.append(self.row(step))
         if step == 0:
@@ -72,6 +74,38 @@ class Recorder:
                 out.extend((vec[0], vec[1], vec[2]))
         out.extend(_diagnostics(self.ids[0]))
         return out
+
+
+def _undo_first_shear_increment() -> None:
+    """At step 0: take back the shear increment YADE's Mindlin made (LIGGGHTS makes none).
+
+    A contact that exists at t = 0 gets its first elastic shear increment
+    -k_s(δ) v(0) dt in YADE's step 0; LIGGGHTS's setup force at step 0 does not
+    advance the shear history (its first increment, with v(1/2), comes at step
+    1, as YADE's second). So here, after YADE's InteractionLoop of step 0, the
+    elastic part is removed from the force and torque YADE applied (at the
+    contact point) and the shear history is zeroed: the damping part of the
+    force, the step-0 force LIGGGHTS applies, stays. A contact YADE slid at
+    step 0 (cap below |k_s v(0) dt|) is left alone.
+    """
+    zero = Vector3(0, 0, 0)
+    for inter in O.interactions:
+        if not inter.isReal:
+            continue
+        p = inter.phys
+        if p.isSliding:
+            continue
+        se = Vector3(p.shearElastic)
+        cp = inter.geom.contactPoint
+        # YADE applied -shearForce on id1 and +shearForce on id2 at the contact point
+        for body_id, sign in ((inter.id1, 1.0), (inter.id2, -1.0)):
+            body = O.bodies[body_id]
+            O.forces.addF(body_id, se * sign)
+            O.forces.addT(body_id, (cp - body.state.pos).cross(se * sign))
+        p.shearForce = p.shearForce - se
+        p.shearElastic = zero
+        p.usElastic = zero
+        p.usTotal = zero
 
 
 def _div(a: Any, b: Any) -> Any:
@@ -158,6 +192,14 @@ def main(argv: list[str]) -> None:
             PyRunner(command="_contact_recorder()", iterPeriod=1, initRun=True, label="recorder")
         ],
     )
+    # private test hook (the agreement tests' negative control): YADE's default sphere-sphere
+    # kinematics instead of LIGGGHTS's; not part of the scenario schema
+    ratcheting = run.get("avoid_granular_ratcheting")
+    if ratcheting is not None:
+        loop = next(e for e in engines if type(e).__name__ == "InteractionLoop")
+        for functor in loop.geomDispatcher.functors:
+            if type(functor).__name__ == "Ig2_Sphere_Sphere_ScGeom":
+                functor.avoidGranularRatcheting = bool(ratcheting)
     O.engines = engines
     O.dt = sc["dt"]
     steps = int(run["steps"])
