@@ -1,64 +1,76 @@
 """YADE and LIGGGHTS agree contact by contact, for every law.
 
 For each law in ``laws.LAW_NAMES`` x {sphere-sphere, sphere-wall} x {head-on,
-oblique with spin} (20 scenarios) both simulators run the same scenario file
-through :func:`comparison.contact.runner.run_contact`; the normal- and
-tangential-force histories are compared row by row (the rows are the same
+oblique with spin} x e in {0.9, 0.2} (40 cases) both simulators run the same
+scenario file through :func:`comparison.contact.runner.run_contact`; the normal-
+and tangential-force histories are compared row by row (the rows are the same
 times, t = i·output_interval, in both codes). Eight more cases, the four
-cohesive laws x {head-on, oblique} against a wall *with* wall cohesion, set
-the scenario's optional ``wall_cohesion: true``.
+cohesive laws x {head-on, oblique} against a wall *with* wall cohesion (e =
+0.9), set the scenario's optional ``wall_cohesion: true``; ten more, every law x
+{sphere-sphere, sphere-wall} oblique at e = 0.2, set ``clip_normal_force: true``
+(both codes clip the Hertz + damping force at >= 0). The rest run unclipped, the
+scenario default (LIGGGHTS 3.8's default; YADE's callback adds back the part its
+Mindlin clips).
 
 Scenario: the 2018 study's MP spheres (r = 1.05 mm, E = 2.5e8 Pa, nu 0.25, rho
 3500) at ±0.25 m/s (sphere-wall: 0.25 m/s; oblique: plus 0.3 m/s relative
-tangential speed and 300 rad/s of spin), e = 0.9, mu = 0.3, and a *small*
-cohesion energy density k = 3e5 J/m³ (a tenth of the study's) so that the
-cohesion force is a visible 7-16 % of the peak force and the spheres still
-rebound; dt = 2e-7 s (~1 % of the Rayleigh time), 800 steps, 400 rows. The
-wall is of the same material; cohesion is off on walls by default (both
-backends), so the five plain sphere-wall laws differ only by their friction
-cap, which without cohesion is the same.
+tangential speed and 300 rad/s of spin), mu = 0.3, and a *small* cohesion
+energy density k = 3e5 J/m³ (a tenth of the study's) so that the cohesion force
+is a visible 7-16 % of the peak force and the spheres still rebound; dt = 2e-7 s
+(~1 % of the Rayleigh time), 800 steps, 400 rows. The wall is of the same
+material; cohesion is off on walls by default (both backends), so the five plain
+sphere-wall laws differ only by their friction cap, which without cohesion is
+the same.
 
-Measured (2 cores, ~30 s for the 56 runs) and why the differences remain; the
-numbers are max |ΔF| / peak |F_n| over the 28 cases, ``test_report`` prints
-each case:
+Measured (2 cores, ~4.5 min for the 116 runs), max |ΔF| / peak |F_n|;
+``test_report`` prints each case:
 
-* Normal force, raw: 2.1-2.2e-2 in every case. YADE's Mindlin law clips the
-  Hertz+damping normal force at >= 0; LIGGGHTS does not, so at the end of a
-  damped contact LIGGGHTS has a viscous attraction (here ~2 % of the peak
-  force, larger for smaller e) that YADE has not. Clipping LIGGGHTS's force the
-  same way (max(F + F_coh, 0) − F_coh, ``normal_clip``) leaves <= 1.3e-5 (0 to
-  4e-9 without cohesion: the same force to rounding until the clip changes the
-  trajectories; with cohesion the overlaps then differ by <= 1e-4 of the max
-  overlap and so do the cohesion forces).
-* Tangential force, raw: 1.7-5.3e-2 (sphere-wall 5.1-5.3e-2, sphere-sphere
-  1.7-3.8e-2), from three places:
+* Normal force: <= 1.2e-5 at e = 0.9 (head-on sphere-sphere 5.6e-13, walls
+  2.5e-8; it was 2.1-2.2e-2 when YADE clipped and LIGGGHTS did not), <= 3.1e-4 at
+  e = 0.2 (oblique sphere-sphere: the tangential differences below move the
+  spheres apart differently; head-on 7.3e-12, walls 1.2e-8). Both clipped
+  (e = 0.2): <= 1.0e-4 sphere-sphere, 2.3e-9 sphere-wall. Overlap <= 8.5e-6
+  (e = 0.9), 6.3e-5 (e = 0.2) of the max overlap.
+* Tangential force: 1.7-5.3e-2 at e = 0.9, 0.34-0.39 (sphere-sphere) and 0.97
+  (sphere-wall) at e = 0.2, clipped or not. The cause is the stick -> slide
+  onset at first touch. Both codes check only the *elastic* shear force against
+  the cap and add tangential damping while sticking, so a contact that first
+  touches while sliding fast carries several times mu |F_n| until its elastic
+  force reaches the cap (e = 0.2 sphere-wall: ~5x; |beta| is 0.456 there
+  against 0.034 at e = 0.9). YADE's Mindlin adds −k_s(δ_n)·Δu_n each step (tangent stiffness,
+  incremental), LIGGGHTS multiplies the accumulated Δu by k_t(δ_n) (secant):
+  with k ∝ sqrt(δ) and δ growing from 0 the secant force is 1.5-2x larger, so
+  LIGGGHTS starts sliding first (e = 0.2 sphere-wall: 20 steps earlier, row 37
+  against row 47) and in between carries the cap where YADE carries elastic +
+  damping. That tangential impulse then changes the spin (``spin``, max |Δω1| /
+  max |ω1|: <= 2.7e-2 at e = 0.9, 0.07-0.17 at e = 0.2) and the rest of the
+  contact. :func:`test_oblique_wall_onset_is_secant_vs_incremental_shear` checks
+  this step by step on the shipped example. A smaller part, unclipped only: at
+  the end of a contact, where LIGGGHTS's F_HM < 0, YADE's own cap is
+  tan(phi)·(its clipped force 0) = 0 while LIGGGHTS's is mu |F_HM|; the callback
+  restores the normal force but not the shear history YADE has zeroed.
+  ``tangential_core`` (rows with F_HM > 20 % of the peak, past the first 3
+  contact rows): <= 2.5e-2 sphere-sphere, 1.5e-9 sphere-wall at e = 0.9 (the
+  sticking phases: secant vs incremental while δ changes); at e = 0.2 the onset
+  lasts into the core. Where both codes slide (``tangential_sliding``, 96-216
+  rows per oblique case) they agree to <= 1.7e-6: the same cap for every law and
+  both cap semantics.
 
-  - the first rows of a contact: the stick -> slide transition happens one or
-    two steps apart (both codes check only the *elastic* shear force against
-    the cap and add tangential damping while sticking, so a sticking contact
-    can carry several times mu |F_n| there);
-  - the end of a contact, where LIGGGHTS's cap mu |F_n| follows its negative
-    (unclipped) normal force while YADE's is mu·0;
-  - sticking phases inside the contact (``tangential_core``, rows with F_HM >
-    20 % of the peak: 1.6-2.5e-2 for sphere-sphere, 1.5e-9 for sphere-wall,
-    which slides throughout): YADE integrates the shear force incrementally
-    (F_s += −k_s(δ)·Δu_s, the *tangent* stiffness of each step), LIGGGHTS
-    stores the shear displacement and multiplies it by the current stiffness
-    (F_t = −k_t(δ)·u_s, a *secant* stiffness); with k_t ∝ sqrt(δ) the two part
-    whenever the contact sticks while δ changes (here during unloading, where
-    YADE's force stays higher).
-
-  Where both codes slide (``tangential_sliding``, 96-216 rows per oblique
-  case) they agree to <= 1.7e-6: the same cap for every law and both cap
-  semantics (``hertz_minus_cohesion`` in YADE is the callback's cap).
-* Overlap: <= 9.7e-5 of the max overlap.
+Large overlaps and the shipped examples (every ``configs/contact/*.yaml``, run in
+both codes as ``cohesion-study contact`` runs them): see
+:data:`EXAMPLE_TOLERANCE` and the tests at the end. At δ/r = 0.3, sticking with
+spin (``large_overlap_spin_sphere_sphere``), YADE with LIGGGHTS's kinematics
+(``avoidGranularRatcheting=False``) agrees to 1.2e-5 of the peak tangential force
+and 2.0e-5 in the spins; YADE's default kinematics would differ by 14 %.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -66,49 +78,92 @@ import pytest
 import yaml
 
 from comparison import laws
+from comparison.contact import yade_backend
 from comparison.contact.runner import run_contact
-from comparison.contact.scenario import load_scenario
+from comparison.contact.scenario import Scenario, SphereBody, load_scenario
+from comparison.simulators import run_yade
 
 pytestmark = [pytest.mark.yade, pytest.mark.liggghts]
+
+ROOT = Path(__file__).resolve().parent.parent
 
 R = 1.05e-3
 K = 3e5
 MU = 0.3
-E_REST = 0.9
 MP = {"young": 2.5e8, "poisson": 0.25, "density": 3500.0}
 GEOMETRIES = ("sphere-sphere", "sphere-wall")
 MOTIONS = ("head-on", "oblique")
-CASES = list(itertools.product(laws.LAW_NAMES, GEOMETRIES, MOTIONS))
+#: e = 0.9 and the study's e = 0.2.
+RESTITUTIONS = (0.9, 0.2)
 #: Sphere-wall with wall cohesion on (the scenario's ``wall_cohesion: true``).
 WALL_COHESION = "sphere-wall+cohesion"
-WALL_COHESION_CASES = list(
-    itertools.product(("sjkr", "sjkr2", "sjkr2_paper", "linear"), (WALL_COHESION,), MOTIONS)
-)
-ALL_CASES = CASES + WALL_COHESION_CASES
-CASE_IDS = ["-".join(c) for c in ALL_CASES]
+COHESIVE = ("sjkr", "sjkr2", "sjkr2_paper", "linear")
 
-#: Asserted max |ΔF| / peak |F_n| per quantity: the measured worst case over the
-#: 28 cases (in brackets), rounded up. ``test_report`` prints every case.
+
+@dataclass(frozen=True)
+class Case:
+    """One scenario of the module: law, geometry, motion, restitution, clipping."""
+
+    law: str
+    geometry: str
+    motion: str
+    e: float
+    clip: bool = False
+
+    @property
+    def id(self) -> str:
+        clip = "-clip" if self.clip else ""
+        return f"{self.law}-{self.geometry}-{self.motion}-e{self.e}{clip}"
+
+
+#: every law x geometry x motion, at both restitutions, unclipped (the default): 40
+CASES = [
+    Case(law, g, m, e)
+    for e in RESTITUTIONS
+    for law, g, m in itertools.product(laws.LAW_NAMES, GEOMETRIES, MOTIONS)
+]
+#: the cohesive laws against a wall with wall cohesion, e = 0.9: 8
+WALL_COHESION_CASES = [Case(law, WALL_COHESION, m, 0.9) for law in COHESIVE for m in MOTIONS]
+#: ``clip_normal_force: true`` in both codes, oblique, e = 0.2 (where clipping matters): 10
+CLIP_CASES = [Case(law, g, "oblique", 0.2, clip=True) for law in laws.LAW_NAMES for g in GEOMETRIES]
+ALL_CASES = CASES + WALL_COHESION_CASES + CLIP_CASES
+CASE_IDS = [c.id for c in ALL_CASES]
+
+#: Asserted max |ΔF| / peak |F_n| per quantity and restitution: the measured worst
+#: case over the cases (in brackets), rounded up; e = 0.2 includes the clipped cases.
+#: ``test_report`` prints every case.
 TOLERANCE = {
-    "normal": 2.5e-2,  # [2.18e-2] LIGGGHTS's unclipped viscous attraction at the end
-    "normal_clip": 1e-4,  # [1.3e-5] after clipping LIGGGHTS the way YADE clips
-    "overlap": 5e-4,  # [9.7e-5] of the max overlap; trajectories part after the clip
-    "tangential": 6e-2,  # [5.3e-2] stick/slide onset transient, clip tail, stick phases
-    "tangential_core": 3e-2,  # [2.5e-2] F_HM > 20 % of peak: secant vs incremental shear
-    "tangential_sliding": 1e-5,  # [1.7e-6] both codes sliding: at the same cap
+    0.9: {
+        "normal": 2e-5,  # [1.2e-5] oblique sphere-sphere; head-on <= 5.6e-13, walls 2.5e-8
+        "overlap": 1e-5,  # [8.5e-6] of the max overlap
+        "tangential": 6e-2,  # [5.3e-2] stick -> slide onset, the unclipped tail
+        "tangential_core": 3e-2,  # [2.5e-2] F_HM > 20 % of peak: secant vs incremental shear
+        "tangential_sliding": 3e-6,  # [1.7e-6] both codes sliding: at the same cap
+        "spin": 3e-2,  # [2.7e-2] max |Δω1| / max |ω1|
+    },
+    0.2: {
+        "normal": 4e-4,  # [3.1e-4] oblique sphere-sphere (trajectories part); walls 1.2e-8
+        "overlap": 1e-4,  # [6.3e-5]
+        "tangential": 1.0,  # [0.97] the stick -> slide onset, 20 steps apart (see above)
+        "tangential_core": 1.0,  # [0.97] the onset lasts into the core
+        "tangential_sliding": 1e-9,  # [6.7e-10] sphere-wall (sphere-sphere: never both)
+        "spin": 0.2,  # [0.17] the onset's tangential impulse differs
+    },
 }
+#: Head-on (no tangential force): the normal force and overlap agree to rounding.
+HEAD_ON_TOLERANCE = {"normal": 5e-8, "overlap": 1e-8}  # [2.5e-8, 6.1e-9] walls
 #: Rows where the Hertz–Mindlin force exceeds this fraction of the peak (and that are
 #: past the first ``ONSET_ROWS`` contact rows) are the contact's "core".
 CORE_FRACTION = 0.2
 ONSET_ROWS = 3
 
 
-def scenario_doc(law: str, geometry: str, motion: str) -> dict:
+def scenario_doc(case: Case) -> dict:
     """The scenario file content of one case (keys exactly as the schema)."""
-    extra = {"wall_cohesion": True} if geometry == WALL_COHESION else {}
+    extra = {"wall_cohesion": True} if case.geometry == WALL_COHESION else {}
     gap = 2e-6
-    oblique = motion == "oblique"
-    if geometry == "sphere-sphere":  # sphere-wall and sphere-wall+cohesion: the wall case
+    oblique = case.motion == "oblique"
+    if case.geometry == "sphere-sphere":  # sphere-wall and sphere-wall+cohesion: the wall case
         v = [0.25, 0.15 if oblique else 0.0, 0.0]
         bodies = [
             {"shape": "sphere", "radius": R, "material": "mp", "position": [-R - gap, 0.0, 0.0],
@@ -125,17 +180,18 @@ def scenario_doc(law: str, geometry: str, motion: str) -> dict:
              "normal": [0.0, 0.0, 1.0]},
         ]  # fmt: skip
     return {
-        "law": law,
+        "law": case.law,
         "friction_cap": None,
         "dt": 2e-7,
         "duration": 1.6e-4,
         "output_interval": 4e-7,
-        "restitution": E_REST,
+        "restitution": case.e,
         "friction": MU,
         "cohesion_energy_density": K,
         "gravity": [0.0, 0.0, 0.0],
         "materials": {"mp": MP},
         "bodies": bodies,
+        "clip_normal_force": case.clip,
         **extra,
     }
 
@@ -146,43 +202,41 @@ class Comparison:
 
     peak: float
     normal: float
-    normal_clip: float
     tangential: float
     tangential_core: float
     tangential_sliding: float
     sliding_rows: int
     overlap: float
+    spin: float
 
 
-def _hertz_part(law: str, geometry: str, frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+def _hertz_part(case: Case, frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """(F_HM, F_coh): the Hertz+damping normal force and the cohesion force of each row."""
     ov = frame["overlap"].to_numpy()
-    if geometry == "sphere-sphere":
-        f_coh = np.where(ov > 0, laws.cohesion_force(law, K, ov, R, R), 0.0)
-    elif geometry == WALL_COHESION:
-        f_coh = np.where(ov > 0, laws.cohesion_force(law, K, ov, R), 0.0)
+    if case.geometry == "sphere-sphere":
+        f_coh = np.where(ov > 0, laws.cohesion_force(case.law, K, ov, R, R), 0.0)
+    elif case.geometry == WALL_COHESION:
+        f_coh = np.where(ov > 0, laws.cohesion_force(case.law, K, ov, R), 0.0)
     else:
         f_coh = np.zeros(len(ov))  # no cohesion on walls
     return frame["normal_force"].to_numpy() + f_coh, f_coh
 
 
-def compare(law: str, geometry: str, yade: pd.DataFrame, lig: pd.DataFrame) -> Comparison:
+def compare(case: Case, yade: pd.DataFrame, lig: pd.DataFrame) -> Comparison:
     """Row-by-row differences of the two histories (same times).
 
-    ``normal_clip`` compares YADE with LIGGGHTS's normal force clipped as YADE
-    clips it (Hertz+damping part >= 0). ``tangential_core`` looks only at rows
-    where both codes' Hertz–Mindlin force exceeds :data:`CORE_FRACTION` of the
-    peak, past the first :data:`ONSET_ROWS` contact rows; ``tangential_sliding``
-    at the core rows where both codes slide (tangential force at their cap).
+    ``tangential_core`` looks only at rows where both codes' Hertz–Mindlin force
+    exceeds :data:`CORE_FRACTION` of the peak, past the first :data:`ONSET_ROWS`
+    contact rows; ``tangential_sliding`` at the core rows where both codes slide
+    (tangential force at their cap); ``spin`` is max |Δω1| / max |ω1| (0 head-on).
     """
     assert len(yade) == len(lig), "both codes must write the same rows"
     np.testing.assert_allclose(yade["time"], lig["time"], rtol=1e-12, atol=1e-18)
     peak = float(lig["normal_force"].abs().max())
     touching = lig["overlap"].to_numpy() > 0
-    hm_l, coh_l = _hertz_part(law, geometry, lig)
-    hm_y, coh_y = _hertz_part(law, geometry, yade)
+    hm_l, coh_l = _hertz_part(case, lig)
+    hm_y, coh_y = _hertz_part(case, yade)
     fn_l = lig["normal_force"].to_numpy()
-    fn_clip = np.where(touching, np.maximum(hm_l, 0.0) - coh_l, 0.0)
     fn_y = yade["normal_force"].to_numpy()
     ft_l = lig["tangential_force"].to_numpy()
     ft_y = yade["tangential_force"].to_numpy()
@@ -192,50 +246,62 @@ def compare(law: str, geometry: str, yade: pd.DataFrame, lig: pd.DataFrame) -> C
     if rows.size > ONSET_ROWS:
         core[rows[ONSET_ROWS] :] = True
     core &= (hm_l > CORE_FRACTION * peak) & (hm_y > CORE_FRACTION * peak)
-    cap = laws.resolve_cap(law, None)
+    cap = laws.resolve_cap(case.law, None)
     with np.errstate(divide="ignore", invalid="ignore"):
         # at the cap (not above it: a sticking contact's damping can exceed the cap)
         slide_l = np.abs(ft_l / laws.coulomb_cap(MU, hm_l, coh_l, cap) - 1.0) < 1e-6
         slide_y = np.abs(ft_y / laws.coulomb_cap(MU, hm_y, coh_y, cap) - 1.0) < 1e-6
     sliding = core & slide_l & slide_y
     d_ov = np.max(np.abs(yade["overlap"].to_numpy() - lig["overlap"].to_numpy()))
+    w = ["wx1", "wy1", "wz1"]
+    w_l, w_y = lig[w].to_numpy(), yade[w].to_numpy()
+    w_max = float(np.linalg.norm(w_l, axis=1).max())
+    spin = float(np.linalg.norm(w_y - w_l, axis=1).max() / w_max) if w_max > 0 else 0.0
     return Comparison(
         peak=peak,
         normal=float(np.max(np.abs(fn_y - fn_l)) / peak),
-        normal_clip=float(np.max(np.abs(fn_y - fn_clip)) / peak),
         tangential=float(dft.max()),
         tangential_core=float(dft[core].max()) if core.any() else 0.0,
         tangential_sliding=float(dft[sliding].max()) if sliding.any() else 0.0,
         sliding_rows=int(sliding.sum()),
         overlap=float(d_ov / lig["overlap"].max()),
+        spin=spin,
     )
 
 
-@pytest.fixture(scope="module")
-def results(tmp_path_factory) -> dict[tuple[str, str, str], object]:
-    """Run all 56 simulations, two at a time (one per core); value: frames or the error."""
-    root = tmp_path_factory.mktemp("agreement")
-    jobs = []
-    for case in ALL_CASES:
-        folder = root / "-".join(case)
-        folder.mkdir()
-        path = folder / "scenario.yaml"
-        path.write_text(yaml.safe_dump(scenario_doc(*case), sort_keys=False))
-        for sim in ("yade", "liggghts"):
-            jobs.append((case, sim, path, folder / sim))
+def _run_all(root: Path, jobs: list[tuple[object, str, Path, Path]]) -> dict:
+    """Run ``(key, simulator, scenario file, out dir)`` jobs two at a time (one per core).
+
+    Returns ``{key: {simulator: contact.csv frame or the exception}}``.
+    """
 
     def run(job):
-        case, sim, path, out = job
+        key, sim, path, out = job
         try:
-            return case, sim, pd.read_csv(run_contact(path, sim, out))
+            return key, sim, pd.read_csv(run_contact(path, sim, out))
         except Exception as err:  # reported by the test of that case
-            return case, sim, err
+            return key, sim, err
 
     frames: dict = {}
     with ThreadPoolExecutor(max_workers=2) as pool:
-        for case, sim, value in pool.map(run, jobs):
-            frames.setdefault(case, {})[sim] = value
+        for key, sim, value in pool.map(run, jobs):
+            frames.setdefault(key, {})[sim] = value
     return frames
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory) -> dict:
+    """Run every case in both codes; value: frames or the error."""
+    root = tmp_path_factory.mktemp("agreement")
+    jobs = []
+    for case in ALL_CASES:
+        folder = root / case.id
+        folder.mkdir()
+        path = folder / "scenario.yaml"
+        path.write_text(yaml.safe_dump(scenario_doc(case), sort_keys=False))
+        for sim in ("yade", "liggghts"):
+            jobs.append((case, sim, path, folder / sim))
+    return _run_all(root, jobs)
 
 
 def _frames(results, case) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -248,27 +314,45 @@ def _frames(results, case) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 @pytest.mark.parametrize("case", ALL_CASES, ids=CASE_IDS)
 def test_force_histories_agree(case, results):
-    law, geometry, motion = case
     yade, lig = _frames(results, case)
-    c = compare(law, geometry, yade, lig)
-    for name, tol in TOLERANCE.items():
+    c = compare(case, yade, lig)
+    for name, tol in TOLERANCE[case.e].items():
         assert getattr(c, name) <= tol, (name, c)
-    if motion == "head-on":
+    if case.motion == "head-on":
+        for name, tol in HEAD_ON_TOLERANCE.items():
+            assert getattr(c, name) <= tol, (name, c)
         assert lig["tangential_force"].max() < 1e-9 * c.peak
         assert yade["tangential_force"].max() < 1e-6 * c.peak
-    else:  # the comparison at the cap is not empty
-        assert c.sliding_rows > (150 if geometry == "sphere-wall" else 50)
-    if geometry == WALL_COHESION:  # the wall's cohesion is a visible part of the force
-        assert laws.cohesion_force(law, K, lig["overlap"].max(), R) > 0.03 * c.peak
+    elif case.geometry != "sphere-sphere" or case.e == 0.9:  # the cap comparison is not empty
+        assert c.sliding_rows > (100 if case.geometry != "sphere-sphere" else 50)
+    if case.geometry == WALL_COHESION:  # the wall's cohesion is a visible part of the force
+        assert laws.cohesion_force(case.law, K, lig["overlap"].max(), R) > 0.03 * c.peak
+    # unclipped, LIGGGHTS's viscous tail makes the force attractive; clipped it stays >= -F_coh
+    hm_l = _hertz_part(case, lig)[0]
+    if case.clip:
+        assert hm_l.min() >= -1e-9 * c.peak  # to the rounding of F_coh from the CSV
+    elif case.geometry != WALL_COHESION:
+        assert hm_l.min() < -0.01 * c.peak
 
 
 def test_cohesion_is_a_visible_fraction(results):
-    """The scenario is chosen so that cohesion matters: 5-20 % of the peak force."""
-    for law in ("sjkr", "sjkr2", "sjkr2_paper", "linear"):
-        _, lig = _frames(results, (law, "sphere-sphere", "head-on"))
-        ov = lig["overlap"].max()
-        frac = laws.cohesion_force(law, K, ov, R, R) / lig["normal_force"].max()
-        assert 0.05 < frac < 0.25, (law, frac)
+    """The scenario is chosen so that cohesion matters: 5-25 % of the peak force."""
+    for e in RESTITUTIONS:
+        for law in COHESIVE:
+            _, lig = _frames(results, Case(law, "sphere-sphere", "head-on", e))
+            ov = lig["overlap"].max()
+            frac = laws.cohesion_force(law, K, ov, R, R) / lig["normal_force"].max()
+            assert 0.05 < frac < 0.25, (law, e, frac)
+
+
+def test_clipping_matters_at_e_02(results):
+    """The clipped and unclipped runs differ visibly (the key is not a no-op in either code)."""
+    for sim in ("yade", "liggghts"):
+        for g in GEOMETRIES:
+            a = results[Case("sjkr2", g, "oblique", 0.2)][sim]
+            b = results[Case("sjkr2", g, "oblique", 0.2, clip=True)][sim]
+            peak = float(a["normal_force"].max())
+            assert np.max(np.abs(a["normal_force"] - b["normal_force"])) > 0.05 * peak, (sim, g)
 
 
 def test_report(results, capsys):
@@ -278,14 +362,14 @@ def test_report(results, capsys):
         try:
             yade, lig = _frames(results, case)
         except Exception as err:
-            rows.append(f"{'-'.join(case):42s} failed: {err}")
+            rows.append(f"{case.id:48s} failed: {err}")
             continue
-        c = compare(case[0], case[1], yade, lig)
+        c = compare(case, yade, lig)
         rows.append(
-            f"{'-'.join(case):42s} {c.peak:6.4f} N  Fn {c.normal:.1e}  Fn(clip) "
-            f"{c.normal_clip:.1e}  Ft {c.tangential:.1e}  Ft(core) {c.tangential_core:.1e}  "
+            f"{case.id:48s} {c.peak:6.4f} N  Fn {c.normal:.1e}  Ft {c.tangential:.1e}  "
+            f"Ft(core) {c.tangential_core:.1e}  "
             f"Ft(sliding, {c.sliding_rows:3d} rows) {c.tangential_sliding:.1e}  "
-            f"overlap {c.overlap:.1e}"
+            f"overlap {c.overlap:.1e}  spin {c.spin:.1e}"
         )
     with capsys.disabled():
         print("\nYADE vs LIGGGHTS: max |dF| / peak |Fn|\n" + "\n".join(rows))
@@ -293,9 +377,220 @@ def test_report(results, capsys):
 
 
 def test_scenario_docs_are_valid(tmp_path):
-    assert len(CASES) == 20
-    for case in CASES:
-        path = tmp_path / ("-".join(case) + ".yaml")
-        path.write_text(yaml.safe_dump(scenario_doc(*case), sort_keys=False))
+    assert len(CASES) == 40 and len(ALL_CASES) == 58
+    for case in ALL_CASES:
+        path = tmp_path / (case.id + ".yaml")
+        path.write_text(yaml.safe_dump(scenario_doc(case), sort_keys=False))
         s = load_scenario(path)
-        assert s.law == case[0] and round(s.duration / s.dt) == 800
+        assert s.law == case.law and round(s.duration / s.dt) == 800
+        assert (s.restitution, s.clip_normal_force) == (case.e, case.clip)
+
+
+# ------------------------------------------------------------------ the shipped examples
+
+EXAMPLES = sorted((ROOT / "configs" / "contact").glob("*.yaml"))
+LARGE = ROOT / "configs" / "contact" / "large_overlap_spin_sphere_sphere.yaml"
+ONSET = ROOT / "configs" / "contact" / "oblique_spin_sphere_wall.yaml"
+
+#: Asserted per example and quantity (see :func:`example_differences`): the measured
+#: value in brackets, rounded up.
+EXAMPLE_TOLERANCE: dict[str, dict[str, float]] = {
+    "cohesive_pair_at_rest": {  # [2.1e-15, 0, 0, 1.1e-12, 0]
+        "normal": 1e-14, "tangential": 1e-12, "overlap": 1e-12, "velocity": 1e-11, "spin": 1e-12,
+    },
+    "head_on_sphere_sphere": {  # [2.4e-13, 0, 0, 1.2e-15, 0]
+        "normal": 1e-12, "tangential": 1e-12, "overlap": 1e-12, "velocity": 1e-14, "spin": 1e-12,
+    },
+    "head_on_sphere_wall": {  # [1.6e-8, 0, 5.0e-9, 3.0e-9, 0]
+        "normal": 3e-8, "tangential": 1e-12, "overlap": 1e-8, "velocity": 1e-8, "spin": 1e-12,
+    },
+    "large_overlap_spin_sphere_sphere": {  # [7.3e-10, 5.4e-7, 9.6e-10, 9.3e-6, 2.0e-5]
+        "normal": 2e-9, "tangential": 1e-6, "overlap": 2e-9, "velocity": 2e-5, "spin": 3e-5,
+    },
+    "oblique_spin_sphere_sphere": {  # [2.7e-5, 7.3e-2, core 3.5e-2, 1.9e-5, 4.1e-3, 9.6e-3]
+        "normal": 4e-5, "tangential": 8e-2, "tangential_core": 4e-2, "overlap": 3e-5,
+        "velocity": 5e-3, "spin": 1.1e-2,
+    },
+    "oblique_spin_sphere_wall": {  # [1.7e-8, 0.297, core 1.1e-9, 5.0e-9, 5.0e-3, 1.9e-2]
+        # tangential: the onset, test_oblique_wall_onset_is_secant_vs_incremental_shear
+        "normal": 3e-8, "tangential": 0.31, "tangential_core": 2e-9, "overlap": 1e-8,
+        "velocity": 6e-3, "spin": 2e-2,
+    },
+}  # fmt: skip
+
+
+def _hertz_scale(s: Scenario, frame: pd.DataFrame) -> np.ndarray:
+    """The Hertz + damping part of each row's normal force (normal force + cohesion)."""
+    ov = frame["overlap"].to_numpy()
+    spheres = [b for b in s.bodies if isinstance(b, SphereBody)]
+    k = s.cohesion_energy_density
+    if len(spheres) == 2:
+        coh = laws.cohesion_force(s.law, k, ov, spheres[0].radius, spheres[1].radius)
+    elif s.wall_cohesion:
+        coh = laws.cohesion_force(s.law, k, ov, spheres[0].radius)
+    else:
+        coh = np.zeros(len(ov))
+    return frame["normal_force"].to_numpy() + np.where(ov > 0, coh, 0.0)
+
+
+def example_differences(s: Scenario, yade: pd.DataFrame, lig: pd.DataFrame) -> dict[str, float]:
+    """max |Δ| of one example: forces over the peak Hertz force (normal force plus
+    cohesion: at rest the net force is ~0), the overlap over the max overlap, the
+    velocities and spins over their max; ``tangential_core``: rows where both codes'
+    Hertz force exceeds :data:`CORE_FRACTION` of its peak."""
+    assert len(yade) == len(lig)
+    hm_l, hm_y = _hertz_scale(s, lig), _hertz_scale(s, yade)
+    scale = float(np.abs(hm_l).max())
+    out = {}
+    for name, col in (("normal", "normal_force"), ("tangential", "tangential_force")):
+        out[name] = float(np.abs(yade[col] - lig[col]).max() / scale)
+    core = (hm_l > CORE_FRACTION * scale) & (hm_y > CORE_FRACTION * scale)
+    dft = np.abs(yade["tangential_force"] - lig["tangential_force"]).to_numpy()
+    out["tangential_core"] = float(dft[core].max() / scale) if core.any() else 0.0
+    out["overlap"] = float(np.abs(yade["overlap"] - lig["overlap"]).max() / lig["overlap"].max())
+    for name, c in (("velocity", "v"), ("spin", "w")):
+        cols = [col for col in lig.columns if col[:2] in (c + "x", c + "y", c + "z")]
+        ref = float(np.abs(lig[cols].to_numpy()).max())
+        d = float(np.abs(yade[cols].to_numpy() - lig[cols].to_numpy()).max())
+        out[name] = d / ref if ref > 0 else d
+    return out
+
+
+def _yade_with_ratcheting(path: Path, work: Path) -> pd.DataFrame:
+    """YADE's default sphere–sphere kinematics (``avoidGranularRatcheting=True``).
+
+    Through the script's private ``avoid_granular_ratcheting`` run key; the
+    backend never sets it.
+    """
+    s = load_scenario(path)
+    doc = yade_backend.render(s)
+    doc["run"]["avoid_granular_ratcheting"] = True
+    work.mkdir(parents=True)
+    (work / yade_backend.INPUT).write_text(json.dumps(doc))
+    log = work / yade_backend.LOG
+    outcome = run_yade(
+        yade_backend.SCRIPT, [str(work / yade_backend.INPUT), str(work)], work, log=log
+    )
+    assert outcome.returncode == 0, log.read_text()[-3000:]
+    return yade_backend.contact_frame(yade_backend.read_raw(work / yade_backend.RAW), s)
+
+
+@pytest.fixture(scope="module")
+def examples(tmp_path_factory) -> dict:
+    """Every shipped example in both codes (as ``cohesion-study contact`` runs it), the
+    YADE raw output, and the large-overlap example with YADE's default kinematics."""
+    root = tmp_path_factory.mktemp("examples")
+    jobs = [(p.stem, sim, p, root / p.stem / sim) for p in EXAMPLES for sim in ("yade", "liggghts")]
+    frames = _run_all(root, jobs)
+    for p in EXAMPLES:
+        raw = root / p.stem / "yade" / "work-yade" / yade_backend.RAW
+        frames[p.stem]["yade-raw"] = pd.read_csv(raw) if raw.exists() else None
+    frames[LARGE.stem]["yade-ratcheting"] = _yade_with_ratcheting(LARGE, root / "ratcheting")
+    return frames
+
+
+def test_examples_are_all_covered():
+    assert {p.stem for p in EXAMPLES} == set(EXAMPLE_TOLERANCE)
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_shipped_example_agrees(path, examples, capsys):
+    got = examples[path.stem]
+    for sim in ("yade", "liggghts"):
+        if isinstance(got[sim], BaseException):
+            raise got[sim]
+    d = example_differences(load_scenario(path), got["yade"], got["liggghts"])
+    with capsys.disabled():
+        print(f"\n{path.stem}: " + "  ".join(f"{k} {v:.2e}" for k, v in d.items()))
+    for name, tol in EXAMPLE_TOLERANCE[path.stem].items():
+        assert d[name] <= tol, (name, d)
+
+
+def test_large_overlap_parity_and_the_ratcheting_negative_control(examples):
+    """delta/r = 0.3, sticking, with spin: YADE (LIGGGHTS's kinematics) and LIGGGHTS agree
+    to ~1e-5; YADE's default ``avoidGranularRatcheting=True`` would differ by ~14 %.
+
+    Measured: max |ΔFt| / peak Ft 1.2e-5, max |Δω| / max |ω| 2.0e-5, max |ΔFn| / F_HM
+    9e-10; with ratcheting 0.14 and 0.14 (its shear increment is scaled by
+    2r/(2r − δ) = 1.18 and the spins' lever is r instead of r − δ/2).
+    """
+    s = load_scenario(LARGE)
+    got = examples[LARGE.stem]
+    for sim in ("yade", "liggghts"):
+        if isinstance(got[sim], BaseException):
+            raise got[sim]
+    yade, lig, ratch = got["yade"], got["liggghts"], got["yade-ratcheting"]
+    r = s.bodies[0].radius
+    soft = s.materials["soft"]
+    ystar = laws.effective_young(soft.young, soft.poisson, soft.young, soft.poisson)
+    eq = laws.equilibrium_overlap(s.law, s.cohesion_energy_density, ystar, r, r)
+    assert lig["overlap"].iloc[0] == pytest.approx(eq, rel=1e-9)  # starts at equilibrium
+    ov = lig["overlap"].to_numpy() / r
+    assert 0.295 < ov.min() and ov.max() < 0.305  # and stays there
+    assert got["yade-raw"]["sliding"].sum() == 0  # sticks throughout: where kinematics matter
+    hertz = float(np.abs(_hertz_scale(s, lig)).max())
+    ft_peak = float(lig["tangential_force"].max())
+    assert ft_peak > 0.04 * hertz
+
+    def diffs(a: pd.DataFrame) -> tuple[float, float, float]:
+        dft = float(np.abs(a["tangential_force"] - lig["tangential_force"]).max()) / ft_peak
+        w = ["wz1", "wz2"]
+        dw = float(np.abs(a[w].to_numpy() - lig[w].to_numpy()).max())
+        dfn = float(np.abs(a["normal_force"] - lig["normal_force"]).max()) / hertz
+        return dft, dw / float(np.abs(lig[w].to_numpy()).max()), dfn
+
+    dft, dw, dfn = diffs(yade)
+    assert dft < 3e-5 and dw < 5e-5 and dfn < 1e-8, (dft, dw, dfn)  # [1.2e-5, 2.0e-5, 9e-10]
+    dft_r, dw_r, _ = diffs(ratch)
+    assert dft_r > 0.1 and dw_r > 0.1, (dft_r, dw_r)  # [0.14, 0.14]
+
+
+def test_oblique_wall_onset_is_secant_vs_incremental_shear(tmp_path, examples):
+    """The 30 % tangential difference at first touch of ``oblique_spin_sphere_wall``.
+
+    Both codes check only the *elastic* shear force against the cap and add
+    tangential damping while sticking; at first touch the contact point slides at
+    5 m/s, so the sticking force is ~7x the cap (226 N vs 29 N, two steps in). Each
+    step YADE's Mindlin adds −k_s(δ_n)·Δu_n to its elastic force (tangent stiffness,
+    incremental), LIGGGHTS adds Δu_n to a stored displacement and multiplies the sum
+    by k_t(δ_n) (secant). With k ∝ sqrt(δ) and δ growing from 0, the secant force is
+    1.5-2x the incremental one; it reaches mu·F_n at step 259 (LIGGGHTS slides), the
+    incremental one at step 264 (YADE slides). In steps 259-263 LIGGGHTS carries the
+    cap (46-53 N), YADE elastic + damping (350-398 N): |ΔF| up to 345 N, 30.6 % of the
+    1127 N peak. Checked here step by step (output every step): the secant rule
+    applied to YADE's own elastic increments gives LIGGGHTS's onset step exactly and
+    LIGGGHTS − YADE while both stick to 1 %. It is intrinsic to the two shear models,
+    not to the harness.
+    """
+    doc = yaml.safe_load(ONSET.read_text())
+    doc["output_interval"] = doc["dt"]
+    doc["duration"] = 3e-5  # to step 300: first touch at step 250
+    path = tmp_path / "onset.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    yade = pd.read_csv(run_contact(path, "yade", tmp_path / "yade"))
+    lig = pd.read_csv(run_contact(path, "liggghts", tmp_path / "liggghts"))
+    raw = pd.read_csv(tmp_path / "yade" / "work-yade" / yade_backend.RAW)
+    ov = yade["overlap"].to_numpy()
+    np.testing.assert_allclose(ov, lig["overlap"], rtol=0, atol=1e-9 * ov.max())  # same path
+    f = int(np.flatnonzero(ov > 0)[0])
+    assert f == 250
+    mu = doc["friction"]
+    cap = mu * lig["normal_force"].to_numpy()
+    ft_l = lig["tangential_force"].to_numpy()
+    ft_y = yade["tangential_force"].to_numpy()
+    se = raw["shear_elastic"].to_numpy()  # YADE's elastic shear force (collinear here)
+    root = np.sqrt(np.where(ov > 0, ov, np.nan))  # k_s / k_s(1)
+    du = np.diff(se, prepend=0.0) / root  # k_s(1)·Δu of each step
+    secant = root * np.nancumsum(np.where(np.arange(len(ov)) >= f, du, 0.0))
+    slide_l = np.flatnonzero(np.abs(ft_l / np.where(cap > 0, cap, np.inf) - 1) < 1e-9)
+    slide_y = np.flatnonzero(raw["sliding"].to_numpy() == 1)
+    first_l, first_y = int(slide_l[0]), int(slide_y[0])
+    assert (first_l, first_y) == (259, 264)
+    assert int(np.flatnonzero(secant[f:] > cap[f:])[0]) + f == first_l
+    stick = np.arange(f + 1, first_l)
+    np.testing.assert_allclose(ft_l[stick] - ft_y[stick], secant[stick] - se[stick], rtol=1e-2)
+    lag = np.arange(first_l, first_y)
+    peak = float(examples[ONSET.stem]["liggghts"]["normal_force"].max())  # the full run's
+    assert float(np.max(ft_y[lag] - ft_l[lag])) / peak == pytest.approx(0.306, abs=0.002)
+    after = np.arange(first_y, len(ov))
+    np.testing.assert_allclose(ft_y[after], ft_l[after], rtol=1e-6)  # both slide: same cap
