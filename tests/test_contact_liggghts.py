@@ -476,8 +476,10 @@ def test_every_config_runs_through_the_runner(path, tmp_path):
     s = load_scenario(path)
     assert list(frame.columns) == expected_columns(s)
     assert (tmp_path / "meta.json").exists()
-    if path.stem != "cohesive_pair_at_rest":
+    if path.stem.startswith(("head_on", "oblique")):  # impacts: they touch and separate
         assert frame["normal_force"].max() > 0 and frame["overlap"].iloc[-1] == 0.0
+    else:  # held together by cohesion from the start
+        assert (frame["overlap"] > 0).all()
 
 
 # ------------------------------------------------------------------ failures
