@@ -130,10 +130,9 @@ class GranularModel:
     law: str
     cap: str
     mapping: laws.LiggghtsCohesion
-    #: ``limitForce on``: the Hertz + damping normal force clipped at >= 0 before the
-    #: cohesion is added (``normal_model_hertz.h``), as YADE's Mindlin clips it.
-    #: LIGGGHTS 3.8's default is off: an attractive viscous tail at the end of a contact.
-    limit_force: bool = False
+    #: Clip the Hertz + damping normal force at >= 0 (``limitForce on``; YADE's Mindlin
+    #: always clips). LIGGGHTS's default is off.
+    clip: bool = False
 
     @property
     def cohesion(self) -> str | None:
@@ -162,16 +161,16 @@ class GranularModel:
         return " ".join(args)
 
     def settings_args(self, *, cohesion: bool = True) -> str:
-        """The model settings: ``[tangential_reduce on] [limitForce on]`` or nothing.
+        """The model settings: ``tangential_reduce on``, ``limitForce on``, or nothing.
 
         ``tangential_reduce`` is a setting of the cohesion model, so it exists
-        only with one; ``limitForce`` one of the Hertz normal model (pair and
-        wall alike). LIGGGHTS's default is ``off`` for both.
+        only with one; ``limitForce`` one of the Hertz model. LIGGGHTS's defaults
+        are ``off``.
         """
         out = []
         if cohesion and self.cohesion is not None and self.tangential_reduce:
             out.append("tangential_reduce on")
-        if self.limit_force:
+        if self.clip:
             out.append("limitForce on")
         return " ".join(out)
 
@@ -207,29 +206,26 @@ class GranularModel:
             "tangential": "history",
             "cohesion": self.cohesion,
             "tangential_reduce": self.tangential_reduce,
-            "limit_force": self.limit_force,
             "cohesion_energy_density": self.energy_density,
             "pair_style": self.pair_style().split(None, 1)[1],
+            "limit_force": self.clip,
         }
         if wall_cohesion is not None:
             out["wall_cohesion"] = bool(wall_cohesion and self.cohesion is not None)
         return out
 
 
-def granular_model(
-    law: str, cap: str | None, k: float, *, limit_force: bool = False
-) -> GranularModel:
+def granular_model(law: str, cap: str | None, k: float, *, clip: bool = False) -> GranularModel:
     """The contact model of ``law`` with friction cap ``cap`` (None: the law's default).
+
+    ``clip`` clips the Hertz + damping normal force at >= 0 (``limitForce on``).
 
     ``k`` is the scenario's cohesion energy density; the value written into the
     deck is :attr:`GranularModel.energy_density` (half of ``k`` for
     ``sjkr2_paper``, see :func:`comparison.laws.liggghts_cohesion`).
-    ``limit_force`` writes ``limitForce on`` (see :attr:`GranularModel.limit_force`).
     """
     resolved = laws.resolve_cap(law, cap)
-    return GranularModel(
-        law, resolved, laws.liggghts_cohesion(law, resolved, k), limit_force=limit_force
-    )
+    return GranularModel(law, resolved, laws.liggghts_cohesion(law, resolved, k), clip)
 
 
 # ------------------------------------------------------------------ materials

@@ -40,9 +40,12 @@ Measured (2 cores, ~4.5 min for the 116 runs), max |ΔF| / peak |F_n|;
   against 0.034 at e = 0.9). YADE's Mindlin adds −k_s(δ_n)·Δu_n each step (tangent stiffness,
   incremental), LIGGGHTS multiplies the accumulated Δu by k_t(δ_n) (secant):
   with k ∝ sqrt(δ) and δ growing from 0 the secant force is 1.5-2x larger, so
-  LIGGGHTS starts sliding first (e = 0.2 sphere-wall: 20 steps earlier, row 37
-  against row 47) and in between carries the cap where YADE carries elastic +
-  damping. That tangential impulse then changes the spin (``spin``, max |Δω1| /
+  LIGGGHTS starts sliding first (asserted; ``test_report`` prints the rows): at
+  e = 0.9 in the same or the next row (2 steps), at e = 0.2 against the wall 10
+  rows earlier (row 37 against 47), sphere-sphere 130-160 rows earlier (row 42-43
+  against 172-205: YADE's elastic force stays below the cap while the strongly
+  damped contact sticks), and in between it carries the cap where YADE carries
+  elastic + damping. That tangential impulse then changes the spin (``spin``, max |Δω1| /
   max |ω1|: <= 2.7e-2 at e = 0.9, 0.07-0.17 at e = 0.2) and the rest of the
   contact. :func:`test_oblique_wall_onset_is_secant_vs_incremental_shear` checks
   this step by step on the shipped example. A smaller part, unclipped only: at
@@ -208,6 +211,9 @@ class Comparison:
     sliding_rows: int
     overlap: float
     spin: float
+    #: first contact row at the cap in LIGGGHTS and in YADE (-1: never)
+    onset_liggghts: int = -1
+    onset_yade: int = -1
 
 
 def _hertz_part(case: Case, frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -252,6 +258,7 @@ def compare(case: Case, yade: pd.DataFrame, lig: pd.DataFrame) -> Comparison:
         slide_l = np.abs(ft_l / laws.coulomb_cap(MU, hm_l, coh_l, cap) - 1.0) < 1e-6
         slide_y = np.abs(ft_y / laws.coulomb_cap(MU, hm_y, coh_y, cap) - 1.0) < 1e-6
     sliding = core & slide_l & slide_y
+    first_l, first_y = (np.flatnonzero(touching & sl) for sl in (slide_l, slide_y))
     d_ov = np.max(np.abs(yade["overlap"].to_numpy() - lig["overlap"].to_numpy()))
     w = ["wx1", "wy1", "wz1"]
     w_l, w_y = lig[w].to_numpy(), yade[w].to_numpy()
@@ -266,6 +273,8 @@ def compare(case: Case, yade: pd.DataFrame, lig: pd.DataFrame) -> Comparison:
         sliding_rows=int(sliding.sum()),
         overlap=float(d_ov / lig["overlap"].max()),
         spin=spin,
+        onset_liggghts=int(first_l[0]) if first_l.size else -1,
+        onset_yade=int(first_y[0]) if first_y.size else -1,
     )
 
 
@@ -323,8 +332,11 @@ def test_force_histories_agree(case, results):
             assert getattr(c, name) <= tol, (name, c)
         assert lig["tangential_force"].max() < 1e-9 * c.peak
         assert yade["tangential_force"].max() < 1e-6 * c.peak
-    elif case.geometry != "sphere-sphere" or case.e == 0.9:  # the cap comparison is not empty
-        assert c.sliding_rows > (100 if case.geometry != "sphere-sphere" else 50)
+    else:
+        # the secant shear force reaches the cap first: LIGGGHTS starts sliding first
+        assert 0 < c.onset_liggghts <= c.onset_yade, c
+        if case.geometry != "sphere-sphere" or case.e == 0.9:  # the cap comparison exists
+            assert c.sliding_rows > (100 if case.geometry != "sphere-sphere" else 50)
     if case.geometry == WALL_COHESION:  # the wall's cohesion is a visible part of the force
         assert laws.cohesion_force(case.law, K, lig["overlap"].max(), R) > 0.03 * c.peak
     # unclipped, LIGGGHTS's viscous tail makes the force attractive; clipped it stays >= -F_coh
@@ -369,7 +381,8 @@ def test_report(results, capsys):
             f"{case.id:48s} {c.peak:6.4f} N  Fn {c.normal:.1e}  Ft {c.tangential:.1e}  "
             f"Ft(core) {c.tangential_core:.1e}  "
             f"Ft(sliding, {c.sliding_rows:3d} rows) {c.tangential_sliding:.1e}  "
-            f"overlap {c.overlap:.1e}  spin {c.spin:.1e}"
+            f"overlap {c.overlap:.1e}  spin {c.spin:.1e}  "
+            f"slides from row {c.onset_liggghts} (LIGGGHTS) / {c.onset_yade} (YADE)"
         )
     with capsys.disabled():
         print("\nYADE vs LIGGGHTS: max |dF| / peak |Fn|\n" + "\n".join(rows))

@@ -206,7 +206,7 @@ def test_model_lines_follow_laws_mapping(law, cap):
     if law == "sjkr2_paper":
         assert model.energy_density == k / 2
     assert "limitForce" not in pair + wall_plain + wall_coh  # LIGGGHTS 3.8's default: off
-    clipped = lr.granular_model(law, cap, k, limit_force=True)
+    clipped = lr.granular_model(law, cap, k, clip=True)
     # a setting of the Hertz normal model: pair and wall alike, after the meshes
     assert clipped.pair_style() == pair + " limitForce on"
     assert clipped.wall_gran("w", ["m"]) == wall_plain + " limitForce on"

@@ -69,7 +69,7 @@ def model_of(scenario: Scenario) -> lr.GranularModel:
         scenario.law,
         scenario.friction_cap,
         scenario.cohesion_energy_density,
-        limit_force=scenario.clip_normal_force,
+        clip=scenario.clip_normal_force,
     )
 
 
