@@ -48,10 +48,14 @@ Measured (2 cores, ~4.5 min for the 116 runs), max |ΔF| / peak |F_n|;
   elastic + damping. That tangential impulse then changes the spin (``spin``, max |Δω1| /
   max |ω1|: <= 2.7e-2 at e = 0.9, 0.07-0.17 at e = 0.2) and the rest of the
   contact. :func:`test_oblique_wall_onset_is_secant_vs_incremental_shear` checks
-  this step by step on the shipped example. A smaller part, unclipped only: at
-  the end of a contact, where LIGGGHTS's F_HM < 0, YADE's own cap is
-  tan(phi)·(its clipped force 0) = 0 while LIGGGHTS's is mu |F_HM|; the callback
-  restores the normal force but not the shear history YADE has zeroed.
+  this step by step on the shipped example, and
+  :func:`test_the_shear_history_rule_is_the_tangential_difference` runs YADE with
+  LIGGGHTS's history (a private hook of the contact script): the wall example then
+  agrees to 1.1e-9 (tangential force) and 2.3e-9 (spin), sphere-sphere to 2.3e-4.
+  A smaller part, unclipped only: at the end of a contact, where LIGGGHTS's
+  F_HM < 0, YADE's own cap is tan(phi)·(its clipped force 0) = 0 while
+  LIGGGHTS's is mu |F_HM|; the callback restores the normal force but not the
+  shear history YADE has zeroed.
   ``tangential_core`` (rows with F_HM > 20 % of the peak, past the first 3
   contact rows): <= 2.5e-2 sphere-sphere, 1.5e-9 sphere-wall at e = 0.9 (the
   sticking phases: secant vs incremental while δ changes); at e = 0.2 the onset
@@ -69,6 +73,7 @@ and 2.0e-5 in the spins; YADE's default kinematics would differ by 14 %.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from concurrent.futures import ThreadPoolExecutor
@@ -81,7 +86,7 @@ import pytest
 import yaml
 
 from comparison import laws
-from comparison.contact import yade_backend
+from comparison.contact import liggghts_backend, yade_backend
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import Scenario, SphereBody, load_scenario
 from comparison.simulators import run_yade
@@ -469,15 +474,12 @@ def example_differences(s: Scenario, yade: pd.DataFrame, lig: pd.DataFrame) -> d
     return out
 
 
-def _yade_with_ratcheting(path: Path, work: Path) -> pd.DataFrame:
-    """YADE's default sphere–sphere kinematics (``avoidGranularRatcheting=True``).
-
-    Through the script's private ``avoid_granular_ratcheting`` run key; the
-    backend never sets it.
-    """
-    s = load_scenario(path)
+def _yade_private(s: Scenario, work: Path, **run_keys: bool) -> pd.DataFrame:
+    """YADE with the contact script's private test hooks (``run_keys``), which the
+    backend never sets: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
+    kinematics) and ``liggghts_shear_history`` (LIGGGHTS's tangential history)."""
     doc = yade_backend.render(s)
-    doc["run"]["avoid_granular_ratcheting"] = True
+    doc["run"].update(run_keys)
     work.mkdir(parents=True)
     (work / yade_backend.INPUT).write_text(json.dumps(doc))
     log = work / yade_backend.LOG
@@ -498,7 +500,9 @@ def examples(tmp_path_factory) -> dict:
     for p in EXAMPLES:
         raw = root / p.stem / "yade" / "work-yade" / yade_backend.RAW
         frames[p.stem]["yade-raw"] = pd.read_csv(raw) if raw.exists() else None
-    frames[LARGE.stem]["yade-ratcheting"] = _yade_with_ratcheting(LARGE, root / "ratcheting")
+    frames[LARGE.stem]["yade-ratcheting"] = _yade_private(
+        load_scenario(LARGE), root / "ratcheting", avoid_granular_ratcheting=True
+    )
     return frames
 
 
@@ -573,7 +577,8 @@ def test_oblique_wall_onset_is_secant_vs_incremental_shear(tmp_path, examples):
     1127 N peak. Checked here step by step (output every step): the secant rule
     applied to YADE's own elastic increments gives LIGGGHTS's onset step exactly and
     LIGGGHTS − YADE while both stick to 1 %. It is intrinsic to the two shear models,
-    not to the harness.
+    not to the harness (with LIGGGHTS's history in YADE the difference is 1e-9:
+    :func:`test_the_shear_history_rule_is_the_tangential_difference`).
     """
     doc = yaml.safe_load(ONSET.read_text())
     doc["output_interval"] = doc["dt"]
@@ -607,3 +612,40 @@ def test_oblique_wall_onset_is_secant_vs_incremental_shear(tmp_path, examples):
     assert float(np.max(ft_y[lag] - ft_l[lag])) / peak == pytest.approx(0.306, abs=0.002)
     after = np.arange(first_y, len(ov))
     np.testing.assert_allclose(ft_y[after], ft_l[after], rtol=1e-6)  # both slide: same cap
+
+
+#: Clipped (``clip_normal_force: true``), YADE with LIGGGHTS's tangential history
+#: against LIGGGHTS: (max |ΔFt| / peak |Fn|, max |Δω| / max |ω|), measured in brackets;
+#: YADE's own Mindlin history gives (0.30, 1.9e-2) and (7.4e-2, 9.6e-3).
+SHEAR_HISTORY_CONTROL = {
+    "oblique_spin_sphere_wall": (3e-9, 5e-9),  # [1.1e-9, 2.3e-9]
+    "oblique_spin_sphere_sphere": (3e-4, 1e-4),  # [2.3e-4, 6.8e-5]
+}
+
+
+@pytest.mark.parametrize("stem", sorted(SHEAR_HISTORY_CONTROL))
+def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
+    """Positive control of the onset explanation: YADE with LIGGGHTS's tangential
+    history (secant: k_t(δ)·Σ Δu; the contact script's private test hook) agrees
+    with LIGGGHTS to rounding against the wall and to 2e-4 sphere–sphere, where
+    YADE's own (incremental) history differs by 30 % and 7 %. Clipped, so that the
+    hook's cap, tan(phi)·|F_n| of YADE's (clipped) normal force, is LIGGGHTS's."""
+    path = ROOT / "configs" / "contact" / f"{stem}.yaml"
+    s = dataclasses.replace(load_scenario(path), clip_normal_force=True)
+    lig = liggghts_backend.simulate(s, tmp_path / "liggghts").frame
+    own = yade_backend.simulate(s, tmp_path / "yade").frame
+    secant = _yade_private(s, tmp_path / "secant", liggghts_shear_history=True)
+    peak = float(lig["normal_force"].max())
+    w = [c for c in lig.columns if c[:2] in ("wx", "wy", "wz")]
+    w_max = float(np.abs(lig[w].to_numpy()).max())
+
+    def diff(a: pd.DataFrame) -> tuple[float, float]:
+        dft = float(np.abs(a["tangential_force"] - lig["tangential_force"]).max()) / peak
+        return dft, float(np.abs(a[w].to_numpy() - lig[w].to_numpy()).max()) / w_max
+
+    ft_tol, w_tol = SHEAR_HISTORY_CONTROL[stem]
+    d_ft, d_w = diff(secant)
+    assert d_ft <= ft_tol and d_w <= w_tol, (d_ft, d_w)
+    d_ft_own, d_w_own = diff(own)
+    assert d_ft_own > 0.05 and d_w_own > 5e-3, (d_ft_own, d_w_own)
+    assert float(np.abs(secant["normal_force"] - lig["normal_force"]).max()) < 1e-8 * peak

@@ -76,6 +76,64 @@ class Recorder:
         return out
 
 
+class LiggghtsShearHistory:
+    """Test hook: LIGGGHTS's tangential history in place of Mindlin's (a positive control).
+
+    ``tangential_model_history.h``: s += v_t dt with the normal part projected out,
+    elastic force k_t(δ_n)·s (secant), cap on the elastic part, rescaled with
+    s = F/k_t when sliding, tangential damping added while sticking. YADE's Mindlin
+    increments the force instead (tangent). Runs after the InteractionLoop and the
+    cohesion callback, keeps s per interaction, and replaces the shear force YADE
+    applied (force and torque at the contact point) by this one. The cap is YADE's,
+    tan(phi)·|F_n| of the interaction: exact with YADE's own cap and the callback's
+    "tan" mode, with the clipped normal force (``clip_normal_force: true``).
+    """
+
+    def __init__(self, beta: float) -> None:
+        self.beta = float(beta)
+        self.shear: dict[tuple[int, int], Any] = {}
+
+    def __call__(self) -> None:
+        dt = O.dt
+        live = {}
+        for inter in O.interactions:
+            if not inter.isReal:
+                continue
+            key = (inter.id1, inter.id2)
+            geom, phys = inter.geom, inter.phys
+            n = geom.normal
+            inc = geom.shearInc  # (v2 - v1)_t dt at the contact point
+            s = self.shear.get(key)
+            if s is None:  # LIGGGHTS's step-0 force does not advance the history
+                s = Vector3(0, 0, 0) if O.iter == 0 else -inc
+            else:
+                s = s - inc
+            s = s - n * s.dot(n)
+            ks = phys.ks
+            elastic = s * ks  # YADE's sign: the force on id1 is -shearForce
+            cap = phys.normalForce.norm() * phys.tangensOfFrictionAngle
+            if elastic.norm() > cap:
+                elastic = elastic * (cap / elastic.norm())
+                s = elastic / ks
+                force = Vector3(elastic)
+                sliding = True
+            else:
+                m = [O.bodies[i].state.mass if O.bodies[i].dynamic else 0.0 for i in key]
+                mbar = m[0] * m[1] / (m[0] + m[1]) if min(m) > 0.0 else max(m)
+                force = elastic - inc * (2.0 * math.sqrt(mbar * ks) * self.beta / dt)
+                sliding = False
+            live[key] = s
+            change = Vector3(phys.shearForce) - force  # on id1: -shearForce -> -force
+            cp = geom.contactPoint
+            for body_id, sign in ((inter.id1, 1.0), (inter.id2, -1.0)):
+                O.forces.addF(body_id, change * sign)
+                O.forces.addT(body_id, (cp - O.bodies[body_id].state.pos).cross(change * sign))
+            phys.shearElastic = elastic
+            phys.shearForce = force
+            phys.isSliding = sliding
+        self.shear = live
+
+
 def _undo_first_shear_increment() -> None:
     """At step 0: take back the shear increment YADE's Mindlin made (LIGGGHTS makes none).
 
@@ -183,17 +241,19 @@ def main(argv: list[str]) -> None:
 
     recorder = Recorder(ids, run["every"], sc["dt"], sc["gravity"])
     __main__._contact_recorder = recorder
+    extra = [PyRunner(command="_contact_recorder()", iterPeriod=1, initRun=True, label="recorder")]
+    if run.get("liggghts_shear_history"):  # private test hook, not in the scenario schema
+        __main__._contact_shear = LiggghtsShearHistory(model.beta)
+        extra.insert(0, PyRunner(command="_contact_shear()", iterPeriod=1, initRun=True))
     engines, callback = yc.install(
         model,
         [b["radius"] for b in spheres],
         facet_ids=facet_ids,
         gravity=sc["gravity"],
-        extra_engines=[
-            PyRunner(command="_contact_recorder()", iterPeriod=1, initRun=True, label="recorder")
-        ],
+        extra_engines=extra,
     )
     # private test hook (the agreement tests' negative control): YADE's default sphere-sphere
-    # kinematics instead of LIGGGHTS's; not part of the scenario schema
+    # kinematics instead of LIGGGHTS's; not in the scenario schema
     ratcheting = run.get("avoid_granular_ratcheting")
     if ratcheting is not None:
         loop = next(e for e in engines if type(e).__name__ == "InteractionLoop")
