@@ -13,7 +13,14 @@ complete contact force F(n) computed from x(n), and v(n-1/2); it writes
 v(n) = v(n-1/2) + (F(n)/m + g) dt/2 (and omega likewise). At step 0 the
 initial velocity is v(0); after recording, the recorder sets the stored
 velocity to v(0) - a(0) dt/2, so that the integrator's v(1/2) = v(0) +
-a(0) dt/2 is velocity Verlet's (LIGGGHTS's) first half-step.
+a(0) dt/2 is velocity Verlet's (LIGGGHTS's) first half-step. At step 0 it also
+takes back the shear increment Mindlin made for a contact that exists at t = 0
+(:func:`_undo_first_shear_increment`).
+
+Private test hooks, keys of the document's ``run`` section that the backend
+never writes: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
+kinematics, a negative control) and ``liggghts_shear_history``
+(:class:`LiggghtsShearHistory`, a positive control).
 """
 
 from __future__ import annotations
