@@ -391,6 +391,7 @@ class Compaction:
             friction_cap=spec["friction_cap"],
             wall_cohesion=bool(inter["wall_cohesion"]),
             unclip_normal=not bool(inter["clip_normal_force"]),
+            secant_shear=bool(inter["yade_secant_shear"]),
         )
         self.iter_offset = 0
         self.rows = []
@@ -665,11 +666,15 @@ class Compaction:
             )
         self.punch.velocity = float(s["punch_velocity"])
         if step >= self.plan["removal"] and not self.matrix_removed:
-            for i in self.stl["matrix"]:
-                O.bodies.erase(i)
-            if self.callback is not None:
-                self.callback.remove_wall("matrix")
+            self.remove_matrix()
             self.matrix_removed = True
+
+    def remove_matrix(self) -> None:
+        """Erase the die: its facets and, with mesh walls, the callback's matrix wall."""
+        for i in self.stl["matrix"]:
+            O.bodies.erase(i)
+        if self.callback is not None:
+            self.callback.remove_wall("matrix")
 
     def at_event(self, step: int) -> None:
         p = self.plan
