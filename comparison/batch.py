@@ -58,7 +58,6 @@ Found in Debian's yade-batch 2023.02a (``/usr/bin/yade-batch``):
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -230,19 +229,16 @@ def run_batch(
     """Run a table with yade-batch (HTTP page on 127.0.0.1); returns its exit status.
 
     yade-batch's own output goes to ``log`` (default: next to the table). The
-    jobs' logs are ``JOBDIR/yade.log``. The package is put on ``PYTHONPATH``
-    as :func:`comparison.simulators.run_yade` does.
+    jobs' logs are ``JOBDIR/yade.log``. The environment is
+    :func:`comparison.simulators.simulator_env` (the package on ``PYTHONPATH``,
+    the MPI settings), as for every simulator run.
     """
-    from comparison.simulators import PACKAGE_PARENT
+    from comparison.simulators import simulator_env
 
     executable("yade")  # fails with the install hint when YADE is missing
     table = Path(table).resolve()
     log = Path(log) if log is not None else table.with_suffix(".log")
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(PACKAGE_PARENT), *filter(None, [env.get("PYTHONPATH")])]
-    )
-    env["OMP_NUM_THREADS"] = str(job_threads * jobs)
+    env = simulator_env("yade-batch", job_threads * jobs)
     with open(log, "w") as fh:
         proc = subprocess.run(
             batch_command(table, jobs=jobs, job_threads=job_threads),

@@ -4,6 +4,23 @@ Nothing here knows about setups or laws: it finds ``yade`` and ``liggghts``,
 reports their versions and runs them as subprocesses with a timeout, their
 output captured to a log file. Paths can be overridden with the environment
 variables ``COHESION_STUDY_YADE`` and ``COHESION_STUDY_LIGGGHTS``.
+
+This module is the one place that decides the environment a simulator starts
+with (:func:`simulator_env`: threads, Open MPI settings, the package on
+``PYTHONPATH``) and the arguments that keep YADE's servers on loopback
+(:data:`YADE_LOOPBACK_ARGS`). Every command — ``run-job``, ``run`` (pool and
+Dask), ``batch-table --run``, ``contact``, ``reproduce``, the benchmarks —
+starts ``yade``, ``yade-batch`` and ``liggghts`` through :func:`run_yade`,
+:func:`run_liggghts` or :func:`simulator_env`.
+
+Debian's LIGGGHTS 3.8.0 links Open MPI 4.1.4 and, started without ``mpirun``,
+becomes an MPI singleton: by default it listens on TCP 1024+ on all interfaces
+(IPv4 and IPv6) and spawns an ``orted`` that opens two more ports on 0.0.0.0
+and [::]. :data:`MPI_LOOPBACK_ENV` (``ess_singleton_isolated``: no ``orted``,
+no out-of-band listener; ``btl=self,vader``: shared memory only, no TCP
+transport) makes a serial run open no listening socket at all. Setting
+``COHESION_STUDY_MPI=system`` keeps Open MPI's own settings instead (for a
+cluster user who runs LIGGGHTS across nodes and accepts those listeners).
 """
 
 from __future__ import annotations
@@ -13,6 +30,8 @@ import os
 import re
 import shutil
 import subprocess
+import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +42,13 @@ from comparison.errors import SimulationFailed
 PACKAGE_PARENT = Path(__file__).resolve().parent.parent
 #: The YADE-side scripts shipped with the repository.
 YADE_SCRIPTS = PACKAGE_PARENT / "yade_scripts"
+#: Open MPI settings for every simulator process: a serial singleton that
+#: listens nowhere (no ``orted``, no TCP out-of-band or transport sockets).
+MPI_LOOPBACK_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader"}
+#: ``COHESION_STUDY_MPI=system`` keeps the caller's (Open MPI's default) MPI settings.
+MPI_MODE_VARIABLE = "COHESION_STUDY_MPI"
+#: ``yade`` arguments that bind its Python prompt and info servers to 127.0.0.1.
+YADE_LOOPBACK_ARGS = ("-L", "comparison.yade_loopback")
 
 
 @dataclass(frozen=True)
@@ -46,18 +72,50 @@ def executable(name: str) -> str:
     return found
 
 
+def simulator_env(name: str, threads: int = 1,
+                  base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment ``yade``, ``yade-batch`` or ``liggghts`` is started with.
+
+    ``base`` (default ``os.environ``) plus: ``OMP_NUM_THREADS=threads``, the
+    package on ``PYTHONPATH`` (scripts inside ``yade`` import it) and
+    :data:`MPI_LOOPBACK_ENV`, unless ``COHESION_STUDY_MPI=system`` is set.
+    """
+    if name not in ("yade", "yade-batch", "liggghts"):
+        raise ValueError(f"unknown simulator {name!r}")
+    if not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"threads must be an integer >= 1 (got {threads!r})")
+    env = dict(os.environ if base is None else base)
+    env["OMP_NUM_THREADS"] = str(threads)
+    if name != "liggghts":
+        env["PYTHONPATH"] = os.pathsep.join(
+            [str(PACKAGE_PARENT), *filter(None, [env.get("PYTHONPATH")])]
+        )
+    mode = env.get(MPI_MODE_VARIABLE, "loopback")
+    if mode not in ("loopback", "system"):
+        raise ValueError(f"{MPI_MODE_VARIABLE}={mode!r}; allowed: loopback, system")
+    if mode == "loopback":
+        env.update(MPI_LOOPBACK_ENV)
+    return env
+
+
 @functools.cache
 def version(name: str) -> str:
     """Version string of a simulator, e.g. ``'2023.02a'`` or ``'3.8.0'``."""
     exe = executable(name)
-    if name == "yade":
-        out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=120)
-        m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
-    elif name == "liggghts":
-        out = subprocess.run([exe, "-h"], capture_output=True, text=True, timeout=60)
-        m = re.search(r"LIGGGHTS-PUBLIC\s+([0-9.]+)", out.stdout + out.stderr)
-    else:
-        raise ValueError(f"unknown simulator {name!r}")
+    # a scratch working directory: `liggghts -h` would leave a log.liggghts behind
+    with tempfile.TemporaryDirectory(prefix="cohesion-study-version-") as cwd:
+        if name == "yade":
+            out = subprocess.run([exe, "--version"], capture_output=True, text=True,
+                                 timeout=120, cwd=cwd, env=simulator_env(name),
+                                 stdin=subprocess.DEVNULL)
+            m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
+        elif name == "liggghts":
+            out = subprocess.run([exe, "-h", "-log", "none"], capture_output=True, text=True,
+                                 timeout=60, cwd=cwd, env=simulator_env(name),
+                                 stdin=subprocess.DEVNULL)
+            m = re.search(r"LIGGGHTS-PUBLIC\s+([0-9.]+)", out.stdout + out.stderr)
+        else:
+            raise ValueError(f"unknown simulator {name!r}")
     if not m:
         raise SimulationFailed(f"could not read the version of {exe}")
     return m.group(1)
@@ -93,26 +151,21 @@ def run_yade(
 
     ``-j threads`` sets YADE's OpenMP threads. Output goes to ``log``.
     """
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(PACKAGE_PARENT), *filter(None, [env.get("PYTHONPATH")])]
-    )
-    env["OMP_NUM_THREADS"] = str(threads)
     # -L: bind YADE's remote Python prompt and info servers to loopback only
-    cmd = [executable("yade"), "-n", "-L", "comparison.yade_loopback", "-j", str(threads),
+    cmd = [executable("yade"), "-n", *YADE_LOOPBACK_ARGS, "-j", str(threads),
            "-x", str(script), *args]
-    return _run(cmd, cwd, log, timeout, env)
+    return _run(cmd, cwd, log, timeout, simulator_env("yade", threads))
 
 
 def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -> RunOutcome:
     """Run ``liggghts -in DECK`` in ``cwd``; screen output goes to ``log``.
 
     LIGGGHTS's own log file is disabled by the deck or written next to it; we
-    use ``-screen`` redirected through stdout (``-screen none`` segfaults when a
-    mesh is read, see ENGINE-FACTS.md).
+    use ``-screen`` redirected through stdout (``-screen none`` makes Debian's
+    LIGGGHTS 3.8.0 segfault when a mesh is read). The process starts with
+    :func:`simulator_env`: a serial MPI singleton that listens on no port.
     """
-    env = dict(os.environ)
-    env["OMP_NUM_THREADS"] = "1"
+    env = simulator_env("liggghts", 1)
     # LIGGGHTS block-buffers stdout into a file and an MPI abort discards the
     # buffer (the ERROR line is lost): stdbuf makes it line-buffered.
     stdbuf = shutil.which("stdbuf")
