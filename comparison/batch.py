@@ -263,7 +263,7 @@ def collect(jobdir: Path) -> dict[str, Any]:
     from comparison import backends, results
     from comparison.backends import yade as yade_backend
     from comparison.errors import ReadError, SimulationFailed
-    from comparison.io import write_json_atomic
+    from comparison.integrity import write_results
     from comparison.simulators import version
 
     jobdir = Path(jobdir)
@@ -314,7 +314,7 @@ def collect(jobdir: Path) -> dict[str, Any]:
             f"unusable output: {type(err).__name__}: {err}",
             friction_cap=setup["spec"]["friction_cap"],
         )
-    write_json_atomic(jobdir / results.RESULTS_FILE, res)
+    write_results(jobdir, res)
     return res
 
 

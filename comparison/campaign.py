@@ -171,7 +171,7 @@ def _run_dask(todo: list[Path], workers: int, scheduler: str | None, options: Ru
 def _record_crash(jobdir: Path, err: BaseException) -> None:
     """A worker that died without writing results: record why, keep going."""
     from comparison.backends import load_setup
-    from comparison.io import write_json_atomic
+    from comparison.integrity import write_results
 
     try:
         setup = load_setup(jobdir)
@@ -181,4 +181,4 @@ def _record_crash(jobdir: Path, err: BaseException) -> None:
     except Exception:
         res = results.failed_results(jobdir.name, "unknown", "unknown",
                                      f"worker crashed: {type(err).__name__}: {err}")
-    write_json_atomic(jobdir / results.RESULTS_FILE, res)
+    write_results(jobdir, res)

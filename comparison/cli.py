@@ -2,23 +2,48 @@
 
 Every subcommand lives in its own module and registers itself through an
 ``add_parser(subparsers)`` function that sets ``func`` on its parser; ``func``
-takes the parsed arguments and returns an exit code. Errors derived from
-:class:`comparison.errors.InputError` print one line on stderr and exit 2,
-without a traceback.
+takes the parsed arguments and returns an exit code. Every error ends in one
+``cohesion-study: error: ...`` line on stderr, without a traceback:
+:class:`comparison.errors.InputError` (and an unusable path) exits 2, a
+simulator that failed (:class:`comparison.errors.SimulationFailed`, with its
+log's path) exits 1.
+
+Exit codes (README.md, "Exit codes"):
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
 from comparison import __version__
-from comparison.errors import InputError
+from comparison.errors import CohesionStudyError, InputError, SimulationFailed
 
+#: Everything worked.
 EXIT_OK = 0
+#: A job or a simulation failed, or ``reproduce``/``--check`` found a mismatch.
 EXIT_FAILED = 1
+#: Bad input: a study or scenario file, an option, a path, a tampered job directory.
 EXIT_INPUT = 2
+#: Every job ran, but a result is flagged unstable (``results.json`` ``"stable": false``).
+EXIT_UNSTABLE = 3
+#: Interrupted (Ctrl-C).
+EXIT_INTERRUPTED = 130
+#: stdout was closed early (``cohesion-study plan --json | head``): 128 + SIGPIPE.
+EXIT_BROKEN_PIPE = 141
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows every option's default; ``(default: None)`` and flags' False are left out."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        help_text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in help_text \
+                or not action.option_strings:
+            return help_text
+        return help_text + " (default: %(default)s)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cohesion-study",
         description="Comparative DEM studies of cohesive powders in YADE and LIGGGHTS.",
+        epilog="exit codes: 0 ok; 1 a job or simulation failed, or a reproduction "
+        "mismatched; 2 bad input (file, option, path, tampered job directory); 3 a "
+        "result flagged unstable; 130 interrupted; 141 output pipe closed",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -40,15 +68,38 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        args = parser.parse_args(argv)
+        code = int(args.func(args))
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return code
     except InputError as err:
-        print(f"cohesion-study: error: {err.render()}", file=sys.stderr)
-        return EXIT_INPUT
+        return _error(err.render(), EXIT_INPUT)
+    except SimulationFailed as err:
+        reason = err.reason.strip().splitlines()[0] if err.reason.strip() else "failed"
+        return _error(reason + (f" (log: {err.log})" if err.log else ""), EXIT_FAILED)
+    except CohesionStudyError as err:
+        return _error(str(err), EXIT_FAILED)
+    except BrokenPipeError:
+        # the reader went away (`| head`): stop quietly, as `cat` would
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except OSError:
+            pass
+        return EXIT_BROKEN_PIPE
+    except OSError as err:
+        # a path that cannot be read or written (permissions, a file in the way, disk full)
+        where = f"{err.filename}: " if err.filename else ""
+        return _error(f"{where}{err.strerror or err}", EXIT_INPUT)
     except KeyboardInterrupt:
         print("cohesion-study: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+
+
+def _error(message: str, code: int) -> int:
+    print(f"cohesion-study: error: {message}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

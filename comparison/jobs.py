@@ -99,7 +99,7 @@ class Job:
     @functools.cached_property
     def job_id(self) -> str:
         """Content hash of :attr:`spec` (16 hex digits)."""
-        return hashlib.sha256(canonical_json(self.spec).encode()).hexdigest()[:16]
+        return spec_id(self.spec)
 
     @property
     def setup_particles(self) -> int:
@@ -120,6 +120,11 @@ class Job:
             compaction_gap=p.compaction_gap, retraction_gap=p.retraction_gap,
             punch_speed=self.setup.punch_speed, rest_time=p.rest_time,
         )
+
+
+def spec_id(spec: dict[str, Any]) -> str:
+    """The job id of a resolved setup: first 16 hex digits of its canonical JSON's SHA-256."""
+    return hashlib.sha256(canonical_json(spec).encode()).hexdigest()[:16]
 
 
 def expand(study: Study) -> list[Job]:
@@ -276,11 +281,19 @@ def resolved_setup(job: Job) -> dict[str, Any]:
 
 
 def render_job(job: Job) -> dict[str, str]:
-    """All input files of a job, in memory: ``{filename: text}``; setup.json last."""
+    """All input files of a job, in memory: ``{filename: text}``; setup.json last.
+
+    setup.json records the SHA-256 of the other files and of itself
+    (:func:`comparison.integrity.seal_setup`); that block is not part of the spec,
+    so it leaves the job id alone.
+    """
+    from comparison.integrity import seal_setup
+
     files = {PARTICLE_FILE: particle_text(job)}
     for name, text in stl_texts(job.die).items():
         files[STL_FILES[name]] = text
-    files[SETUP_FILE] = json.dumps(resolved_setup(job), indent=2, sort_keys=True) + "\n"
+    setup = seal_setup(resolved_setup(job), files)
+    files[SETUP_FILE] = json.dumps(setup, indent=2, sort_keys=True) + "\n"
     return files
 
 
@@ -291,22 +304,48 @@ def write_files(files: dict[str, str], directory: Path) -> None:
         write_text_atomic(directory / name, text)
 
 
+def _existing(job: Job, directory: Path) -> bool:
+    """Whether ``directory`` already holds ``job``, verified; TamperedJob when it lies.
+
+    A directory without setup.json (written last) was interrupted while being
+    prepared and is written again. One prepared by an older version (no input
+    hashes) gets them once its files match a fresh render.
+    """
+    from comparison.integrity import INPUT_FILES, TamperedJob, verify_inputs, verify_results
+
+    if not (directory / SETUP_FILE).exists():
+        return False
+    setup = verify_inputs(directory, legacy_ok=True)
+    if "integrity" not in setup:
+        files = render_job(job)
+        for name in INPUT_FILES:
+            path = directory / name
+            if not path.is_file() or path.read_text() != files[name]:
+                raise TamperedJob("input file differs from what its spec renders to",
+                                  file=str(path), fix="delete the job directory and "
+                                  "prepare it again")
+        write_text_atomic(directory / SETUP_FILE, files[SETUP_FILE])
+    if (directory / "results.json").exists():
+        verify_results(directory)
+    return True
+
+
 def prepare(jobs: Iterable[Job], out: Path) -> Iterator[tuple[Job, Path, bool]]:
     """Prepare each job in ``out/<job_id>``; yields (job, dir, written).
 
-    A directory whose ``setup.json`` already holds the same spec is left alone
-    (``written`` False), so preparing twice is idempotent and never touches
-    results a finished job left there.
+    A directory that already holds the job is left alone (``written`` False),
+    so preparing twice is idempotent and never touches results a finished job
+    left there. Every existing directory is verified first (its spec against
+    its name, its files against the hashes in setup.json, a results.json
+    against its digest): a tampered one raises
+    :class:`comparison.integrity.TamperedJob` before anything is written.
     """
+    jobs = list(jobs)
+    done = {job.job_id: _existing(job, out / job.job_id) for job in jobs}
     for job in jobs:
         directory = out / job.job_id
-        existing = directory / SETUP_FILE
-        if existing.exists():
-            try:
-                if json.loads(existing.read_text()).get("spec") == job.spec:
-                    yield job, directory, False
-                    continue
-            except (OSError, json.JSONDecodeError):
-                pass
+        if done[job.job_id]:
+            yield job, directory, False
+            continue
         write_files(render_job(job), directory)
         yield job, directory, True

@@ -1,7 +1,11 @@
 """Re-run a finished job from its record and compare with the stored results.
 
-The job's inputs (setup.json, particles.txt, the STL files) are copied into a
-scratch directory and run again with the recorded thread count. The verdict:
+The job directory is verified first (:mod:`comparison.integrity`): its spec
+must hash to its name and to the recorded ``setup_hash``, its input files and
+``results.json`` must match their recorded SHA-256; a directory that does not
+is refused with :class:`comparison.integrity.TamperedJob` (exit 2). The inputs
+(setup.json, particles.txt, the STL files) are then copied into a scratch
+directory and run again with the recorded thread count. The verdict:
 
 ``bitwise``    the same simulator version, threads and job: every measured
                number and the whole timeseries must be identical;
@@ -49,12 +53,23 @@ class Verdict:
         return "\n".join([head, *(f"  {m}" for m in self.mismatches)])
 
 
-def _load(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("no results.json: the job has not finished", file=str(path.parent),
-                         fix="run it first (cohesion-study run-job JOBDIR)") from None
+def _load(jobdir: Path) -> dict[str, Any]:
+    """The verified record of a finished job (TamperedJob when it does not match)."""
+    from comparison.integrity import TamperedJob, verify_inputs, verify_results
+    from comparison.jobs import spec_id
+
+    setup = verify_inputs(jobdir)
+    if not (jobdir / results.RESULTS_FILE).exists():
+        raise InputError("no results.json: the job has not finished", file=str(jobdir),
+                         fix="run it first (cohesion-study run-job JOBDIR)")
+    stored = verify_results(jobdir)
+    recorded = stored.get("setup_hash")
+    if recorded is not None and recorded != spec_id(setup["spec"]):
+        raise TamperedJob(f"results.json was produced by setup {recorded}, not by this "
+                          f"directory's setup {spec_id(setup['spec'])}",
+                          file=str(jobdir / results.RESULTS_FILE), key="setup_hash",
+                          fix="delete results.json to run the job again")
+    return stored
 
 
 def compare(stored: dict[str, Any], again: dict[str, Any], ts_stored: pd.DataFrame | None,
@@ -95,8 +110,8 @@ def compare(stored: dict[str, Any], again: dict[str, Any], ts_stored: pd.DataFra
 
 def reproduce(jobdir: Path, *, rtol: float = 1e-6, keep: Path | None = None) -> Verdict:
     """Re-run ``jobdir`` from its record in a scratch copy and compare."""
-    jobdir = Path(jobdir)
-    stored = _load(jobdir / results.RESULTS_FILE)
+    jobdir = Path(jobdir).resolve()
+    stored = _load(jobdir)
     scratch_root = Path(tempfile.mkdtemp(prefix="reproduce-")) if keep is None else keep
     work = scratch_root / jobdir.name
     work.mkdir(parents=True, exist_ok=True)

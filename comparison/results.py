@@ -43,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS
-from comparison.io import write_json_atomic, write_text_atomic
+from comparison.io import write_text_atomic
 
 __all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
 
@@ -211,7 +211,9 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     out = ts[["time", "stage", "punch_z", "punch_gap", "punch_force", "lower_punch_force",
               "kinetic_energy", "n_particles"]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
-    write_json_atomic(jobdir / RESULTS_FILE, results)
+    from comparison.integrity import write_results
+
+    write_results(jobdir, results)
     return results
 
 

@@ -94,6 +94,13 @@ def test_reproduce_bitwise_and_mismatch(finished, tmp_path):
     rec["max_punch_force"] *= 1.01
     (fake / "results.json").write_text(json.dumps(rec))
     res = cli("reproduce", fake)
+    assert res.returncode == 2 and "results.json was edited" in res.stderr
+    assert "Traceback" not in res.stderr
+    # a forger who also re-computes the digest is caught by the re-run itself
+    from comparison.integrity import write_results
+
+    write_results(fake, rec)
+    res = cli("reproduce", fake)
     assert res.returncode == 1 and "MISMATCH" in res.stdout and "max_punch_force" in res.stdout
 
 

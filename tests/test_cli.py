@@ -56,9 +56,84 @@ def test_plan_table_and_filters():
     assert lines[-1] == "# 4 jobs"
 
 
-def test_plan_filter_that_selects_nothing():
-    res = cli("plan", DEMO, "--psd", "UD")
-    assert res.returncode == 2 and "select no job" in res.stderr
+@pytest.mark.parametrize(("option", "value", "allowed"), [
+    ("--law", "bogus", "allowed: sjkr, sjkr2, linear"),
+    ("--psd", "UD", "allowed: MP"),
+    ("--setup", "99", "allowed: 16, 17"),
+    ("--simulator", "edem", "allowed: yade, liggghts"),
+    ("--seed", "7", "allowed: 1, 2"),
+])
+def test_unknown_filter_value_names_the_allowed_ones(option, value, allowed, tmp_path):
+    for command in (["plan", DEMO], ["prepare", DEMO, "--out", tmp_path / "out"]):
+        res = cli(*command, option, value)
+        assert res.returncode == 2 and "Traceback" not in res.stderr
+        name = option[2:]
+        assert f"{name} {value!r}" in res.stderr or f"{name} {value}" in res.stderr
+        assert allowed in res.stderr and "is not in the study" in res.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_closed_pipe_ends_quietly():
+    """`plan --json | head -c 10`: no BrokenPipe traceback, exit 141 (128 + SIGPIPE)."""
+    proc = subprocess.Popen([sys.executable, "-m", "comparison", "plan", STUDY, "--json"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    head = proc.stdout.read(10)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert head.startswith(b"[")
+    assert err == ""
+
+
+def _actions(parser):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from ((f"{name} {a}", x) for a, x in _actions(sub))
+        elif not isinstance(action, argparse._HelpAction):
+            yield "/".join(action.option_strings) or action.dest, action
+
+
+def test_every_argument_is_described_and_defaults_are_shown():
+    from comparison.cli import build_parser
+
+    actions = list(_actions(build_parser()))
+    assert len(actions) > 40
+    for name, action in actions:
+        if name == "--version":
+            continue
+        assert action.help and len(action.help) > 10, f"{name} has no help"
+    run_help = cli("run", "--help").stdout
+    assert "(default: 21600.0)" in run_help and "6 h" in run_help
+    assert "(default: local)" in run_help and "--allow-failures" in run_help
+    for command in ("validate", "plan", "prepare", "run", "run-job", "batch-table",
+                    "collect", "report", "reproduce", "contact"):
+        res = cli(command, "--help")
+        assert res.returncode == 0 and "positional arguments:" in res.stdout
+    assert "exit codes: 0 ok; 1" in cli("--help").stdout
+
+
+def test_batch_table_warns_beside_the_command_it_prints(tmp_path):
+    res = cli("batch-table", DEMO, "--out", tmp_path, "--setup", 17, "--seed", 1,
+              "--law", "linear")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    i = next(i for i, x in enumerate(lines) if x.startswith("run it with: "))
+    assert "yade-batch" in lines[i]
+    assert lines[i - 1].startswith("# WARNING:") and "ALL interfaces" in lines[i - 1]
+    assert "--run" in lines[i - 1] and "127.0.0.1" in lines[i - 1]
+
+
+def test_unwritable_out_is_one_error_line(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    res = cli("prepare", DEMO, "--out", blocker / "out", "--setup", 17, "--seed", 1,
+              "--law", "linear")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.startswith("cohesion-study: error: ") and str(blocker) in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
 
 
 def test_prepare_uses_the_plan_ids(tmp_path):

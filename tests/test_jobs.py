@@ -135,11 +135,14 @@ def test_same_seed_gives_byte_identical_files(prepared, tmp_path):
 
 def test_prepare_is_idempotent(prepared):
     sel, out, _ = prepared
+    from comparison.integrity import write_results
+
     marker = out / sel[0].job_id / "results.json"
-    marker.write_text("{}")
+    write_results(marker.parent, {"job_id": sel[0].job_id, "status": "ok"})
+    before = marker.read_text()
     again = list(J.prepare(sel, out))
     assert not any(written for _, _, written in again)
-    assert marker.read_text() == "{}"
+    assert marker.read_text() == before
 
 
 def test_render_is_in_memory(study):

@@ -139,7 +139,9 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     # what the backend reports (the mode it really ran, its threads) wins
     res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
                 if res.get(k) is None})
-    write_json_atomic(jobdir / results.RESULTS_FILE, res)
+    from comparison.integrity import write_results
+
+    write_results(jobdir, res)  # sealed: reproduce and run check its digest
     return res
 
 
@@ -147,9 +149,10 @@ def provenance(setup: dict[str, Any], options: RunOptions, started: float,
                finished: float) -> dict[str, Any]:
     """Where, when and with what a job ran."""
     from comparison import __version__
+    from comparison.jobs import spec_id as _spec_id
 
     return {
-        "setup_hash": setup["job_id"],
+        "setup_hash": _spec_id(setup["spec"]),  # re-hashed, not copied from job_id
         "package_version": __version__,
         "git_commit": git_commit(),
         "host": socket.gethostname(),

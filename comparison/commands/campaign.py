@@ -11,40 +11,73 @@ from comparison.commands.study import load_jobs
 from comparison.errors import InputError
 
 CAMPAIGN_FILE = "campaign.json"
+#: Printed beside the yade-batch command of ``batch-table`` without ``--run``.
+BATCH_WARNING = ("# WARNING: run by hand, yade-batch serves an HTTP status page on ALL "
+                 "interfaces (port 9080+, no authentication, a 'stop job' link) and every "
+                 "yade it starts a Python prompt (9000+) and an info server (21000+) until "
+                 "the script closes them; prefer `cohesion-study batch-table ... --run`, "
+                 "which binds the page to 127.0.0.1, or firewall those ports.")
+#: Wall-time limit per job [s] (6 h).
+DEFAULT_TIMEOUT = 6 * 3600.0
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register the campaign subcommands."""
-    from comparison.commands.study import _filters
+    from comparison.cli import HelpFormatter
+    from comparison.commands.study import STUDY_HELP, _filters
 
-    p = sub.add_parser("run", help="run a study's jobs (skips finished ones), then collect")
-    p.add_argument("study", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="campaign directory")
-    p.add_argument("--jobs", type=int, default=1, help="parallel jobs (default 1)")
-    p.add_argument("--executor", choices=["local", "dask"], default="local")
-    p.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786)")
-    p.add_argument("--threads", type=int, default=1, help="threads per job (YADE)")
-    p.add_argument("--timeout", type=float, default=6 * 3600.0, help="seconds per job")
+    p = sub.add_parser(
+        "run", help="run a study's jobs (skips finished ones), then collect",
+        formatter_class=HelpFormatter,
+        description="Prepare every selected job in DIR/<job_id>/, run those without a "
+        "results.json, write DIR/results.csv. Exit status: 0 when every selected job is ok, "
+        "1 when one failed (or --check found a mismatch), 3 when one is flagged unstable, "
+        "2 on bad input or a tampered job directory; --allow-failures keeps 1 and 3 at 0.")
+    p.add_argument("study", type=Path, help=STUDY_HELP)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="campaign directory (created; one sub-directory per job)")
+    p.add_argument("--jobs", type=int, default=1, help="jobs run at the same time")
+    p.add_argument("--executor", choices=["local", "dask"], default="local",
+                   help="local: a process pool on this machine; dask: a Dask scheduler "
+                   "(--scheduler), or a LocalCluster of --jobs workers on 127.0.0.1")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --executor dask: the scheduler's address, e.g. tcp://host:8786")
+    p.add_argument("--threads", type=int, default=1,
+                   help="OpenMP threads per YADE job (LIGGGHTS always runs serially)")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="SECONDS",
+                   help="wall-time limit per job; a job over it is recorded as failed "
+                   "(21600 s = 6 h)")
     p.add_argument("--vtk", action="store_true", help="write VTK output for ParaView")
     p.add_argument("--retry-failed", action="store_true", help="re-run failed jobs too")
+    p.add_argument("--allow-failures", action="store_true",
+                   help="exit 0 even when jobs failed or are flagged unstable")
     p.add_argument("--check", type=int, default=0, metavar="N",
-                   help="afterwards reproduce N sampled finished jobs")
+                   help="afterwards reproduce N sampled finished jobs (exit 1 on a mismatch)")
     p.add_argument("--report", action="store_true", help="write the report afterwards")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _filters(p)
     p.set_defaults(func=_run)
 
-    p = sub.add_parser("run-job", help="run one prepared job directory in its simulator")
-    p.add_argument("jobdir", type=Path)
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--timeout", type=float, default=6 * 3600.0)
+    p = sub.add_parser("run-job", help="run one prepared job directory in its simulator",
+                       formatter_class=HelpFormatter,
+                       description="Run one prepared job (verified against its id first) and "
+                       "write JOBDIR/results.json; exit 1 when the job failed.")
+    p.add_argument("jobdir", type=Path, help="a prepared job directory, DIR/<job_id>")
+    p.add_argument("--threads", type=int, default=1, help="OpenMP threads (YADE jobs)")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="SECONDS",
+                   help="wall-time limit; over it the job is recorded as failed (21600 s = 6 h)")
     p.add_argument("--vtk", action="store_true", help="write VTK output for ParaView")
     p.set_defaults(func=_run_job)
 
     p = sub.add_parser("batch-table", help="prepare a study's YADE jobs and write a "
-                       "yade-batch table for them")
-    p.add_argument("study", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="campaign directory")
+                       "yade-batch table for them", formatter_class=HelpFormatter,
+                       description="Prepare the selected YADE jobs, write "
+                       "DIR/yade-batch.table and, with --run, run it with yade-batch (its "
+                       "HTTP status page bound to 127.0.0.1) and write each job's "
+                       "results.json. Without --run it prints the yade-batch command, whose "
+                       "status page listens on all interfaces.")
+    p.add_argument("study", type=Path, help=STUDY_HELP)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="campaign directory")
     p.add_argument("--threads", type=int, default=1, help="OpenMP threads per job")
     p.add_argument("--run", action="store_true",
                    help="also run the table with yade-batch (status page on loopback only) "
@@ -53,16 +86,22 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     _filters(p)
     p.set_defaults(func=_batch_table)
 
-    p = sub.add_parser("collect", help="write DIR/results.csv, one row per job")
-    p.add_argument("dir", type=Path)
+    p = sub.add_parser("collect", help="write DIR/results.csv, one row per job",
+                       formatter_class=HelpFormatter)
+    p.add_argument("dir", type=Path, help="campaign directory (the --out of run)")
     p.set_defaults(func=_collect)
 
-    p = sub.add_parser("report", help="write DIR/report/index.html with its figures")
-    p.add_argument("dir", type=Path)
+    p = sub.add_parser("report", help="write DIR/report/index.html with its figures",
+                       formatter_class=HelpFormatter)
+    p.add_argument("dir", type=Path, help="campaign directory (the --out of run)")
     p.set_defaults(func=_report)
 
-    p = sub.add_parser("reproduce", help="re-run a finished job and compare with its record")
-    p.add_argument("jobdir", type=Path)
+    p = sub.add_parser("reproduce", help="re-run a finished job and compare with its record",
+                       formatter_class=HelpFormatter,
+                       description="Verify a finished job directory against its id and "
+                       "recorded hashes (exit 2 if it was tampered with), re-run it in a "
+                       "scratch copy and compare (exit 1 on a mismatch).")
+    p.add_argument("jobdir", type=Path, help="a finished job directory, DIR/<job_id>")
     p.add_argument("--rtol", type=float, default=1e-6,
                    help="relative tolerance when a bitwise comparison does not apply")
     p.set_defaults(func=_reproduce)
@@ -90,62 +129,113 @@ def _run(args: argparse.Namespace) -> int:
     from comparison.aggregate import collect
     from comparison.backends import RunOptions
     from comparison.campaign import run_campaign
+    from comparison.cli import EXIT_FAILED, EXIT_OK, EXIT_UNSTABLE
+    from comparison.jobs import prepare
 
     if args.jobs < 1 or args.threads < 1:
         raise InputError("--jobs and --threads must be >= 1")
+    if args.timeout <= 0:
+        raise InputError(f"--timeout must be > 0 seconds (got {args.timeout:g})")
     study, jobs = load_jobs(args)
-    args.out.mkdir(parents=True, exist_ok=True)
-    _record_campaign(args.out, args.study, study)
+    out = args.out.resolve()
+    # verifies every existing job directory (TamperedJob, exit 2) before anything is written
+    list(prepare(jobs, out))
+    _record_campaign(out, args.study, study)
     summary = run_campaign(
-        jobs, args.out, workers=args.jobs, executor=args.executor, scheduler=args.scheduler,
+        jobs, out, workers=args.jobs, executor=args.executor, scheduler=args.scheduler,
         options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk),
         retry_failed=args.retry_failed, progress=not args.no_progress,
     )
-    table = collect(args.out)
+    table = collect(out)
     print(f"{args.out}: {summary.total} jobs, {summary.skipped} already finished, "
           f"{summary.ran} run ({summary.ok} ok, {summary.failed} failed); "
           f"table {args.out / 'results.csv'} ({len(table)} rows)")
-    code = 0
+    failed, unstable = _outcomes(out, [j.job_id for j in jobs])
+    for line in failed:
+        print(f"cohesion-study: error: {line}", file=sys.stderr)
+    for line in unstable:
+        print(f"cohesion-study: warning: {line}", file=sys.stderr)
+    code = EXIT_OK
+    if failed and not args.allow_failures:
+        code = EXIT_FAILED
+    elif unstable and not args.allow_failures:
+        code = EXIT_UNSTABLE
     if args.check:
-        code = _check(args.out, args.check)
+        code = _check(out, args.check) or code
     if args.report:
         from comparison.report import write_report
 
-        print(f"report: {write_report(args.out, _margins(args.out))}")
+        print(f"report: {write_report(out, _margins(out))}")
     return code
 
 
+def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
+    """One line per failed and per unstable job among ``job_ids`` (results.json verified)."""
+    from comparison.integrity import verify_results
+
+    failed, unstable = [], []
+    for job_id in job_ids:
+        jobdir = out / job_id
+        if not (jobdir / "results.json").exists():
+            failed.append(f"job {job_id} left no results.json")
+            continue
+        res = verify_results(jobdir)
+        if res.get("status") != "ok":
+            log = f" (log: {jobdir / res['log']})" if res.get("log") else ""
+            failed.append(f"job {job_id} failed: {res.get('failure_reason')}{log}")
+        elif res.get("stable", True) is False:
+            unstable.append(f"job {job_id} is flagged unstable "
+                            f"(instability_gap {res.get('instability_gap')})")
+    return failed, unstable
+
+
 def _check(out: Path, n: int) -> int:
+    from comparison.cli import EXIT_FAILED
     from comparison.reproduce import reproduce, sample_finished
 
     code = 0
     for d in sample_finished(out, n):
         verdict = reproduce(d)
         print(verdict.render())
-        code = code or (0 if verdict.ok else 1)
+        code = code or (0 if verdict.ok else EXIT_FAILED)
     return code
 
 
 def _run_job(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions, run_job
+    from comparison.cli import EXIT_FAILED
+    from comparison.integrity import verify_inputs
 
-    res = run_job(args.jobdir, RunOptions(timeout=args.timeout, threads=args.threads,
-                                          vtk=args.vtk))
+    if args.threads < 1 or args.timeout <= 0:
+        raise InputError("--threads must be >= 1 and --timeout > 0")
+    jobdir = args.jobdir.resolve()
+    verify_inputs(jobdir)
+    res = run_job(jobdir, RunOptions(timeout=args.timeout, threads=args.threads,
+                                     vtk=args.vtk))
     json.dump({k: res.get(k) for k in ("status", "failure_reason", "max_punch_force",
                                        "eliminated_contacts_percent", "porosity_initial",
                                        "porosity_final", "wall_time", "n_steps")},
               sys.stdout, indent=1)
     sys.stdout.write("\n")
-    return 0 if res["status"] == "ok" else 1
+    if res["status"] == "ok":
+        return 0
+    log = f" (log: {jobdir / res['log']})" if res.get("log") else ""
+    print(f"cohesion-study: error: job {jobdir.name} failed: {res.get('failure_reason')}{log}",
+          file=sys.stderr)
+    return EXIT_FAILED
 
 
 def _batch_table(args: argparse.Namespace) -> int:
     import shlex
 
     from comparison.batch import batch_command, collect, run_batch, write_batch_table
+    from comparison.cli import EXIT_FAILED
     from comparison.jobs import prepare
 
+    if args.jobs < 1 or args.threads < 1:
+        raise InputError("--jobs and --threads must be >= 1")
     _study, jobs = load_jobs(args)
+    args.out = args.out.resolve()
     yade_jobs = [j for j in jobs if j.simulator == "yade"]
     if not yade_jobs:
         raise InputError("no YADE job selected", file=str(args.study),
@@ -154,6 +244,7 @@ def _batch_table(args: argparse.Namespace) -> int:
     table = write_batch_table(dirs, args.out, threads=args.threads)
     print(f"{table}: {len(dirs)} YADE jobs")
     if not args.run:
+        print(BATCH_WARNING)
         print("run it with: " + " ".join(shlex.quote(a) for a in batch_command(
             table, jobs=args.jobs, job_threads=args.threads, loopback=False)))
         return 0
@@ -161,7 +252,7 @@ def _batch_table(args: argparse.Namespace) -> int:
     statuses = [collect(d)["status"] for d in dirs]
     print(f"yade-batch: {statuses.count('ok')} ok, {len(statuses) - statuses.count('ok')} "
           f"failed (log {table.with_suffix('.log')})")
-    return 0 if all(s == "ok" for s in statuses) else 1
+    return 0 if all(s == "ok" for s in statuses) else EXIT_FAILED
 
 
 def _collect(args: argparse.Namespace) -> int:

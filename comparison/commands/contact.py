@@ -8,15 +8,22 @@ from pathlib import Path
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``contact`` subcommand."""
+    from comparison.cli import HelpFormatter
+
     p = sub.add_parser(
         "contact",
         help="run a two-body contact scenario in one simulator",
+        formatter_class=HelpFormatter,
         description="Run a two-body contact scenario (see configs/contact/) and write "
-        "DIR/contact.csv and DIR/meta.json.",
+        "DIR/contact.csv and DIR/meta.json; the simulator's input and log go to "
+        "DIR/work-SIMULATOR/. Exit 2 on a bad scenario, 1 when the simulation fails.",
     )
-    p.add_argument("scenario", type=Path, help="scenario YAML file")
-    p.add_argument("--simulator", required=True, choices=["yade", "liggghts"])
-    p.add_argument("--out", required=True, type=Path, help="output directory")
+    p.add_argument("scenario", type=Path,
+                   help="scenario YAML file (keys: README.md, 'Contact scenarios')")
+    p.add_argument("--simulator", required=True, choices=["yade", "liggghts"],
+                   help="which simulator runs it")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR",
+                   help="output directory (created)")
     p.set_defaults(func=_run)
 
 

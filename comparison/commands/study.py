@@ -18,43 +18,70 @@ PLAN_COLUMNS = [
 ]
 
 
+#: Help of every STUDY positional.
+STUDY_HELP = "study YAML file (keys: docs/study-file.md), e.g. configs/demo.yaml"
+#: Filter options: (option, Job attribute, type, what it selects).
+FILTERS = (("setup", int, "setup id"), ("psd", str, "PSD name"), ("law", str, "cohesion law"),
+           ("simulator", str, "simulator"), ("seed", int, "seed"))
+
+
 def _filters(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--setup", type=int, action="append", help="only this setup id (repeatable)")
-    p.add_argument("--psd", action="append", help="only this PSD (repeatable)")
-    p.add_argument("--law", action="append", help="only this law (repeatable)")
-    p.add_argument("--simulator", action="append", help="only this simulator (repeatable)")
-    p.add_argument("--seed", type=int, action="append", help="only this seed (repeatable)")
+    for name, kind, what in FILTERS:
+        p.add_argument(f"--{name}", type=kind, action="append", metavar=name.upper(),
+                       help=f"only this {what} (repeatable; default: every {what} of the study)")
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register ``validate``, ``plan`` and ``prepare``."""
-    p = sub.add_parser("validate", help="check a study file; exit 0 if valid, 2 if not")
-    p.add_argument("study", type=Path)
+    from comparison.cli import HelpFormatter
+
+    p = sub.add_parser("validate", help="check a study file; exit 0 if valid, 2 if not",
+                       formatter_class=HelpFormatter)
+    p.add_argument("study", type=Path, help=STUDY_HELP)
     p.set_defaults(func=_validate)
 
-    p = sub.add_parser("plan", help="list the jobs of a study, one row per job")
-    p.add_argument("study", type=Path)
+    p = sub.add_parser("plan", help="list the jobs of a study, one row per job",
+                       formatter_class=HelpFormatter)
+    p.add_argument("study", type=Path, help=STUDY_HELP)
     p.add_argument("--json", action="store_true", help="print a JSON list of objects")
     _filters(p)
     p.set_defaults(func=_plan)
 
-    p = sub.add_parser("prepare", help="write each job's inputs into DIR/<job_id>/")
-    p.add_argument("study", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p = sub.add_parser("prepare", help="write each job's inputs into DIR/<job_id>/",
+                       formatter_class=HelpFormatter)
+    p.add_argument("study", type=Path, help=STUDY_HELP)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="output directory (one sub-directory per job)")
     _filters(p)
     p.set_defaults(func=_prepare)
+
+
+def _check_filters(study: Any, args: argparse.Namespace) -> None:
+    """Every filter value must exist in the study; InputError naming the allowed ones."""
+    allowed = {"setup": [s.id for s in study.setups], "psd": list(study.psds),
+               "law": list(study.laws), "simulator": list(study.simulators),
+               "seed": list(study.seeds)}
+    for name, _kind, _what in FILTERS:
+        for value in getattr(args, name, None) or []:
+            if value not in allowed[name]:
+                raise InputError(
+                    f"{name} {value!r} is not in the study; allowed: "
+                    + ", ".join(str(v) for v in allowed[name]),
+                    file=str(args.study), fix=f"pick --{name} from that list")
 
 
 def load_jobs(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     """The study and its jobs selected by the filter options.
 
     Commands that write (``--out``) pack every bed first, so a study whose
-    particles do not fit fails before anything is written.
+    particles do not fit fails before anything is written. A filter value the
+    study does not have is an InputError naming the allowed values.
     """
     from comparison.jobs import expand, select
     from comparison.study import check_packings, load_study
 
     study = load_study(args.study)
+    _check_filters(study, args)
     if getattr(args, "out", None) is not None:
         check_packings(study)
     jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,

@@ -16,6 +16,7 @@ from typing import Any
 import pandas as pd
 
 from comparison.contact.scenario import Scenario, load_scenario
+from comparison.errors import SimulationFailed
 from comparison.io import write_json_atomic, write_text_atomic
 
 BASE_COLUMNS = ["time", "overlap", "normal_force", "tangential_force"]
@@ -44,7 +45,8 @@ def expected_columns(scenario: Scenario) -> list[str]:
 def run_contact(scenario_path: Path, simulator: str, out_dir: Path) -> Path:
     """Load, run in ``simulator`` ('yade' or 'liggghts'), write outputs; returns the CSV."""
     scenario = load_scenario(scenario_path)
-    out_dir = Path(out_dir)
+    # the simulators run inside work-*/ and are handed absolute paths only
+    out_dir = Path(out_dir).resolve()
     work = out_dir / f"work-{simulator}"
     work.mkdir(parents=True, exist_ok=True)
     backend = importlib.import_module(f"comparison.contact.{simulator}_backend")
@@ -52,7 +54,8 @@ def run_contact(scenario_path: Path, simulator: str, out_dir: Path) -> Path:
     cols = expected_columns(scenario)
     missing = [c for c in cols if c not in run.frame.columns]
     if missing:
-        raise RuntimeError(f"{simulator} backend did not produce columns {missing}")
+        raise SimulationFailed(f"{simulator} backend did not produce columns {missing}",
+                               log=run.meta.get("log"))
     csv_path = out_dir / "contact.csv"
     write_text_atomic(csv_path, run.frame[cols].to_csv(index=False, float_format="%.10e"))
     write_json_atomic(out_dir / "meta.json", run.meta)
