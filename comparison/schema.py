@@ -89,7 +89,7 @@ def _construct(node: yaml.Node, path: tuple[Any, ...], lines: dict, file: str) -
                 raise InputError("YAML merge keys (<<) are not supported", file=file,
                                  line=key_node.start_mark.line + 1, fix="write the keys out")
             key = yaml.SafeLoader.construct_scalar(_LOADER, key_node)
-            key = _resolve_scalar(key_node, key)
+            key = _resolve_scalar(key_node, key, file)
             if key in out:
                 raise InputError(f"duplicate key {key!r}", file=file,
                                  key=dotted((*path, key)), line=key_node.start_mark.line + 1,
@@ -100,7 +100,7 @@ def _construct(node: yaml.Node, path: tuple[Any, ...], lines: dict, file: str) -
     if isinstance(node, yaml.SequenceNode):
         return [_construct(v, (*path, i), lines, file) for i, v in enumerate(node.value)]
     value = yaml.SafeLoader.construct_scalar(_LOADER, node)
-    return _resolve_scalar(node, value)
+    return _resolve_scalar(node, value, file)
 
 
 class _Loader(yaml.SafeLoader):
@@ -110,10 +110,11 @@ class _Loader(yaml.SafeLoader):
 _LOADER = _Loader("")
 
 
-def _resolve_scalar(node: yaml.ScalarNode, raw: str) -> Any:
+def _resolve_scalar(node: yaml.ScalarNode, raw: str, file: str | None = None) -> Any:
     constructor = _LOADER.yaml_constructors.get(node.tag)
     if constructor is None:
-        raise InputError(f"unsupported YAML tag {node.tag}", line=node.start_mark.line + 1)
+        raise InputError(f"unsupported YAML tag {node.tag}", file=file,
+                         line=node.start_mark.line + 1, fix="remove the tag: plain values only")
     value = constructor(_LOADER, node)
     # YAML 1.1 reads "1e-5" (no dot) as a string; accept it as a float.
     if isinstance(value, str) and node.style is None:

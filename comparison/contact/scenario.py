@@ -89,6 +89,22 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario
 
 
+def rayleigh_time(s: Scenario) -> tuple[float, int]:
+    """The smallest Rayleigh time of the scenario's spheres [s], and which body has it.
+
+    Paper Eq. (1), :func:`comparison.particles.rayleigh_time`, with G = E / (2 (1 + ν)).
+    """
+    from comparison.particles import rayleigh_time as eq1
+
+    times = []
+    for i, b in enumerate(s.bodies):
+        if isinstance(b, SphereBody) and b.material in s.materials:
+            m = s.materials[b.material]
+            times.append((eq1(b.radius, m.density, m.young / (2.0 * (1.0 + m.poisson)),
+                              m.poisson), i))
+    return min(times)
+
+
 def _cross_checks(s: Scenario, doc: Located) -> None:
     if len(s.bodies) != 2:
         raise doc.error(("bodies",), f"must list exactly two bodies (got {len(s.bodies)})")
@@ -102,6 +118,12 @@ def _cross_checks(s: Scenario, doc: Located) -> None:
     wall = s.bodies[1]
     if isinstance(wall, WallBody) and sum(c * c for c in wall.normal) < 1e-24:
         raise doc.error(("bodies", 1, "normal"), "must not be the zero vector")
+    t_r, body = rayleigh_time(s)
+    if s.dt > t_r:
+        raise doc.error(("dt",), f"timestep {s.dt:g} s is above the Rayleigh time {t_r:.4g} s "
+                        f"of bodies[{body}] (radius {s.bodies[body].radius:g} m, material "
+                        f"{s.bodies[body].material!r})", fix=f"use a timestep of at most "
+                        f"{0.3 * t_r:.3g} s (30 % of the Rayleigh time), less for accuracy")
     if s.output_interval < s.dt:
         raise doc.error(("output_interval",), "must be >= dt")
     if s.duration < s.output_interval:
