@@ -2,31 +2,44 @@
 #   make demo   install what is missing (Debian yade + liggghts, a virtualenv with the
 #               package) and run the main job on configs/demo.yaml
 #   make test   install what is missing, lint, run the test suite (real simulators)
+#
+# The package runs on Python >= 3.11: by default `python3` on PATH, which on Debian 12 is
+# Debian's own /usr/bin/python3 (3.11); `make PYTHON=/path/to/python3.12` picks another.
 PYTHON ?= python3
 VENV   ?= .venv
 PY      = $(VENV)/bin/python
 OUT    ?= out/demo
 SUDO    = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# Every Debian package the commands need: the simulators (yade brings yade-batch) and
+# python3-venv, without which Debian's python3 cannot create the virtualenv.
+APT_PACKAGES ?= yade liggghts python3-venv
 
 .PHONY: install system-packages venv demo test lint clean
 
 install: system-packages venv
 
 system-packages:
-	@if command -v yade >/dev/null && command -v liggghts >/dev/null; then \
-	  echo "yade and liggghts are installed"; \
+	@missing="$$(for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; \
+	done)"; \
+	if [ -z "$$missing" ]; then \
+	  echo "Debian packages installed: $(APT_PACKAGES)"; \
 	else \
+	  echo "installing:" $$missing; \
 	  $(SUDO) apt-get update -qq && \
-	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq yade liggghts; \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
 	fi
 
 $(VENV)/.installed: pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { \
+	  echo "$(PYTHON) is Python < 3.11; run make PYTHON=/path/to/python3.11 (or newer)"; \
+	  exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
-venv: $(VENV)/.installed
+venv: system-packages $(VENV)/.installed
 
 JOBS   ?= 2
 
