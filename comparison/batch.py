@@ -6,7 +6,8 @@ reads its line with ``readParamsFromTable`` and leaves the same raw output as
 :mod:`comparison.backends.yade` (``JOBDIR/raw/...``). Run it with Debian's
 ``yade-batch`` (2023.02a)::
 
-    yade-batch --job-threads=1 -j 2 --disable-pynotify --plot-update=0 \\
+    yade-batch --executable='/usr/bin/yade -L comparison.yade_loopback' \\
+        --job-threads=1 -j 2 --disable-pynotify --plot-update=0 \\
         --log '@/yade.log' OUT/yade-batch.table yade_scripts/compaction.py
 
 or, better, with :func:`run_batch` (the same command through a launcher that
@@ -44,7 +45,11 @@ Found in Debian's yade-batch 2023.02a (``/usr/bin/yade-batch``):
   bind 127.0.0.1;
 * every job's ``yade`` also starts a Python prompt server (9000+, cookie of six
   letters of "yadesucks"; the non-localhost check in its ``setup`` does not stop
-  ``handle``) and an XML-RPC info server (21000+), both on all interfaces;
+  ``handle``) and an XML-RPC info server (21000+), both on all interfaces, for
+  the second or so until the script starts (seen by ``tests/test_loopback.py``).
+  :func:`batch_command` therefore passes ``--executable='yade -L
+  comparison.yade_loopback'`` (yade-batch runs ``EXECUTABLE --threads=N
+  --nice=10 -x SCRIPT`` through the shell), which binds both to 127.0.0.1, and
   ``compaction.py`` closes them as its first action. yade-batch then finds no
   job info ("no info" on the status page); ``--plot-update=0`` keeps its
   plot thread from querying the closed server;
@@ -59,6 +64,7 @@ from __future__ import annotations
 
 import json
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -197,9 +203,19 @@ def write_batch_table(
 def batch_command(
     table: Path, *, jobs: int = 1, job_threads: int = 1, loopback: bool = True
 ) -> list[str]:
-    """argv that runs ``table`` with yade-batch (see the module docstring)."""
+    """argv that runs ``table`` with yade-batch (see the module docstring).
+
+    Each job's ``yade`` gets :data:`comparison.simulators.YADE_LOOPBACK_ARGS`
+    through ``--executable`` (yade-batch composes a shell command from it), so
+    its Python prompt and info servers bind 127.0.0.1 from the start; with
+    ``loopback`` the status page does too (:data:`LOOPBACK_LAUNCHER`).
+    """
+    from comparison.simulators import YADE_LOOPBACK_ARGS
+
     exe = shutil.which("yade-batch") or "/usr/bin/yade-batch"
+    yade = " ".join(shlex.quote(a) for a in (executable("yade"), *YADE_LOOPBACK_ARGS))
     opts = [
+        f"--executable={yade}",
         f"--job-threads={job_threads}",
         "-j",
         str(jobs),

@@ -110,7 +110,8 @@ def _name(pid: int) -> str:
         comm = Path(f"/proc/{pid}/comm").read_text().strip()
     except OSError:
         return "?"
-    words = [os.path.basename(a.decode(errors="replace")) for a in argv[:3] if a]
+    words = [os.path.basename(a.decode(errors="replace")) for a in argv[:6]
+             if a and b"\n" not in a][:4]
     return comm if not words else f"{comm}({' '.join(words)})"
 
 
