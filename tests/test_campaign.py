@@ -111,6 +111,12 @@ def test_failing_job_leaves_the_others_and_the_report_intact(tmp_path):
     dirs = [d for _, d, _ in J.prepare(sel, out)]
     broken = dirs[0]
     (broken / "matrix.stl").write_text("solid broken\nthis is not an STL\n")
+    # re-seal, as if prepare had written it: a job whose simulator fails, not a tampered one
+    from comparison.integrity import INPUT_FILES, seal_setup
+
+    setup = json.loads((broken / "setup.json").read_text())
+    files = {name: (broken / name).read_text() for name in INPUT_FILES}
+    (broken / "setup.json").write_text(json.dumps(seal_setup(setup, files)))
     summary = run_campaign(sel, out, workers=2, progress=False)
     assert (summary.ok, summary.failed) == (1, 1)
     bad = json.loads((broken / "results.json").read_text())
