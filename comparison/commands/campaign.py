@@ -13,10 +13,10 @@ from comparison.errors import InputError
 CAMPAIGN_FILE = "campaign.json"
 #: Printed beside the yade-batch command of ``batch-table`` without ``--run``.
 BATCH_WARNING = ("# WARNING: run by hand, yade-batch serves an HTTP status page on ALL "
-                 "interfaces (port 9080+, no authentication, a 'stop job' link) and every "
-                 "yade it starts a Python prompt (9000+) and an info server (21000+) until "
-                 "the script closes them; prefer `cohesion-study batch-table ... --run`, "
-                 "which binds the page to 127.0.0.1, or firewall those ports.")
+                 "interfaces (port 9080+, no authentication, a 'stop job' link) and no "
+                 "option turns it off; prefer `cohesion-study batch-table ... --run`, which "
+                 "binds it to 127.0.0.1, or firewall port 9080+. (The jobs' own YADE "
+                 "servers stay on 127.0.0.1: see --executable.)")
 #: Wall-time limit per job [s] (6 h).
 DEFAULT_TIMEOUT = 6 * 3600.0
 
@@ -249,9 +249,15 @@ def _batch_table(args: argparse.Namespace) -> int:
             table, jobs=args.jobs, job_threads=args.threads, loopback=False)))
         return 0
     run_batch(table, jobs=args.jobs, job_threads=args.threads)
-    statuses = [collect(d)["status"] for d in dirs]
+    records = {d: collect(d) for d in dirs}
+    statuses = [r["status"] for r in records.values()]
     print(f"yade-batch: {statuses.count('ok')} ok, {len(statuses) - statuses.count('ok')} "
           f"failed (log {table.with_suffix('.log')})")
+    for d, res in records.items():
+        if res["status"] != "ok":
+            log = f" (log: {d / res['log']})" if res.get("log") else ""
+            print(f"cohesion-study: error: job {d.name} failed: {res.get('failure_reason')}"
+                  f"{log}", file=sys.stderr)
     return 0 if all(s == "ok" for s in statuses) else EXIT_FAILED
 
 
