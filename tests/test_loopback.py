@@ -165,6 +165,21 @@ def test_contact(tmp_path, simulator):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rel"]
 
 
+@pytest.mark.yade
+def test_benchmark(tmp_path):
+    """bench/cohesion_overhead.py, shrunk to seconds: its yade runs on loopback too."""
+    cmd = [sys.executable, str(ROOT / "bench" / "cohesion_overhead.py"), "--psd", "MP",
+           "--steps", "10", "--reps", "1", "--warmup", "10", "--settle-max-steps", "200",
+           "--out", str(tmp_path)]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    with Watch(proc.pid) as watch:
+        out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, out + err
+    assert "sjkr2 / hertz" in out
+    assert_loopback_only(watch, "yade")
+
+
 def _process_starts(path: Path) -> list[str]:
     """Calls in ``path`` that can start a program (subprocess.*, os.system/exec*/spawn*)."""
     tree = ast.parse(path.read_text())
