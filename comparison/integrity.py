@@ -13,8 +13,8 @@ On top of that:
 :func:`verify_inputs` and :func:`verify_results` re-hash and raise
 :class:`TamperedJob` (an :class:`~comparison.errors.InputError`, exit 2) on any
 difference, naming the file and what to do. ``run``, ``prepare``,
-``batch-table``, ``run-job`` and ``reproduce`` call them before they use a
-directory. These digests carry no secret: they catch an edited, truncated or
+``batch-table``, ``run-job``, ``reproduce``, ``collect`` and ``report`` call
+them before they use a directory. These digests carry no secret: they catch an edited, truncated or
 swapped file, not someone who re-computes them on purpose — that is what
 ``reproduce`` (a re-run compared bitwise) is for.
 """

@@ -122,12 +122,19 @@ def test_run_prepare_and_reproduce_refuse_a_tampered_directory(jobdir, what):
     study_args = [DEMO, "--out", out, *(x for k, v in SELECT.items() for x in (f"--{k}", v[0]))]
     before = sorted(p.name for p in out.iterdir())
     for args in (["run", *study_args, "--no-progress"], ["prepare", *study_args],
-                 ["reproduce", jobdir]):
+                 ["reproduce", jobdir], ["collect", out], ["report", out]):
         res = cli(*args)
         assert res.returncode == 2, (args, res.stdout, res.stderr)
         assert "Traceback" not in res.stderr
         assert res.stderr.startswith("cohesion-study: error: ") and str(jobdir) in res.stderr
     assert sorted(p.name for p in out.iterdir()) == before
+
+
+def test_collect_accepts_an_untouched_campaign(jobdir):
+    out = jobdir.parent
+    res = cli("collect", out)
+    assert res.returncode == 0, res.stderr
+    assert (out / "results.csv").is_file()
 
 
 def test_run_job_refuses_tampered_inputs(jobdir):

@@ -265,6 +265,7 @@ def _collect(args: argparse.Namespace) -> int:
     from comparison.aggregate import collect
 
     _need_dir(args.dir)
+    _verify_campaign(args.dir)
     df = collect(args.dir)
     print(f"{args.dir / 'results.csv'}: {len(df)} jobs "
           + ", ".join(f"{k} {v}" for k, v in df["status"].value_counts().items()))
@@ -275,6 +276,7 @@ def _report(args: argparse.Namespace) -> int:
     from comparison.report import write_report
 
     _need_dir(args.dir)
+    _verify_campaign(args.dir)
     print(write_report(args.dir, _margins(args.dir)))
     return 0
 
@@ -286,6 +288,15 @@ def _reproduce(args: argparse.Namespace) -> int:
     verdict = reproduce(args.jobdir, rtol=args.rtol)
     print(verdict.render())
     return 0 if verdict.ok else 1
+
+
+def _verify_campaign(out: Path) -> None:
+    """Every job directory of a campaign against its id and hashes (TamperedJob: exit 2)."""
+    from comparison.integrity import verify_jobdir
+
+    for d in sorted(Path(out).iterdir()):
+        if d.is_dir() and not d.name.startswith("_") and (d / "setup.json").exists():
+            verify_jobdir(d)
 
 
 def _need_dir(path: Path) -> None:
