@@ -16,7 +16,6 @@ directory and run again with the recorded thread count. The verdict:
 
 from __future__ import annotations
 
-import json
 import math
 import random
 import shutil
@@ -141,8 +140,8 @@ def reproduce(jobdir: Path, *, rtol: float = 1e-6, keep: Path | None = None) -> 
 
 def sample_finished(out: Path, n: int, seed: int = 0) -> list[Path]:
     """Up to ``n`` finished (status ok) job directories, sampled reproducibly."""
-    done = sorted(d for d in Path(out).iterdir() if d.is_dir()
-                  and (d / results.RESULTS_FILE).exists()
-                  and json.loads((d / results.RESULTS_FILE).read_text()).get("status") == "ok")
+    from comparison.campaign import job_status
+
+    done = sorted(d for d in Path(out).iterdir() if d.is_dir() and job_status(d) == "ok")
     random.Random(seed).shuffle(done)
     return done[:n]

@@ -89,3 +89,15 @@ def test_verdict_render():
     v = Verdict("abc", "bitwise", False, ["n_steps: 1 → 2"])
     assert v.render() == "abc: MISMATCH (bitwise comparison)\n  n_steps: 1 → 2"
     assert Verdict("abc", "tolerance", True).render() == "abc: reproduced (tolerance comparison)"
+
+
+def test_sample_finished_takes_ok_jobs_only_and_survives_garbage(tmp_path):
+    from comparison.reproduce import sample_finished
+
+    for name, text in [("a", '{"status": "ok"}'), ("b", '{"status": "failed"}'),
+                       ("c", "{not json"), ("d", None), ("e", '{"status": "ok"}')]:
+        (tmp_path / name).mkdir()
+        if text is not None:
+            (tmp_path / name / "results.json").write_text(text)
+    assert sorted(d.name for d in sample_finished(tmp_path, 5)) == ["a", "e"]
+    assert len(sample_finished(tmp_path, 1)) == 1
