@@ -70,6 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        from comparison.simulators import mpi_mode
+
+        mpi_mode()  # a bad COHESION_STUDY_MPI is an input error before anything runs
         code = int(args.func(args))
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return code

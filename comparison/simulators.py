@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from comparison.errors import SimulationFailed
+from comparison.errors import InputError, SimulationFailed
 
 #: Directory that contains the ``comparison`` package; put on YADE's
 #: ``PYTHONPATH`` so scripts running inside ``yade`` can import it.
@@ -72,6 +72,16 @@ def executable(name: str) -> str:
     return found
 
 
+def mpi_mode(env: Mapping[str, str] | None = None) -> str:
+    """``loopback`` (default) or ``system``, from ``COHESION_STUDY_MPI``; InputError otherwise."""
+    mode = (os.environ if env is None else env).get(MPI_MODE_VARIABLE, "") or "loopback"
+    if mode not in ("loopback", "system"):
+        raise InputError(f"environment variable {MPI_MODE_VARIABLE}={mode!r} is not "
+                         "allowed; allowed: loopback, system",
+                         fix=f"unset {MPI_MODE_VARIABLE} (loopback only) or set it to system")
+    return mode
+
+
 def simulator_env(name: str, threads: int = 1,
                   base: Mapping[str, str] | None = None) -> dict[str, str]:
     """The environment ``yade``, ``yade-batch`` or ``liggghts`` is started with.
@@ -90,10 +100,7 @@ def simulator_env(name: str, threads: int = 1,
         env["PYTHONPATH"] = os.pathsep.join(
             [str(PACKAGE_PARENT), *filter(None, [env.get("PYTHONPATH")])]
         )
-    mode = env.get(MPI_MODE_VARIABLE, "loopback")
-    if mode not in ("loopback", "system"):
-        raise ValueError(f"{MPI_MODE_VARIABLE}={mode!r}; allowed: loopback, system")
-    if mode == "loopback":
+    if mpi_mode(env) == "loopback":
         env.update(MPI_LOOPBACK_ENV)
     return env
 

@@ -23,6 +23,7 @@ from listeners import Watch
 from tiny import tiny_study
 
 from comparison import simulators
+from comparison.errors import InputError
 
 SELECT = ["--setup", "17", "--law", "linear", "--seed", "1"]
 SCENARIO = ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml"
@@ -223,8 +224,18 @@ def test_simulator_env_sets_the_mpi_settings(monkeypatch):
     monkeypatch.setenv(simulators.MPI_MODE_VARIABLE, "system")
     assert simulators.simulator_env("liggghts")["OMPI_MCA_btl"] == "tcp,self"
     monkeypatch.setenv(simulators.MPI_MODE_VARIABLE, "cluster")
-    with pytest.raises(ValueError, match="allowed: loopback, system"):
+    with pytest.raises(InputError, match="allowed: loopback, system"):
         simulators.simulator_env("liggghts")
+
+
+def test_a_bad_mpi_mode_is_an_input_error(tmp_path):
+    env = {**os.environ, simulators.MPI_MODE_VARIABLE: "cluster"}
+    res = subprocess.run([sys.executable, "-m", "comparison", "contact", SCENARIO,
+                          "--simulator", "liggghts", "--out", tmp_path / "o"], cwd=ROOT,
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "COHESION_STUDY_MPI='cluster' is not allowed" in res.stderr
+    assert not (tmp_path / "o").exists()
 
 
 def test_watch_sees_a_listener_of_its_own_tree():
