@@ -87,7 +87,10 @@ def test_the_detector_finds_open_mpis_listeners_with_its_default_settings(tmp_pa
     assert out.returncode == 0
     assert watch.saw("liggghts") and watch.saw("orted")
     exposed = {(x.proto, x.address) for x in watch.exposed() if "liggghts" in x.name}
-    assert {("tcp", "0.0.0.0"), ("tcp6", "::")} <= exposed, watch.found
+    assert ("tcp", "0.0.0.0") in exposed, watch.found
+    ipv6 = Path("/proc/net/if_inet6").exists() and Path("/proc/net/if_inet6").read_text()
+    if ipv6:  # a host with IPv6 gets the [::] listener too
+        assert ("tcp6", "::") in exposed, watch.found
     assert any("orted" in x.name for x in watch.exposed())
 
 
