@@ -165,3 +165,16 @@ def test_particles_that_do_not_fit_the_factory(broken, tmp_path):
     assert "key 'factory'" in res.stderr and "psds.MP.count" in res.stderr
     res = cli("prepare", path, "--out", tmp_path / "out", "--psd", "MP")
     assert res.returncode == 2 and "key 'factory'" in res.stderr
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--jobs", "0"], "--jobs and --threads must be >= 1"),
+    (["--timeout", "0"], "--timeout must be > 0"),
+    (["--check", "-1"], "--check must be >= 0"),
+    (["--scheduler", "tcp://127.0.0.1:8786"], "only used with --executor dask"),
+    (["--executor", "slurm"], "invalid choice"),
+])
+def test_bad_run_options_are_exit_2_and_write_nothing(tmp_path, args, words):
+    res = cli("run", DEMO, "--out", tmp_path / "out", *args)
+    assert res.returncode == 2 and words in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "out").exists()

@@ -136,6 +136,11 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError("--jobs and --threads must be >= 1")
     if args.timeout <= 0:
         raise InputError(f"--timeout must be > 0 seconds (got {args.timeout:g})")
+    if args.check < 0:
+        raise InputError(f"--check must be >= 0 (got {args.check})")
+    if args.scheduler and args.executor != "dask":
+        raise InputError("--scheduler is only used with --executor dask",
+                         fix="add --executor dask, or drop --scheduler")
     study, jobs = load_jobs(args)
     out = args.out.resolve()
     # verifies every existing job directory (TamperedJob, exit 2) before anything is written
