@@ -289,7 +289,7 @@ def _report(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from comparison.reproduce import reproduce
 
-    _need_dir(args.jobdir)
+    _need_dir(args.jobdir, "a finished job directory, DIR/<job_id>")
     verdict = reproduce(args.jobdir, rtol=args.rtol)
     print(verdict.render())
     return 0 if verdict.ok else 1
@@ -304,6 +304,6 @@ def _verify_campaign(out: Path) -> None:
             verify_jobdir(d)
 
 
-def _need_dir(path: Path) -> None:
+def _need_dir(path: Path, what: str = "a campaign directory (the --out of run)") -> None:
     if not path.is_dir():
-        raise InputError("not a directory", file=str(path), fix="give a campaign directory")
+        raise InputError("not a directory", file=str(path), fix=f"give {what}")
