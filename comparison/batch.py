@@ -6,7 +6,8 @@ reads its line with ``readParamsFromTable`` and leaves the same raw output as
 :mod:`comparison.backends.yade` (``JOBDIR/raw/...``). Run it with Debian's
 ``yade-batch`` (2023.02a)::
 
-    yade-batch --job-threads=1 -j 2 --disable-pynotify --plot-update=0 \\
+    yade-batch --executable='/usr/bin/yade -L comparison.yade_loopback' \\
+        --job-threads=1 -j 2 --disable-pynotify --plot-update=0 \\
         --log '@/yade.log' OUT/yade-batch.table yade_scripts/compaction.py
 
 or, better, with :func:`run_batch` (the same command through a launcher that
@@ -44,7 +45,11 @@ Found in Debian's yade-batch 2023.02a (``/usr/bin/yade-batch``):
   bind 127.0.0.1;
 * every job's ``yade`` also starts a Python prompt server (9000+, cookie of six
   letters of "yadesucks"; the non-localhost check in its ``setup`` does not stop
-  ``handle``) and an XML-RPC info server (21000+), both on all interfaces;
+  ``handle``) and an XML-RPC info server (21000+), both on all interfaces, for
+  the second or so until the script starts (seen by ``tests/test_loopback.py``).
+  :func:`batch_command` therefore passes ``--executable='yade -L
+  comparison.yade_loopback'`` (yade-batch runs ``EXECUTABLE --threads=N
+  --nice=10 -x SCRIPT`` through the shell), which binds both to 127.0.0.1, and
   ``compaction.py`` closes them as its first action. yade-batch then finds no
   job info ("no info" on the status page); ``--plot-update=0`` keeps its
   plot thread from querying the closed server;
@@ -58,8 +63,8 @@ Found in Debian's yade-batch 2023.02a (``/usr/bin/yade-batch``):
 from __future__ import annotations
 
 import json
-import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -198,9 +203,19 @@ def write_batch_table(
 def batch_command(
     table: Path, *, jobs: int = 1, job_threads: int = 1, loopback: bool = True
 ) -> list[str]:
-    """argv that runs ``table`` with yade-batch (see the module docstring)."""
+    """argv that runs ``table`` with yade-batch (see the module docstring).
+
+    Each job's ``yade`` gets :data:`comparison.simulators.YADE_LOOPBACK_ARGS`
+    through ``--executable`` (yade-batch composes a shell command from it), so
+    its Python prompt and info servers bind 127.0.0.1 from the start; with
+    ``loopback`` the status page does too (:data:`LOOPBACK_LAUNCHER`).
+    """
+    from comparison.simulators import YADE_LOOPBACK_ARGS
+
     exe = shutil.which("yade-batch") or "/usr/bin/yade-batch"
+    yade = " ".join(shlex.quote(a) for a in (executable("yade"), *YADE_LOOPBACK_ARGS))
     opts = [
+        f"--executable={yade}",
         f"--job-threads={job_threads}",
         "-j",
         str(jobs),
@@ -230,19 +245,16 @@ def run_batch(
     """Run a table with yade-batch (HTTP page on 127.0.0.1); returns its exit status.
 
     yade-batch's own output goes to ``log`` (default: next to the table). The
-    jobs' logs are ``JOBDIR/yade.log``. The package is put on ``PYTHONPATH``
-    as :func:`comparison.simulators.run_yade` does.
+    jobs' logs are ``JOBDIR/yade.log``. The environment is
+    :func:`comparison.simulators.simulator_env` (the package on ``PYTHONPATH``,
+    the MPI settings), as for every simulator run.
     """
-    from comparison.simulators import PACKAGE_PARENT
+    from comparison.simulators import simulator_env
 
     executable("yade")  # fails with the install hint when YADE is missing
     table = Path(table).resolve()
     log = Path(log) if log is not None else table.with_suffix(".log")
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(PACKAGE_PARENT), *filter(None, [env.get("PYTHONPATH")])]
-    )
-    env["OMP_NUM_THREADS"] = str(job_threads * jobs)
+    env = simulator_env("yade-batch", job_threads * jobs)
     with open(log, "w") as fh:
         proc = subprocess.run(
             batch_command(table, jobs=jobs, job_threads=job_threads),
@@ -267,7 +279,7 @@ def collect(jobdir: Path) -> dict[str, Any]:
     from comparison import backends, results
     from comparison.backends import yade as yade_backend
     from comparison.errors import ReadError, SimulationFailed
-    from comparison.io import write_json_atomic
+    from comparison.integrity import write_results
     from comparison.simulators import version
 
     jobdir = Path(jobdir)
@@ -318,7 +330,7 @@ def collect(jobdir: Path) -> dict[str, Any]:
             f"unusable output: {type(err).__name__}: {err}",
             friction_cap=setup["spec"]["friction_cap"],
         )
-    write_json_atomic(jobdir / results.RESULTS_FILE, res)
+    write_results(jobdir, res)
     return res
 
 

@@ -55,7 +55,7 @@ from comparison.formats import (
     TIMESERIES_COLUMNS,
     TIMESERIES_OPTIONAL,
 )
-from comparison.io import write_json_atomic, write_text_atomic
+from comparison.io import write_text_atomic
 
 __all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
 
@@ -228,7 +228,9 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
               *(c for c in TIMESERIES_COLUMNS if c.startswith("kinetic_energy") and c in ts),
               "n_particles"]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
-    write_json_atomic(jobdir / RESULTS_FILE, results)
+    from comparison.integrity import write_results
+
+    write_results(jobdir, results)
     return results
 
 

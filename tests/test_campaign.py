@@ -94,6 +94,13 @@ def test_reproduce_bitwise_and_mismatch(finished, tmp_path):
     rec["max_punch_force"] *= 1.01
     (fake / "results.json").write_text(json.dumps(rec))
     res = cli("reproduce", fake)
+    assert res.returncode == 2 and "results.json was edited" in res.stderr
+    assert "Traceback" not in res.stderr
+    # a forger who also re-computes the digest is caught by the re-run itself
+    from comparison.integrity import write_results
+
+    write_results(fake, rec)
+    res = cli("reproduce", fake)
     assert res.returncode == 1 and "MISMATCH" in res.stdout and "max_punch_force" in res.stdout
 
 
@@ -104,6 +111,12 @@ def test_failing_job_leaves_the_others_and_the_report_intact(tmp_path):
     dirs = [d for _, d, _ in J.prepare(sel, out)]
     broken = dirs[0]
     (broken / "matrix.stl").write_text("solid broken\nthis is not an STL\n")
+    # re-seal, as if prepare had written it: a job whose simulator fails, not a tampered one
+    from comparison.integrity import INPUT_FILES, seal_setup
+
+    setup = json.loads((broken / "setup.json").read_text())
+    files = {name: (broken / name).read_text() for name in INPUT_FILES}
+    (broken / "setup.json").write_text(json.dumps(seal_setup(setup, files)))
     summary = run_campaign(sel, out, workers=2, progress=False)
     assert (summary.ok, summary.failed) == (1, 1)
     bad = json.loads((broken / "results.json").read_text())
