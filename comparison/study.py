@@ -75,8 +75,10 @@ class Interactions:
     yade_secant_shear: bool = spec(
         "YADE only: rescale each sphere-sphere contact's elastic shear force to the stiffness "
         "of its current overlap every step, i.e. LIGGGHTS's shear history (stored "
-        "displacement x current stiffness) instead of YADE's sum of increments",
-        default=False,
+        "displacement x current stiffness); false: YADE's own Mindlin history, a sum of "
+        "increments at each step's stiffness (3-4 % lower max force on the compacted bed, "
+        "cheaper)",
+        default=True,
     )
 
 

@@ -67,7 +67,7 @@ def test_job_id_is_stable():
     """Pinned: a change here means every existing job directory is invalidated."""
     job = J.select(J.expand(load_study(DEMO)), setup=[16], law=["sjkr2"],
                    simulator=["liggghts"], seed=[1])[0]
-    assert job.job_id == hashlib_id(job.spec) == "4bb13038eb8306cb"
+    assert job.job_id == hashlib_id(job.spec) == "7c8d50a6bbc7d3e9"
 
 
 def hashlib_id(spec):
