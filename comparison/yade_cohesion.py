@@ -1,7 +1,7 @@
 """Area-based cohesion in YADE 2023.02a: Hertz–Mindlin plus a Python force callback.
 
 YADE has no law with a force proportional to the contact area and Debian ships
-no headers to build one (ENGINE-FACTS.md), so the cohesion laws of
+no headers to build one (docs/engines.md), so the cohesion laws of
 :mod:`comparison.laws` are added to YADE's own Hertz–Mindlin by a
 :class:`CohesionCallback` that a ``PyRunner`` calls once per step between the
 ``InteractionLoop`` and the ``NewtonIntegrator``. It sees the positions the
