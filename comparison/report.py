@@ -210,6 +210,15 @@ def _parity_section(ok: pd.DataFrame) -> str:
         "settled bed, so a difference there is the contact models' (or the harness's); "
         "per-simulator creation adds each code's own settling.</p>" + _table(cross, fmt)
     )
+    d_cols = [f"d_{m}" for m in PARITY]
+    means = cross.groupby(["creation", "setup", "psd", "law"])[d_cols].agg(["mean", "count"])
+    means.columns = [f"{a} {b}" for a, b in means.columns]
+    text += ("<h3>Mean over seeds</h3><p>A single pair carries both codes' chaos: the "
+             "compacted bed amplifies any difference (a 1e-12 m displacement of one particle "
+             "moves LIGGGHTS's own max force by about 1 % and its eliminated contacts by about "
+             "a point), so the seed mean is the better estimate of what the models differ "
+             "by; the TOST table below tests it.</p>"
+             + _table(means.reset_index(), dict.fromkeys(means.columns, "{:.3g}")))
     effect = settling_effect(cross)
     if not effect.empty:
         fmt = {c: "{:.3g}" for c in effect.columns if c.startswith("d_")}
