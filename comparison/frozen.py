@@ -435,11 +435,7 @@ def run_liggghts_frozen(
         (workdir / name).unlink(missing_ok=True)
     log = workdir / L.LOG
     outcome = simulators.run_liggghts(workdir / L.DECK, workdir, log=log, timeout=options.timeout)
-    error = lr.log_error(log)
-    if error:
-        raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
-    if outcome.returncode != 0:
-        raise SimulationFailed(f"LIGGGHTS exited with code {outcome.returncode}", log=str(log))
+    lr.check_run(outcome.returncode, log)
     try:
         dump = parse_dump(workdir / LIGGGHTS_FORCE_DUMP)
         thermo = pd.concat(L.parse_thermo(workdir / L.THERMO_FILE), ignore_index=True)

@@ -419,3 +419,18 @@ def log_error(log: Path) -> str | None:
         return None
     m = _ERROR_LINE.search(text)
     return m.group(1).strip() if m else None
+
+
+def check_run(returncode: int, log: Path) -> None:
+    """Raise :class:`~comparison.errors.SimulationFailed` for a failed LIGGGHTS run.
+
+    The log's ``ERROR`` line is the reason when there is one (LIGGGHTS can exit
+    0 after an error), else a non-zero exit code.
+    """
+    from comparison.errors import SimulationFailed
+
+    error = log_error(log)
+    if error:
+        raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
+    if returncode != 0:
+        raise SimulationFailed(f"LIGGGHTS exited with code {returncode}", log=str(log))

@@ -732,11 +732,7 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
     started = time.perf_counter()
     outcome = run_liggghts(jobdir / DECK, jobdir, log=log, timeout=options.timeout)
     info["wall_time"] = time.perf_counter() - started
-    error = lr.log_error(log)
-    if error:
-        raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
-    if outcome.returncode != 0:
-        raise SimulationFailed(f"LIGGGHTS exited with code {outcome.returncode}", log=str(log))
+    lr.check_run(outcome.returncode, log)
     missing = [n for n in _outputs(pl) if not (jobdir / n).exists()]
     if missing:
         raise SimulationFailed(f"LIGGGHTS left no {', '.join(missing)}", log=str(log))

@@ -341,11 +341,7 @@ def simulate(
     dump_path = workdir / DUMP
     dump_path.unlink(missing_ok=True)
     outcome = run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
-    error = lr.log_error(log)
-    if error:
-        raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
-    if outcome.returncode != 0:
-        raise SimulationFailed(f"LIGGGHTS exited with code {outcome.returncode}", log=str(log))
+    lr.check_run(outcome.returncode, log)
     try:
         dump = parse_dump(dump_path)
         frame = contact_frame(dump, scenario)
