@@ -30,3 +30,12 @@ def broken(tmp_path):
         return path
 
     return make
+
+
+def assert_located(err, path: Path, key: str, words: str) -> None:
+    """An input error names the file, a line, the key, and says ``words`` (message or fix)."""
+    assert err.file == str(path)
+    assert err.key == key
+    assert words in err.message + (err.fix or "")
+    assert err.line is not None and err.line >= 1
+    assert f"{path}:{err.line}: key '{key}'" in err.render()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, assert_located
 
 from comparison.contact.scenario import load_scenario, rayleigh_time
 from comparison.errors import InputError
@@ -73,12 +73,7 @@ def test_bad_scenario_names_file_line_key(tmp_path, base, old, new, key, words):
     path = _broken(tmp_path, base, old, new)
     with pytest.raises(InputError) as info:
         load_scenario(path)
-    err = info.value
-    assert err.file == str(path)
-    assert err.key == key
-    assert words in err.message + (err.fix or "")
-    assert err.line is not None and err.line >= 1
-    assert f"{path}:{err.line}: key '{key}'" in err.render()
+    assert_located(info.value, path, key, words)
 
 
 def test_every_shipped_scenario_is_well_below_the_rayleigh_time():

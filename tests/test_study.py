@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from conftest import DEMO, STUDY
+from conftest import DEMO, STUDY, assert_located
 
 from comparison.errors import InputError
 from comparison.study import load_study, schema_reference
@@ -109,12 +109,7 @@ def test_bad_input_names_file_line_key(broken, old, new, key, words):
     path = broken(old, new)
     with pytest.raises(InputError) as info:
         load_study(path)
-    err = info.value
-    assert err.file == str(path)
-    assert err.key == key
-    assert words in err.message + (err.fix or "")
-    assert err.line is not None and err.line >= 1
-    assert f"{path}:{err.line}: key '{key}'" in err.render()
+    assert_located(info.value, path, key, words)
 
 
 def test_line_number_points_at_the_key(broken):
