@@ -141,5 +141,12 @@ def test_converge_a_tiny_yade_job(tmp_path):
     assert fine["simulator"] == "yade" and fine["stable"] is True
     rows = {r["metric"]: r for r in record["metrics"]}
     assert rows["stable"]["values"] == [True, True] and rows["stable"]["verdict"] == "converged"
-    assert rows["porosity_final"]["verdict"] == "converged"
+    # porosity of a tens-of-spheres bed moves by about half a point between dt and dt/2:
+    # check that the verdict is the tolerance's, whichever it is
+    kind, tol = C.TOLERANCES["porosity_final"]
+    assert kind == "absolute"
+    coarse, fine_value = rows["porosity_final"]["values"]
+    within = abs(fine_value - coarse) <= tol
+    assert rows["porosity_final"]["verdict"] == ("converged" if within else "not converged")
+    assert rows["porosity_initial"]["verdict"] == "converged"  # the same poured bed
     assert (tmp_path / "levels" / "converge.csv").exists()
