@@ -161,8 +161,8 @@ def cross_simulator(ok: pd.DataFrame) -> pd.DataFrame:
         sim: frame[frame["simulator"] == sim].set_index(PAIR_KEY)[list(PARITY)]
         for sim in ("yade", "liggghts")
     }
-    both = sides["yade"].join(sides["liggghts"], how="inner", lsuffix="_yade",
-                              rsuffix="_liggghts")  # fmt: skip
+    both = sides["yade"].merge(sides["liggghts"], how="inner", left_index=True,
+                               right_index=True, suffixes=("_yade", "_liggghts"))  # fmt: skip
     if both.empty:
         return pd.DataFrame()
     within = np.ones(len(both), dtype=bool)
@@ -188,7 +188,8 @@ def settling_effect(cross: pd.DataFrame) -> pd.DataFrame:
     cols = [f"d_{m}" for m in PARITY]
     shared = cross[cross["creation"] == "shared"].set_index(key)[cols]
     own = cross[cross["creation"] == "per-simulator"].set_index(key)[cols]
-    both = own.join(shared, how="inner", lsuffix="_per_simulator", rsuffix="_shared")
+    both = own.merge(shared, how="inner", left_index=True, right_index=True,
+                     suffixes=("_per_simulator", "_shared"))
     for c in cols:
         both[f"{c}_settling"] = both[f"{c}_per_simulator"] - both[f"{c}_shared"]
     return both.reset_index()
