@@ -107,6 +107,16 @@ class Job:
         return self.study.psds[self.psd].count
 
     @property
+    def n_steps(self) -> int:
+        """Timesteps of the whole simulation (settling included)."""
+        return steps(self.schedule.end, self.timestep)
+
+    @property
+    def settle_steps(self) -> int:
+        """Timesteps of the settling stage (a shared bed's settling run)."""
+        return steps(self.schedule.stage("settling").end, self.timestep)
+
+    @property
     def die(self) -> geometry.DieGeometry:
         """The die geometry at this job's tolerance (upper punch at its start)."""
         return die_geometry(self.study, self.setup.tolerance)
@@ -233,7 +243,7 @@ def plan_row(job: Job) -> dict[str, Any]:
         "n_particles": particles(job.study, job.psd).count,
         "process_time": sched.process_time,
         "simulated_time": sched.end,
-        "n_steps": steps(sched.end, job.timestep),
+        "n_steps": job.n_steps,
     }
 
 

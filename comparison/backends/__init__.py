@@ -44,6 +44,8 @@ Mode = Literal["full", "settle", "from_settled"]
 #: The settled state a "settle" run leaves (columns: id radius density material
 #: x y z vx vy vz wx wy wz) and a "from_settled" run starts from.
 SETTLED_FILE = "settled.csv"
+#: A settling run's outcome in its directory: status (ok/failed), simulator, wall_time [s].
+SETTLE_STATUS_FILE = "settle-status.json"
 
 
 @dataclass(frozen=True)
@@ -231,7 +233,7 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
     """Settle the job's bed in ``settle_dir`` (once, under a lock); returns the state file."""
     settle_dir.mkdir(parents=True, exist_ok=True)
     state = settle_dir / results.RAW_DIR / SETTLED_FILE
-    status_file = settle_dir / "settle-status.json"
+    status_file = settle_dir / SETTLE_STATUS_FILE
     with open(settle_dir / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if status_file.exists():

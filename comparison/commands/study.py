@@ -41,9 +41,23 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_validate)
 
     p = sub.add_parser("plan", help="list the jobs of a study, one row per job",
-                       formatter_class=HelpFormatter)
+                       formatter_class=HelpFormatter,
+                       description="List the selected jobs. With --cost, their expected CPU "
+                       "time instead (steps × particles × a rate per simulator and law, "
+                       "comparison/cost.py), totals per simulator and per setup, the wall "
+                       "time on --jobs workers run longest first (as `run` does) and the "
+                       "cores that make it a one-day run.")
     p.add_argument("study", type=Path, help=STUDY_HELP)
-    p.add_argument("--json", action="store_true", help="print a JSON list of objects")
+    p.add_argument("--json", action="store_true", help="print a JSON list of objects "
+                   "(with --cost: one object with rates, jobs and totals)")
+    p.add_argument("--cost", action="store_true",
+                   help="print each job's expected CPU time and the totals")
+    p.add_argument("--calibrate", type=Path, action="append", metavar="DIR",
+                   help="with --cost: take the rates from the finished jobs of this campaign "
+                   "directory (the --out of run; repeatable, pooled) where it has them "
+                   "(default: the measured table in comparison/cost.py)")
+    p.add_argument("--jobs", type=int, metavar="N",
+                   help="with --cost: workers of the wall-time estimate (default: 1)")
     _filters(p)
     p.set_defaults(func=_plan)
 
@@ -105,20 +119,31 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def print_table(header: list[str], table: list[list[str]]) -> None:
+    """Columns padded to their widest cell, two spaces apart (``plan``'s format)."""
+    widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(header)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
+    for t in table:
+        print("  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)))
+
+
 def _plan(args: argparse.Namespace) -> int:
     from comparison.jobs import plan_row
 
+    if not args.cost and (args.calibrate or args.jobs is not None):
+        raise InputError("--calibrate and --jobs are only used with --cost",
+                         fix="add --cost, or drop them")
+    if args.cost:
+        from comparison.commands.cost import plan_cost
+
+        return plan_cost(args, load_jobs(args)[1])
     rows = [plan_row(j) for j in load_jobs(args)[1]]
     if args.json:
         json.dump(rows, sys.stdout, indent=1)
         sys.stdout.write("\n")
         return 0
-    table = [[fmt.format(r[k]) for k, fmt in PLAN_COLUMNS] for r in rows]
-    header = [k for k, _ in PLAN_COLUMNS]
-    widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(header)]
-    print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
-    for t in table:
-        print("  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)))
+    print_table([k for k, _ in PLAN_COLUMNS],
+                [[fmt.format(r[k]) for k, fmt in PLAN_COLUMNS] for r in rows])
     print(f"# {len(rows)} jobs")
     return 0
 
