@@ -10,6 +10,11 @@ Executors: ``local`` (a process pool on this machine, ``--jobs N`` workers)
 and ``dask`` (a Dask distributed scheduler at ``--scheduler ADDRESS``, or a
 LocalCluster of ``--jobs`` workers when no address is given). Each job is one
 task; a task's failure is recorded in its results.json and never stops others.
+
+Jobs start longest first by the cost model (:mod:`comparison.cost`, rated on the
+campaign's own finished jobs where it has them), so parallel workers finish
+together; the progress bar counts modelled CPU seconds, so its ETA is the
+remaining modelled cost over the rate observed so far, not a job count.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from comparison import results
+from comparison import cost, results
 from comparison.backends import RunOptions, run_job
 from comparison.jobs import Job, prepare
 
@@ -40,11 +45,7 @@ class CampaignSummary:
 
 def job_status(jobdir: Path) -> str:
     """``ok``, ``failed`` or ``missing`` (not run yet, or killed before the end)."""
-    path = jobdir / results.RESULTS_FILE
-    try:
-        return str(json.loads(path.read_text()).get("status", "missing"))
-    except (OSError, json.JSONDecodeError):
-        return "missing"
+    return job_status_file(jobdir / results.RESULTS_FILE)
 
 
 def _run_one(jobdir: str, options: RunOptions) -> tuple[str, str, float | None]:
@@ -79,19 +80,28 @@ def run_campaign(
     options = options or RunOptions()
     dirs = [d for _, d, _ in prepare(jobs, out)]
     todo = pending(dirs, retry_failed)
-    # cheap jobs first gives an early, honest ETA; then by id for determinism
-    cost = {job_dir: job.schedule.end / job.timestep * job.setup_particles
-            for job, job_dir in zip(jobs, dirs, strict=True)}
-    todo.sort(key=lambda d: (cost[d], d.name))
-    bar = _progress(len(todo), progress)
+    model = modelled_costs(jobs, out)
+    # longest first (by the cost model), so parallel workers finish together; ties by id
+    rank = {name: i for i, name in
+            enumerate(cost.longest_first({d.name: model.jobs[d.name] for d in todo}))}
+    todo.sort(key=lambda d: rank[d.name])
+    remaining = model.remaining(d.name for d in todo)
+    bar = _progress(remaining, len(todo), progress)
     ok = failed = 0
+    settled: set[str] = set()
 
     def done(jobdir: str, status: str) -> None:
         nonlocal ok, failed
         ok += status == "ok"
         failed += status != "ok"
-        bar.update(1)
-        bar.set_postfix(ok=ok, failed=failed, refresh=False)
+        name = Path(jobdir).name
+        step = model.jobs[name]
+        key = model.settle_of.get(name)
+        if key in model.settles and key not in settled:  # its bed is settled by now
+            settled.add(key)
+            step += model.settles[key]
+        bar.update(step)
+        bar.set_postfix_str(_postfix(ok + failed, len(todo), ok, failed), refresh=False)
         if on_done:
             on_done(jobdir, status)
 
@@ -107,11 +117,66 @@ def run_campaign(
     return CampaignSummary(len(dirs), len(dirs) - len(todo), len(todo), ok, failed)
 
 
-def _progress(total: int, enabled: bool) -> Any:
+@dataclass(frozen=True)
+class ModelledCosts:
+    """Expected CPU seconds of a campaign's jobs and of the shared settling runs still due.
+
+    ``jobs``: job id -> seconds; ``settles``: settle hash -> seconds, only the
+    runs not settled yet in the campaign; ``settle_of``: job id -> the settle
+    hash it starts from.
+    """
+
+    jobs: dict[str, float]
+    settles: dict[str, float]
+    settle_of: dict[str, str]
+
+    def remaining(self, job_ids: Iterable[str]) -> float:
+        """Modelled cost of running ``job_ids``, with the settling runs they still need."""
+        job_ids = list(job_ids)
+        keys = {self.settle_of[j] for j in job_ids if j in self.settle_of} & set(self.settles)
+        return sum(self.jobs[j] for j in job_ids) + sum(self.settles[k] for k in keys)
+
+
+def modelled_costs(jobs: list[Job], out: Path) -> ModelledCosts:
+    """The cost model of ``jobs`` in ``out`` (:mod:`comparison.cost`).
+
+    Rates come from the campaign's own finished jobs where it has them, else
+    from the defaults; the ETA only needs their ratios, the observed rate does
+    the rest.
+    """
+    from comparison.backends import SETTLE_STATUS_FILE
+
+    calibrated = cost.rates_from(cost.finished_samples(out), str(out)) if out.is_dir() else {}
+    items = cost.work_items(jobs, cost.rate_table(calibrated))
+    settles = {}
+    for it in items:
+        status = out / it.job_id / SETTLE_STATUS_FILE
+        if it.kind == "settle" and job_status_file(status) != "ok":
+            settles[it.job_id.removeprefix("_settled/")] = it.seconds
+    return ModelledCosts({it.job_id: it.seconds for it in items if it.kind == "job"}, settles,
+                         {it.job_id: it.settle_key for it in items if it.settle_key})
+
+
+def job_status_file(path: Path) -> str:
+    """The ``status`` of a JSON status file, ``missing`` when absent or unreadable."""
+    try:
+        return str(json.loads(path.read_text()).get("status", "missing"))
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return "missing"
+
+
+def _postfix(n_done: int, n_jobs: int, ok: int, failed: int) -> str:
+    return f"{n_done}/{n_jobs} jobs, ok={ok}, failed={failed}"
+
+
+def _progress(total: float, n_jobs: int, enabled: bool) -> Any:
+    """A bar over modelled CPU seconds: its ETA is remaining modelled cost / observed rate."""
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="job", disable=not enabled, file=sys.stderr,
-                dynamic_ncols=True, smoothing=0.1)
+    bar = tqdm(total=total, disable=not enabled, file=sys.stderr, dynamic_ncols=True,
+               smoothing=0.1, bar_format="{l_bar}{bar}| [{elapsed}<{remaining}{postfix}]")
+    bar.set_postfix_str(_postfix(0, n_jobs, 0, 0), refresh=False)
+    return bar
 
 
 def _run_local(todo: list[Path], workers: int, options: RunOptions,

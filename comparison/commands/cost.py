@@ -90,7 +90,7 @@ def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
               f"takes {_hours(longest.seconds)} h (the total CPU time alone is "
               f"{math.ceil(total / cost.DAY)} cores × 1 day)")
     else:
-        print(f"one day: {cores} cores (longest first)")
+        print(f"one day: {cores} core{'s' * (cores > 1)} (longest first)")
     if over:
         print(f"warning: {len(over)} runs are expected to take longer than run's default "
               f"--timeout ({DEFAULT_TIMEOUT / 3600:g} h); raise --timeout for them",
