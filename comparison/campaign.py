@@ -100,8 +100,8 @@ def run_campaign(
         if key in model.settles and key not in settled:  # its bed is settled by now
             settled.add(key)
             step += model.settles[key]
-        bar.update(step)
         bar.set_postfix_str(_postfix(ok + failed, len(todo), ok, failed), refresh=False)
+        bar.update(step)
         if on_done:
             on_done(jobdir, status)
 
@@ -173,10 +173,9 @@ def _progress(total: float, n_jobs: int, enabled: bool) -> Any:
     """A bar over modelled CPU seconds: its ETA is remaining modelled cost / observed rate."""
     from tqdm import tqdm
 
-    bar = tqdm(total=total, disable=not enabled, file=sys.stderr, dynamic_ncols=True,
-               smoothing=0.1, bar_format="{l_bar}{bar}| [{elapsed}<{remaining}{postfix}]")
-    bar.set_postfix_str(_postfix(0, n_jobs, 0, 0), refresh=False)
-    return bar
+    return tqdm(total=total, disable=not enabled, file=sys.stderr, dynamic_ncols=True,
+                smoothing=0.1, bar_format="{l_bar}{bar}| [{elapsed}<{remaining}{postfix}]",
+                postfix=_postfix(0, n_jobs, 0, 0))
 
 
 def _run_local(todo: list[Path], workers: int, options: RunOptions,

@@ -198,6 +198,9 @@ def test_plan_cost_of_the_full_study():
     # setup 10 (250 s at 1e-6 s on UD) in YADE alone takes longer than a day
     assert data["cores_for_one_day"] is None
     assert data["longest"]["setup"] == 10 and data["longest"]["simulator"] == "yade"
+    fit = [r["expected_cpu_s"] for r in data["jobs"] if r["expected_cpu_s"] <= cost.DAY]
+    assert data["within_one_day"] == {"n_runs": len(fit), "cpu_s": pytest.approx(sum(fit)),
+                                      "cores": cost.cores_for(fit)}
     text = cli("plan", STUDY, "--cost")
     assert text.returncode == 0, text.stderr
     assert "# 918 jobs" in text.stdout

@@ -44,6 +44,7 @@ def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
     cores = cost.cores_for(seconds)
     longest = max(items, key=lambda it: (it.seconds, it.job_id))
     over = [it for it in items if it.seconds > DEFAULT_TIMEOUT]
+    fit = [s for s in seconds if s <= cost.DAY]  # the runs that can end within a day
     rates = sorted({it.rate for it in items},
                    key=lambda r: (r.simulator, r.law is not None, r.law or ""))
     by_sim, by_setup = cost.totals(items, "simulator"), cost.totals(items, "setup")
@@ -57,6 +58,8 @@ def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
                        "all": {"n_items": len(items), "cpu_s": total}},
             "workers": workers, "wall_clock_s": wall,
             "cores_for_one_day": cores, "longest": longest.row(),
+            "within_one_day": {"n_runs": len(fit), "cpu_s": sum(fit),
+                               "cores": cost.cores_for(fit)},
             "over_default_timeout": [it.job_id for it in over],
         }, sys.stdout, indent=1)
         sys.stdout.write("\n")
@@ -89,6 +92,9 @@ def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
               f"{longest.setup}, {longest.psd}, {longest.law}, {longest.simulator}) alone "
               f"takes {_hours(longest.seconds)} h (the total CPU time alone is "
               f"{math.ceil(total / cost.DAY)} cores × 1 day)")
+        print(f"one day, without the {len(seconds) - len(fit)} runs longer than a day: "
+              f"{cost.cores_for(fit)} cores for the other {len(fit)} ({_hours(sum(fit))} "
+              "CPU h)")
     else:
         print(f"one day: {cores} core{'s' * (cores > 1)} (longest first)")
     if over:
