@@ -140,13 +140,13 @@ class ModelledCosts:
 def modelled_costs(jobs: list[Job], out: Path) -> ModelledCosts:
     """The cost model of ``jobs`` in ``out`` (:mod:`comparison.cost`).
 
-    Rates come from the campaign's own finished jobs where it has them, else
-    from the defaults; the ETA only needs their ratios, the observed rate does
-    the rest.
+    Rates come from those of ``jobs`` that finished in ``out`` where there are
+    some, else from the defaults; the ETA only needs their ratios, the observed
+    rate does the rest.
     """
     from comparison.backends import SETTLE_STATUS_FILE
 
-    calibrated = cost.rates_from(cost.finished_samples(out), str(out)) if out.is_dir() else {}
+    calibrated = cost.rates_from(cost.samples_of(out / j.job_id for j in jobs), str(out))
     items = cost.work_items(jobs, cost.rate_table(calibrated))
     settles = {}
     for it in items:

@@ -10,13 +10,14 @@ calibrated simulator, default (simulator, law), default simulator.
 Calibration (:func:`calibrate`) reads the finished jobs of campaign
 directories (the ``--out`` of ``run``), each through the integrity-checked
 readers of :mod:`comparison.integrity`: the rate of a job is its backend's
-``wall_time`` / (``n_steps`` it ran × ``derived.n_particles``), and the rate of
-a group is the median over its jobs. ``wall_time`` leaves out a shared
-settling run (recorded apart as ``settle_wall_time``), and ``n_steps`` is what
-the job ran (compaction only when it started from a settled bed), so both
-protocols measure the same thing. Settling runs (``DIR/_settled/``) are not
-calibration data: a loose bed has fewer contacts per particle than a
-compacted one.
+``wall_time`` (times its ``threads``: core-seconds) / (``n_steps`` it ran ×
+``derived.n_particles``), and the rate of a group is the median over its jobs.
+Wall time stands for CPU time: on a loaded machine it includes the waits.
+``wall_time`` leaves out a shared settling run (recorded apart as
+``settle_wall_time``), and ``n_steps`` is what the job ran (compaction only
+when it started from a settled bed), so both protocols measure the same thing.
+Settling runs (``DIR/_settled/``) are not calibration data: a loose bed has
+fewer contacts per particle than a compacted one.
 
 With ``creation: shared`` a job runs only from the settled bed on (its steps
 minus the settling steps), and each distinct bed costs one settling run in
@@ -113,39 +114,51 @@ class Sample:
     job_dir: Path
     simulator: str
     law: str
-    wall_time: float
+    cpu_time: float
     n_steps: int
     n_particles: int
 
     @property
     def rate(self) -> float:
         """CPU seconds per particle-step."""
-        return self.wall_time / (self.n_steps * self.n_particles)
+        return self.cpu_time / (self.n_steps * self.n_particles)
 
 
 def finished_samples(directory: Path) -> list[Sample]:
-    """The finished (status ok) jobs of a campaign directory, verified, by name.
+    """The finished (status ok) jobs of a campaign directory (or of one job directory).
 
     Sub-directories starting with ``_`` (shared settling runs, convergence
     levels) are skipped. A job directory that fails its integrity check raises
     :class:`comparison.integrity.TamperedJob` (exit 2).
     """
-    from comparison.integrity import RESULTS_FILE, SETUP_FILE, verify_inputs, verify_results
+    from comparison.integrity import SETUP_FILE
 
     directory = Path(directory)
-    candidates = [directory] if (directory / SETUP_FILE).is_file() else sorted(
-        d for d in directory.iterdir() if d.is_dir() and not d.name.startswith("_"))
+    if (directory / SETUP_FILE).is_file():
+        return samples_of([directory])
+    return samples_of(sorted(d for d in directory.iterdir()
+                             if d.is_dir() and not d.name.startswith("_")))
+
+
+def samples_of(job_dirs: Iterable[Path]) -> list[Sample]:
+    """The finished (status ok) jobs among ``job_dirs``, read through the integrity check.
+
+    A job run with ``threads`` > 1 counts ``wall_time × threads`` core-seconds.
+    """
+    from comparison.integrity import RESULTS_FILE, SETUP_FILE, verify_inputs, verify_results
+
     out = []
-    for d in candidates:
+    for d in job_dirs:
         if not ((d / SETUP_FILE).is_file() and (d / RESULTS_FILE).is_file()):
             continue
         setup = verify_inputs(d)
         res = verify_results(d)
         wall, n_steps = res.get("wall_time"), res.get("n_steps")
         n_particles = setup.get("derived", {}).get("n_particles")
-        if res.get("status") != "ok" or not _positive(wall, n_steps, n_particles):
+        threads = res.get("threads") or 1
+        if res.get("status") != "ok" or not _positive(wall, n_steps, n_particles, threads):
             continue
-        out.append(Sample(d, str(res["simulator"]), str(res["law"]), float(wall),
+        out.append(Sample(d, str(res["simulator"]), str(res["law"]), float(wall) * threads,
                           int(n_steps), int(n_particles)))
     return out
 

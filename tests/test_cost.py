@@ -25,10 +25,11 @@ PARITY = ROOT / "configs" / "parity.yaml"
 
 
 def _finish(jobdir: Path, simulator: str, law: str, wall_time: float, n_steps: int,
-            status: str = "ok") -> None:
+            status: str = "ok", threads: int = 1) -> None:
     """A results.json as a run leaves it (sealed), with made-up numbers."""
     write_results(jobdir, {"status": status, "job_id": jobdir.name, "simulator": simulator,
-                           "law": law, "wall_time": wall_time, "n_steps": n_steps})
+                           "law": law, "wall_time": wall_time, "n_steps": n_steps,
+                           "threads": threads})
 
 
 @pytest.fixture(scope="module")
@@ -113,6 +114,13 @@ def test_calibration_is_the_median_per_simulator_and_law(tiny_jobs, tmp_path):
     assert rates["liggghts", "linear"].seconds == pytest.approx(4e-6)  # the failed job is out
     assert rates["liggghts", None].n_jobs == 1
     assert rates["yade", None].source == str(out)
+
+
+def test_a_job_on_more_threads_counts_its_core_seconds(tiny_jobs, tmp_path):
+    out = tmp_path / "campaign"
+    (d,) = [d for _, d, _ in prepare(tiny_jobs[:1], out)]
+    _finish(d, "yade", "sjkr", 24 * 1000 * 1e-3, 1000, threads=2)
+    assert cost.calibrate([out])["yade", "sjkr"].seconds == pytest.approx(2e-3)
 
 
 def test_calibration_refuses_a_directory_without_finished_jobs(tiny_jobs, tmp_path):
@@ -287,3 +295,17 @@ def test_run_starts_longest_first_and_counts_modelled_cost(tiny_jobs, tmp_path, 
     # the bar counts modelled seconds: ETA = remaining modelled cost / observed rate
     assert bars[0].total == pytest.approx(sum(expected.values()))
     assert bars[0].updates == pytest.approx([expected[j] for j in started])
+
+
+def test_run_rates_its_jobs_on_the_campaigns_finished_ones(tiny_jobs, tmp_path, monkeypatch):
+    out = tmp_path / "campaign"
+    dirs = {(j.setup.id, j.law, j.simulator): d for j, d, _ in prepare(tiny_jobs, out)}
+    # a LIGGGHTS job finished at 1e-3 s per particle-step, 40× the YADE defaults
+    _finish(dirs[17, "linear", "liggghts"], "liggghts", "linear", 24 * 1000 * 1e-3, 1000)
+    started: list[str] = []
+    monkeypatch.setattr(campaign, "_run_local",
+                        lambda todo, workers, options, done: started.extend(d.name for d in todo))
+    summary = campaign.run_campaign(tiny_jobs, out, progress=False)
+    assert summary.skipped == 1 and len(started) == 11
+    sims = [{j.job_id: j for j in tiny_jobs}[name].simulator for name in started]
+    assert sims == ["liggghts"] * 5 + ["yade"] * 6
