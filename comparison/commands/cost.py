@@ -45,7 +45,8 @@ def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
     longest = max(items, key=lambda it: (it.seconds, it.job_id))
     over = [it for it in items if it.seconds > DEFAULT_TIMEOUT]
     fit = [s for s in seconds if s <= cost.DAY]  # the runs that can end within a day
-    rates = sorted({it.rate for it in items},
+    # the rates used, and every calibrated one (what DEFAULT_RATES is re-measured from)
+    rates = sorted({it.rate for it in items} | set(table.calibrated.values()),
                    key=lambda r: (r.simulator, r.law is not None, r.law or ""))
     by_sim, by_setup = cost.totals(items, "simulator"), cost.totals(items, "setup")
     if args.json:
@@ -69,7 +70,7 @@ def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
     settles = sum(it.kind == "settle" for it in items)
     print(f"# {len(items) - settles} jobs" + (f" + {settles} shared settling runs"
                                               if settles else ""))
-    print("\nrates [CPU s per particle-step] (calibrated: median over the finished jobs):")
+    print("\nrates [CPU s per particle-step] (a calibrated rate: the median over its jobs):")
     print_table(["simulator", "law", "rate", "jobs", "source"],
                 [[r.simulator, r.law or "*", f"{r.seconds:.3g}", str(r.n_jobs or "-"),
                   r.source] for r in rates])
