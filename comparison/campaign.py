@@ -12,8 +12,8 @@ LocalCluster of ``--jobs`` workers when no address is given). Each job is one
 task; a task's failure is recorded in its results.json and never stops others.
 
 Jobs start longest first by the cost model (:mod:`comparison.cost`, rated on the
-campaign's own finished jobs where it has them), so parallel workers finish
-together; the progress bar counts modelled CPU seconds, so its ETA is the
+selected jobs already finished in the campaign where there are some), so
+parallel workers finish together; the progress bar counts modelled CPU seconds, so its ETA is the
 remaining modelled cost over the rate observed so far, not a job count.
 """
 
@@ -144,7 +144,7 @@ def modelled_costs(jobs: list[Job], out: Path) -> ModelledCosts:
     some, else from the defaults; the ETA only needs their ratios, the observed
     rate does the rest.
     """
-    from comparison.backends import SETTLE_STATUS_FILE
+    from comparison.backends import SETTLE_STATUS_FILE, SHARED_SETTLE_DIR
 
     calibrated = cost.rates_from(cost.samples_of(out / j.job_id for j in jobs), str(out))
     items = cost.work_items(jobs, cost.rate_table(calibrated))
@@ -152,7 +152,7 @@ def modelled_costs(jobs: list[Job], out: Path) -> ModelledCosts:
     for it in items:
         status = out / it.job_id / SETTLE_STATUS_FILE
         if it.kind == "settle" and job_status_file(status) != "ok":
-            settles[it.job_id.removeprefix("_settled/")] = it.seconds
+            settles[it.job_id.removeprefix(f"{SHARED_SETTLE_DIR}/")] = it.seconds
     return ModelledCosts({it.job_id: it.seconds for it in items if it.kind == "job"}, settles,
                          {it.job_id: it.settle_key for it in items if it.settle_key})
 

@@ -244,7 +244,7 @@ class Item:
 
 def work_items(jobs: Sequence[Job], rates: RateTable) -> list[Item]:
     """One item per job, in order, then one per shared settling run the jobs need."""
-    from comparison.backends import settle_key, settle_spec
+    from comparison.backends import SHARED_SETTLE_DIR, settle_key, settle_spec
 
     items, settles = [], {}
     for job in jobs:
@@ -258,9 +258,9 @@ def work_items(jobs: Sequence[Job], rates: RateTable) -> list[Item]:
             if key not in settles:
                 sim = process.settle_simulator
                 law = str(settle_spec(setup, sim)["law"])
-                settles[key] = Item(f"_settled/{key}", "settle", job.setup.id, job.psd, law,
-                                    sim, job.seed, job.settle_steps, job.setup_particles,
-                                    rates.rate(sim, law))
+                settles[key] = Item(f"{SHARED_SETTLE_DIR}/{key}", "settle", job.setup.id,
+                                    job.psd, law, sim, job.seed, job.settle_steps,
+                                    job.setup_particles, rates.rate(sim, law))
         items.append(Item(job.job_id, "job", job.setup.id, job.psd, job.law, job.simulator,
                           job.seed, n_steps, job.setup_particles,
                           rates.rate(job.simulator, job.law), key))

@@ -44,6 +44,8 @@ Mode = Literal["full", "settle", "from_settled"]
 #: The settled state a "settle" run leaves (columns: id radius density material
 #: x y z vx vy vz wx wy wz) and a "from_settled" run starts from.
 SETTLED_FILE = "settled.csv"
+#: Where a campaign keeps its shared settling runs: ``<jobs dir>/_settled/<settle_key>/``.
+SHARED_SETTLE_DIR = "_settled"
 #: A settling run's outcome in its directory: status (ok/failed), simulator, wall_time [s].
 SETTLE_STATUS_FILE = "settle-status.json"
 
@@ -200,7 +202,7 @@ def _settled_start(jobdir: Path, setup: dict[str, Any],
         return options, {}
     if creation == "shared":
         settle_sim = process.get("settle_simulator", "liggghts")
-        settle_dir = jobdir.parent / "_settled" / settle_key(setup)
+        settle_dir = jobdir.parent / SHARED_SETTLE_DIR / settle_key(setup)
     else:
         settle_sim = setup["spec"]["simulator"]
         settle_dir = jobdir / "settle"
