@@ -309,3 +309,11 @@ def test_run_rates_its_jobs_on_the_campaigns_finished_ones(tiny_jobs, tmp_path, 
     assert summary.skipped == 1 and len(started) == 11
     sims = [{j.job_id: j for j in tiny_jobs}[name].simulator for name in started]
     assert sims == ["liggghts"] * 5 + ["yade"] * 6
+
+
+def test_remaining_cost_counts_each_settling_run_still_due_once():
+    model = campaign.ModelledCosts({"a": 1.0, "b": 2.0, "c": 4.0}, {"k": 5.0},
+                                   {"a": "k", "b": "k", "c": "done"})
+    assert model.remaining(["a", "b"]) == 8.0  # 1 + 2 + the bed they share, once
+    assert model.remaining(["c"]) == 4.0  # its bed is settled already
+    assert model.remaining([]) == 0.0
