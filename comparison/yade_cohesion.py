@@ -58,7 +58,7 @@ Friction caps (``laws.CAP_NAMES``):
     Mohr–Coulomb step applies this cap with LIGGGHTS's branches (sliding:
     elastic force rescaled to the cap, no damping; sticking: elastic +
     damping) and keeps ``shearElastic``, ``shearForce`` and ``isSliding``
-    right. Interaction wrappers are cached per Verlet pair, so the cost is
+    right. Interaction physics are cached per Verlet pair, so the cost is
     one attribute write per contact. A contact that starts in a step has no
     interaction before the loop; it is created with ``frictionAngle =
     atan(1e15)`` (the particle materials' angle in this mode), i.e. YADE does
@@ -118,6 +118,9 @@ DEFAULT_SKIN_RADII = 0.25
 #: Up to this many facets the wall contacts are found facet by facet (``withBody``),
 #: above it by one pass over all real interactions.
 WITH_BODY_MAX_FACETS = 16
+#: Overlaps within this fraction of r_i + r_j of 0 are read from YADE, not inferred
+#: from the callback's own overlaps (which agree with YADE's to rounding).
+EDGE_OVERLAP = 1.0e-9
 #: ``refR1 / r`` of YADE's ``Ig2_Facet_Sphere_ScGeom(hertzian=True)`` (measured): a facet
 #: contact has R* = r·1e8 r/(r + 1e8 r) = r (1 − 1e-8).
 FACET_REF_RADIUS_FACTOR = 1.0e8
@@ -470,6 +473,12 @@ class CohesionCallback:
         if self.secant and self.mode == "correct":
             raise ValueError("secant_shear does not combine with capping walls in the callback")
         self._pending: tuple[Any, ...] | None = None
+        #: per Verlet pair: the contact's MindlinPhys (or None) and the overlap of the
+        #: last call (see :meth:`_contact_phys`)
+        self._phys = np.zeros(0, dtype=object)
+        self._delta_prev: np.ndarray | None = None
+        self._delta_last = np.zeros(0)
+        self._phys_iter = -2
         self._v_last: np.ndarray | None = None
         self.radius = np.asarray(radii, dtype=float)
         self.n = n = int(self.radius.size)
@@ -505,6 +514,9 @@ class CohesionCallback:
         # elastic constants by body id (spheres and facets), for the wall Hertz force
         self._young_by_id = np.zeros(self.size)
         self._poisson_by_id = np.zeros(self.size)
+        #: the spheres' State objects (reading ``states[i].angVel`` costs a third of
+        #: ``O.bodies[i].state.angVel``)
+        self._states = [O.bodies[i].state for i in range(n)]
         self._young_by_id[:n], self._poisson_by_id[:n] = self.young, self.poisson
         for f in self.facet_ids:
             mat = O.bodies[f].material
@@ -526,6 +538,7 @@ class CohesionCallback:
         self._iter_prev = -2
         self._dt_prev = 0.0
         self._x_before: np.ndarray | None = None
+        self._iter_before = -2
         #: LIGGGHTS mesh walls: (wall, anchor facet id or None, anchor position at start)
         self.mesh_walls: dict[str, tuple[walls_mod.MeshWall, int | None, np.ndarray]] = {}
         for wall, anchor in mesh_walls:
@@ -538,6 +551,10 @@ class CohesionCallback:
         self.calls = 0
         self.calls_before = 0
         self.seconds = 0.0
+        #: seconds of ``seconds`` spent reading YADE in bulk (positions, spins),
+        #: reading/writing single interactions (``contacts``) and adding forces
+        #: (``apply``); the rest is numpy (``compute`` in :meth:`stats`)
+        self.split = {"read": 0.0, "contacts": 0.0, "apply": 0.0}
         self.rebuilds = 0
         self.corrections = 0
         self.cohesive_contacts = 0
@@ -551,7 +568,8 @@ class CohesionCallback:
             self.calls += 1
             self.seconds += time.perf_counter() - t0
             return
-        x = self.positions()
+        # the InteractionLoop moved nothing since before() read them in this step
+        x = self._x_before if self._iter_before == self._O.iter else self.positions()
         v = self._velocities(x) if (self.unclip or self.capped or self.mesh_walls) else None
         fx = np.zeros((self.size, 3))  # one row per body
         tq = np.zeros((self.n, 3)) if self.mesh_walls else None
@@ -588,20 +606,21 @@ class CohesionCallback:
         """
         t0 = time.perf_counter()
         x = self._x_before = self.positions()
+        self._iter_before = self._O.iter
         if self.mode != "tan":  # secant shear only; the forces come after the loop
-            self._secant(self._pair_overlaps(x), lookup=True)
+            delta = self._pair_overlaps(x)
+            self._secant(delta, self._contact_phys(delta))
             self.calls_before += 1
             self.seconds += time.perf_counter() - t0
             return
         v = self._velocities(x)
         fx = np.zeros((self.size, 3))
         out = self._pairs(x, v, fx, hertz=True)
-        if out is not None and self.secant:
-            self._secant(out[0], lookup=False)
         self._apply(fx, None, False)  # the ForceResetter has run: add the forces now
         self._pending = None
         if out is not None:
             delta, dv, dist, fhm, fcoh = out
+            live = self._contact_phys(delta)
             rows = np.flatnonzero(delta > 0.0)
             fpos = np.maximum(fhm[rows], 0.0)  # YADE's |normal force|
             applied = fhm[rows] if self.unclip else fpos
@@ -609,18 +628,21 @@ class CohesionCallback:
                 laws.coulomb_cap(self.model.friction, applied, fcoh[rows], "hertz_minus_cohesion")
             )
             tan = np.divide(cap, fpos, out=np.zeros_like(cap), where=fpos > 0.0)
-            wrappers = self._wrappers
-            new: list[int] = []
-            for k, r, t in zip(range(rows.size), rows.tolist(), tan.tolist(), strict=True):
-                inter = wrappers[r]
-                if inter is None:
-                    new.append(k)
-                    continue
-                try:
-                    inter.phys.tangensOfFrictionAngle = t
-                except AttributeError:  # no phys: the contact starts in this step
-                    new.append(k)
-            if new:
+            known = np.zeros(delta.size, dtype=bool)
+            known[live] = True
+            tan_live = tan[known[rows]].tolist()
+            t1 = time.perf_counter()
+            if self.secant:  # one pass: LIGGGHTS's shear history (see _secant) and the cap
+                factor = np.sqrt(delta[live] / self._delta_last[live]).tolist()
+                for phys, t, f in zip(self._phys[live].tolist(), tan_live, factor, strict=True):
+                    phys.shearElastic = phys.shearElastic * f
+                    phys.tangensOfFrictionAngle = t
+            else:
+                for phys, t in zip(self._phys[live].tolist(), tan_live, strict=True):
+                    phys.tangensOfFrictionAngle = t
+            self.split["contacts"] += time.perf_counter() - t1
+            new = np.flatnonzero(~known[rows])
+            if new.size:
                 sel = rows[new]
                 self._pending = (x, sel, cap[new], delta[sel], dv[:, sel] / dist[sel])
         self.calls_before += 1
@@ -635,39 +657,88 @@ class CohesionCallback:
         dv = (x.ravel()[self._flat_i] - x.ravel()[self._flat_j]).reshape(3, npairs)
         return self._rsum - np.sqrt(np.einsum("ij,ij->j", dv, dv))
 
-    def _secant(self, delta: np.ndarray, *, lookup: bool) -> None:
+    def _contact_phys(self, delta: np.ndarray) -> np.ndarray:
+        """Verlet rows whose YADE interaction exists now (before the loop), phys cached.
+
+        A pair whose overlap at the previous step (``self._delta_prev``, the
+        same positions YADE's loop used then) was positive has a real
+        interaction now, created at the latest in that step's loop; its
+        ``MindlinPhys`` is cached in ``self._phys`` until the pair separates
+        (YADE then erases the interaction and a new contact gets a new phys).
+        Overlaps within :data:`EDGE_OVERLAP` of 0, and every contact on the
+        first call or after a gap in the steps, are looked up in YADE instead.
+        Rows touching now but not returned are contacts that start in this step.
+        """
+        omega = self._O
+        it = omega.iter
+        cache = self._phys
+        prev = self._delta_prev
+        touching = delta > 0.0
+        if prev is None or it != self._phys_iter + 1:
+            prev = np.zeros(delta.size)
+            check = np.flatnonzero(touching)  # unknown history: ask YADE
+        else:
+            edge = np.abs(prev) <= EDGE_OVERLAP * self._rsum
+            check = np.flatnonzero(touching & (edge | ((prev > 0.0) & np.equal(cache, None))))
+        gone = ~touching | (prev <= 0.0)
+        cache[gone] = None
+        live = touching & (prev > 0.0)
+        if check.size:
+            t0 = time.perf_counter()
+            interactions = omega.interactions
+            for r, i, j in zip(check.tolist(), self._pi[check].tolist(),
+                               self._pj[check].tolist(), strict=True):  # fmt: skip
+                inter = interactions[i, j] if interactions.has(i, j) else None
+                if inter is None or not inter.isReal:
+                    cache[r] = None
+                    live[r] = False
+                    continue
+                cache[r] = inter.phys
+                prev[r] = inter.geom.penetrationDepth
+                live[r] = prev[r] > 0.0
+            self.split["contacts"] += time.perf_counter() - t0
+        self._delta_prev = delta
+        self._delta_last = prev
+        self._phys_iter = it
+        return np.flatnonzero(live)
+
+    def _secant(self, delta: np.ndarray, live: np.ndarray) -> None:
         """Rescale each sphere–sphere contact's elastic shear force to the current overlap.
 
-        Before the InteractionLoop, ``geom.penetrationDepth`` still holds the
-        overlap of the previous step, ``delta`` (per Verlet pair) is this step's;
-        k_s ∝ sqrt(δ), so shearElastic *= sqrt(δ/δ_prev) makes YADE's history
-        LIGGGHTS's (stored displacement × current stiffness). ``lookup`` finds the
-        interactions of new contacts (mode "tan" registers them after the loop).
+        Before the InteractionLoop each live contact (:meth:`_contact_phys`) holds
+        the elastic shear force of the previous step, at the stiffness of the
+        overlap then, ``self._delta_last``; k_s ∝ sqrt(δ), so shearElastic *=
+        sqrt(δ/δ_prev) makes YADE's history LIGGGHTS's (stored displacement ×
+        current stiffness). One read and one write per contact.
         """
-        wrappers = self._wrappers
-        interactions = self._O.interactions
-        pi, pj = self._pi, self._pj
-        for r, d in zip(np.flatnonzero(delta > 0.0).tolist(), delta[delta > 0.0].tolist(),
-                        strict=True):  # fmt: skip
-            inter = wrappers[r]
-            if inter is None:
-                if not lookup:
-                    continue
-                i, j = int(pi[r]), int(pj[r])
-                if not interactions.has(i, j):
-                    continue
-                inter = interactions[i, j]
-                if not inter.isReal:
-                    continue
-                wrappers[r] = inter
-            try:
-                prev = inter.geom.penetrationDepth
-                phys = inter.phys
-            except AttributeError:  # a stale wrapper (the contact ended): look it up again
-                wrappers[r] = None
-                continue
-            if prev > 0.0:
-                phys.shearElastic = phys.shearElastic * math.sqrt(d / prev)
+        if live.size == 0:
+            return
+        factor = np.sqrt(delta[live] / self._delta_last[live])
+        t0 = time.perf_counter()
+        for phys, f in zip(self._phys[live].tolist(), factor.tolist(), strict=True):
+            phys.shearElastic = phys.shearElastic * f
+        self.split["contacts"] += time.perf_counter() - t0
+
+    def _remap_contacts(self, pi: np.ndarray, pj: np.ndarray) -> None:
+        """Carry the cached phys and previous overlaps over to a rebuilt Verlet list.
+
+        A pair new to the list was farther than r_i + r_j at the last step (the
+        skin guarantees it), so it starts with no contact.
+        """
+        n = self.n
+        key = pi * n + pj  # sorted: the list is ordered by (pi, pj)
+        phys = np.full(key.size, None, dtype=object)
+        prev = np.full(key.size, -1.0)
+        old_key = getattr(self, "_pair_key", None)
+        if old_key is not None and old_key.size and self._delta_prev is not None:
+            idx = np.minimum(np.searchsorted(old_key, key), old_key.size - 1)
+            same = old_key[idx] == key
+            phys[same] = self._phys[idx[same]]
+            prev[same] = self._delta_prev[idx[same]]
+        self._pair_key = key
+        self._phys = phys
+        if self._delta_prev is not None:
+            self._delta_prev = prev
 
     def _after_tan(self) -> None:
         """Mode "tan", after the InteractionLoop: cap the contacts that started now."""
@@ -681,6 +752,7 @@ class CohesionCallback:
             rows: list[int] = []
             ids: list[int] = []
             shear: list[float] = []
+            t0 = time.perf_counter()
             for k, (i, j) in enumerate(
                 zip(self._pi[sel].tolist(), self._pj[sel].tolist(), strict=True)
             ):
@@ -689,12 +761,13 @@ class CohesionCallback:
                 inter = omega.interactions[i, j]
                 if not inter.isReal:
                     continue
-                self._wrappers[int(sel[k])] = inter
+                self._phys[int(sel[k])] = inter.phys
                 e = inter.phys.shearElastic
                 inters.append(inter)
                 rows.append(k)
                 ids.extend((inter.id1, inter.id2))
                 shear.extend((e[0], e[1], e[2]))
+            self.split["contacts"] += time.perf_counter() - t0
             if inters:
                 m = len(inters)
                 r = np.asarray(rows, dtype=np.int64)
@@ -750,24 +823,36 @@ class CohesionCallback:
         xs = np.ascontiguousarray(x.T)
         vs = np.ascontiguousarray(v.T)
         dt = omega.dt
+        found = []
         for wall, anchor, p0 in self.mesh_walls.values():
             if anchor is not None:
                 s = omega.bodies[anchor].state
                 p, u = s.pos, s.vel
                 wall.offset = np.array([p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]])
                 wall.velocity = np.array([u[0], u[1], u[2]])
-            c = wall.contacts(xs, self.radius)
-            spin = np.empty((c.sphere.size, 3))
-            for k, i in enumerate(c.sphere.tolist()):
-                w = omega.bodies[i].state.angVel
-                spin[k, 0], spin[k, 1], spin[k, 2] = w[0], w[1], w[2]
-            f, t = wall.forces(c, vs, spin, self.radius, self.mass, self.young, self.poisson, dt)
+            found.append((wall, wall.contacts(xs, self.radius)))
+        touching = np.unique(np.concatenate([c.sphere for _, c in found]))
+        spin = np.zeros((self.n, 3))  # read once per sphere touching any wall
+        if touching.size:
+            t0 = time.perf_counter()
+            states = self._states
+            flat = []
+            for i in touching.tolist():
+                w = states[i].angVel
+                flat += (w[0], w[1], w[2])
+            spin[touching] = np.asarray(flat).reshape(-1, 3)
+            self.split["read"] += time.perf_counter() - t0
+        for wall, c in found:
+            f, t = wall.forces(
+                c, vs, spin[c.sphere], self.radius, self.mass, self.young, self.poisson, dt
+            )
             if c.sphere.size:
                 _accumulate(fx, c.sphere, f.T)
                 _accumulate(tq, c.sphere, t.T)
 
     def positions(self) -> np.ndarray:
         """Sphere centres as a (3, n) array, read in bulk (the spheres are bodies 0..n-1)."""
+        t0 = time.perf_counter()
         n = self.n
         cad = self._coords
         out = np.empty((3, n))
@@ -776,6 +861,7 @@ class CohesionCallback:
         out[0] = np.fromiter(xs, float, n)
         out[1] = np.fromiter(cad(1)[0], float, n)
         out[2] = np.fromiter(cad(2)[0], float, n)
+        self.split["read"] += time.perf_counter() - t0
         return out
 
     def stats(self) -> dict[str, Any]:
@@ -788,6 +874,11 @@ class CohesionCallback:
             "calls": self.calls,
             "seconds": self.seconds,
             "us_per_call": 1e6 * self.seconds / self.calls if self.calls else None,
+            "calls_before": self.calls_before,
+            "split_seconds": {
+                **self.split,
+                "compute": self.seconds - sum(self.split.values()),
+            },
             "verlet_rebuilds": self.rebuilds,
             "skin": self.skin,
             "cap_corrections": self.corrections,
@@ -948,17 +1039,8 @@ class CohesionCallback:
                 ),
                 shape=(self.n, pi.size),
             )
-        if self.mode == "tan" or self.secant:  # keep the wrappers of the pairs that stay
-            old = getattr(self, "_wrappers", None)
-            keep = {}
-            if old is not None:
-                keep = {
-                    (a, b): w
-                    for a, b, w in zip(self._old_pi, self._old_pj, old, strict=True)
-                    if w is not None
-                }
-            self._wrappers = [keep.get(ab) for ab in zip(pi.tolist(), pj.tolist(), strict=True)]
-            self._old_pi, self._old_pj = pi.tolist(), pj.tolist()
+        if self.mode == "tan" or self.secant:  # keep the cached contacts of the pairs that stay
+            self._remap_contacts(pi, pj)
         self._ref = x.copy()
         self.rebuilds += 1
 
@@ -1162,6 +1244,7 @@ class CohesionCallback:
         """Rescale the sliding contacts' shear force to the cap; correct force and torque."""
         new = se[:, rows] * (cap[rows] / se_norm[rows])
         old = np.empty((3, rows.size))  # the shear force YADE applied (elastic + damping)
+        t0 = time.perf_counter()
         for k, (r, vec) in enumerate(zip(rows.tolist(), new.T.tolist(), strict=True)):
             p = inters[r].phys
             f = p.shearForce
@@ -1169,6 +1252,7 @@ class CohesionCallback:
             p.shearElastic = vec
             p.shearForce = vec
             p.isSliding = True
+        self.split["contacts"] += time.perf_counter() - t0
         # YADE applied -shearForce on id1 and +shearForce on id2, at the contact point
         d1 = old - new  # correction of the force on id1
         a, b = id1[rows], id2[rows]
@@ -1196,6 +1280,7 @@ class CohesionCallback:
 
     def _apply(self, fx: np.ndarray, tq: np.ndarray | None, walls: bool) -> None:
         """One ``addF`` per sphere with a force (and per facet, after wall forces)."""
+        t0 = time.perf_counter()
         forces = self._O.forces
         n = self.n
         fs = fx[:n]
@@ -1212,6 +1297,7 @@ class CohesionCallback:
             nz = np.flatnonzero(tq.any(axis=1))
             if nz.size:
                 list(map(forces.addT, nz.tolist(), tq[nz].tolist()))
+        self.split["apply"] += time.perf_counter() - t0
 
 
 def _accumulate(target: np.ndarray, ids: np.ndarray, values: np.ndarray) -> None:

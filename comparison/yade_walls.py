@@ -244,6 +244,7 @@ class MeshWall:
     _cand_t: np.ndarray | None = None
     _ref_x: np.ndarray | None = None
     _ref_offset: np.ndarray | None = None
+    _cand_geom: tuple[np.ndarray, ...] = ()
     _hist_key: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     _hist_shear: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
@@ -256,15 +257,26 @@ class MeshWall:
     # ---------------------------------------------------------- candidates
 
     def _rebuild(self, x: np.ndarray, radius: np.ndarray) -> None:
-        """Sphere–triangle pairs closer than r + skin (x: (n, 3) sphere centres)."""
-        centre = self._centre + self.offset
-        d = np.linalg.norm(x[:, None, :] - centre[None, :, :], axis=2)
+        """Sphere–triangle pairs closer than r + skin (x: (n, 3) sphere centres).
+
+        Also keeps each candidate's triangle in the mesh's own frame (the STL
+        position): node a, edges ab and ac, unit normal and the inverse of the
+        edges' Gram determinant, so that a step needs only the sphere centres.
+        """
+        p = x - self.offset  # sphere centres in the mesh's frame
+        d = np.linalg.norm(p[:, None, :] - self._centre[None, :, :], axis=2)
         s, t = np.nonzero(d < self._bound[None, :] + radius[:, None] + self.skin)
         if s.size:
-            tri = self.topo.triangles[t] + self.offset
-            q, _ = closest_points(x[s], tri[:, 0], tri[:, 1], tri[:, 2])
-            keep = np.linalg.norm(x[s] - q, axis=1) < radius[s] + self.skin
+            tri = self.topo.triangles[t]
+            q, _ = closest_points(p[s], tri[:, 0], tri[:, 1], tri[:, 2])
+            keep = np.linalg.norm(p[s] - q, axis=1) < radius[s] + self.skin
             s, t = s[keep], t[keep]
+        tri = self.topo.triangles[t]
+        a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        bb = np.einsum("ij,ij->i", ab, ab)
+        bc = np.einsum("ij,ij->i", ab, ac)
+        cc = np.einsum("ij,ij->i", ac, ac)
+        self._cand_geom = (a, ab, ac, self.topo.normals[t], bb, bc, cc, 1.0 / (bb * cc - bc * bc))
         self._cand_s, self._cand_t = s, t
         self._ref_x = x.copy()
         self._ref_offset = self.offset.copy()
@@ -284,7 +296,13 @@ class MeshWall:
     # ---------------------------------------------------------- geometry
 
     def contacts(self, x: np.ndarray, radius: np.ndarray) -> Contacts:
-        """The LIGGGHTS contacts of spheres at ``x`` ((n, 3)) with this mesh."""
+        """The LIGGGHTS contacts of spheres at ``x`` ((n, 3)) with this mesh.
+
+        The closest point is the projection onto the triangle's plane where it
+        falls inside the triangle (a face contact, the common case), else
+        :func:`closest_points`; a candidate farther from the plane than its
+        radius cannot touch and is dropped first.
+        """
         s, t = self._candidates(x, radius)
         empty = Contacts(
             np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)),
@@ -292,14 +310,37 @@ class MeshWall:
         )  # fmt: skip
         if s.size == 0:
             return empty
-        tri = self.topo.triangles[t] + self.offset
-        q, feat = closest_points(x[s], tri[:, 0], tri[:, 1], tri[:, 2])
-        gap = x[s] - q
-        dist = np.sqrt(np.einsum("ij,ij->i", gap, gap))
-        hit = (dist < radius[s]) & feature_active(self.topo, t, feat) & (dist > 0.0)
+        a, ab, ac, nrm, bb, bc, cc, inv = self._cand_geom
+        p = x[s] - self.offset
+        ap = p - a
+        h = np.einsum("ij,ij->i", ap, nrm)  # signed distance from the plane
+        near = np.flatnonzero(np.abs(h) < radius[s])
+        if near.size == 0:
+            return empty
+        if near.size < s.size:
+            s, t, p, ap, h = s[near], t[near], p[near], ap[near], h[near]
+            a, ab, ac, nrm = a[near], ab[near], ac[near], nrm[near]
+            bb, bc, cc, inv = bb[near], bc[near], cc[near], inv[near]
+        d1 = np.einsum("ij,ij->i", ab, ap)
+        d2 = np.einsum("ij,ij->i", ac, ap)
+        v = (cc * d1 - bc * d2) * inv
+        w = (bb * d2 - bc * d1) * inv
+        face = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+        q = p - h[:, None] * nrm
+        dist = np.abs(h)
+        hit = dist < radius[s]
+        off = np.flatnonzero(~face)
+        if off.size:  # edges and corners: Ericson's regions, LIGGGHTS's active features
+            qo, feat = closest_points(p[off], a[off], a[off] + ab[off], a[off] + ac[off])
+            q[off] = qo
+            go = p[off] - qo
+            dist[off] = np.sqrt(np.einsum("ij,ij->i", go, go))
+            hit[off] = (dist[off] < radius[s[off]]) & feature_active(self.topo, t[off], feat)
+        hit &= dist > 0.0
         if not hit.any():
             return empty
-        s, t, q, gap, dist = s[hit], t[hit], q[hit], gap[hit], dist[hit]
+        s, t, q, dist = s[hit], t[hit], q[hit], dist[hit]
+        gap = p[hit] - q
         # one contact per sphere and coplanar surface: the nearest
         key = s * self._n_surfaces + self.topo.surface[t]
         order = np.lexsort((dist, key))
@@ -307,8 +348,9 @@ class MeshWall:
         first = np.concatenate(([True], key[1:] != key[:-1]))
         sel = order[first]
         return Contacts(
-            s[sel], t[sel], q[sel], gap[sel] / dist[sel, None], radius[s[sel]] - dist[sel]
-        )
+            s[sel], t[sel], q[sel] + self.offset, gap[sel] / dist[sel, None],
+            radius[s[sel]] - dist[sel],
+        )  # fmt: skip
 
     # ---------------------------------------------------------- forces
 

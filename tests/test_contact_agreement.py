@@ -477,7 +477,8 @@ def example_differences(s: Scenario, yade: pd.DataFrame, lig: pd.DataFrame) -> d
 def _yade_private(s: Scenario, work: Path, **run_keys: bool) -> pd.DataFrame:
     """YADE with the contact script's private test hooks (``run_keys``), which the
     backend never sets: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
-    kinematics) and ``liggghts_shear_history`` (LIGGGHTS's tangential history)."""
+    kinematics), ``liggghts_shear_history`` (LIGGGHTS's tangential history) and
+    ``secant_shear`` (the callback's version of that history)."""
     doc = yade_backend.render(s)
     doc["run"].update(run_keys)
     work.mkdir(parents=True)
@@ -649,3 +650,9 @@ def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     d_ft_own, d_w_own = diff(own)
     assert d_ft_own > 0.05 and d_w_own > 5e-3, (d_ft_own, d_w_own)
     assert float(np.abs(secant["normal_force"] - lig["normal_force"]).max()) < 1e-8 * peak
+    if stem.endswith("sphere_sphere"):
+        # the compaction jobs' way (yade_secant_shear): the callback rescales YADE's
+        # own elastic shear force by sqrt(δ_now/δ_prev) before each step
+        callback = _yade_private(s, tmp_path / "callback", secant_shear=True)
+        d_ft_cb, d_w_cb = diff(callback)
+        assert d_ft_cb <= ft_tol and d_w_cb <= w_tol, (d_ft_cb, d_w_cb)

@@ -209,6 +209,9 @@ def main(argv: list[str]) -> None:
         wall_cohesion=run["wall_cohesion"],
         unclip_normal=run["unclip_normal"],
         callback_cap=run["callback_cap"],
+        # private test hook: the callback's LIGGGHTS shear history (the compaction
+        # jobs' yade_secant_shear); not in the scenario schema
+        secant_shear=bool(run.get("secant_shear", False)),
     )
     mats = {}
 
