@@ -39,12 +39,87 @@ sys.path.insert(0, str(ROOT))
 
 from comparison import jobs, results, simulators  # noqa: E402
 from comparison.backends import RunOptions, run_job  # noqa: E402
+from comparison.backends import liggghts as liggghts_backend  # noqa: E402
 from comparison.backends import yade as yade_backend  # noqa: E402
 from comparison.errors import ReadError, SimulationFailed  # noqa: E402
 from comparison.study import load_study  # noqa: E402
 
 STUDY = ROOT / "configs" / "study_2018.yaml"
 TIMEOUT = 12 * 3600.0
+
+
+_LOOP = re.compile(r"^Loop time of (\S+) on \d+ procs for (\d+) steps", re.M)
+_PART = re.compile(r"^(Pair|Neigh|Comm|Outpt|Modify|Other)\s+time \(%\) = (\S+)", re.M)
+
+
+def stage_of_step(setup: dict[str, Any], step: int) -> str:
+    """The schedule stage (settling, compaction, retraction, rest) a step starts in."""
+    dt = setup["derived"]["timestep"]
+    for stage in setup["derived"]["schedule"]:
+        if step < round(stage["end"] / dt):
+            return str(stage["name"])
+    return str(setup["derived"]["schedule"][-1]["name"])
+
+
+def liggghts_breakdown(jobdir: Path) -> dict[str, Any]:
+    """LIGGGHTS's own timing table of every ``run`` (Pair, Neigh, Comm, Outpt, Other),
+    summed, and the wall time and steps of each stage."""
+    setup = json.loads((jobdir / "setup.json").read_text())
+    text = (jobdir / liggghts_backend.LOG).read_text()
+    dt = setup["derived"]["timestep"]
+    res = json.loads((jobdir / results.RESULTS_FILE).read_text())
+    # a job that starts from a settled bed (creation shared) starts after the settling
+    settled = "settle_dir" in res
+    step = round(setup["spec"]["process"]["settling_time"] / dt) if settled else 0
+    parts: dict[str, float] = {}
+    stages: dict[str, dict[str, float]] = {}
+    loops = list(_LOOP.finditer(text))
+    for k, m in enumerate(loops):
+        seconds, n = float(m.group(1)), int(m.group(2))
+        end = loops[k + 1].start() if k + 1 < len(loops) else len(text)
+        for name, value in _PART.findall(text[m.end() : end]):
+            parts[name] = parts.get(name, 0.0) + float(value)
+        if n > 1:  # (a one-step run with dt = 0 starts a job from a settled bed)
+            st = stages.setdefault(stage_of_step(setup, step), {"seconds": 0.0, "steps": 0})
+            st["seconds"] += seconds
+            st["steps"] += n
+            step += n
+    return {"parts": parts, "stages": stages}
+
+
+def yade_breakdown(jobdir: Path) -> dict[str, Any]:
+    """YADE's engine timings (``O.timingEnabled``), the callback split into bulk reads,
+    per-contact reads/writes, numpy and force application, and the stage times."""
+    run = json.loads((jobdir / results.RAW_DIR / yade_backend.RUN_FILE).read_text())
+    parts = {name: e["seconds"] for name, e in run["engines"].items()}
+    cb = run.get("callback") or {}
+    split = cb.get("split_seconds") or {}
+    return {"parts": parts, "callback_split": split, "stages": run.get("stages", {})}
+
+
+def print_breakdown(rows: dict[str, dict[str, Any]]) -> None:
+    """Share of each part of a step, and steps per second per stage."""
+    print("\nwhere the time goes (share of the run's step time; YADE: O.timingEnabled per")
+    print("engine, the callback [cohesion_before + cohesion] split into bulk reads,")
+    print("per-contact reads/writes, numpy and addF/addT; LIGGGHTS: its own timing table)")
+    for law, r in rows.items():
+        for column in ("liggghts", "yade"):
+            b = r.get(column, {}).get("breakdown")
+            if not b:
+                continue
+            total = sum(b["parts"].values()) or 1.0
+            parts = "  ".join(f"{k} {100 * v / total:.0f}%" for k, v in b["parts"].items())
+            print(f"{law:8s} {column:9s} {parts}")
+            split = b.get("callback_split")
+            if split:
+                cb = sum(split.values()) or 1.0
+                print(f"{'':18s} callback: " + "  ".join(
+                    f"{k} {100 * v / cb:.0f}%" for k, v in split.items()))  # fmt: skip
+            stages = "  ".join(
+                f"{k} {v['steps'] / v['seconds']:.0f}" for k, v in b["stages"].items()
+                if v["seconds"] > 0
+            )  # fmt: skip
+            print(f"{'':18s} steps/s: {stages}")
 
 
 def study_variant(study: Path, out: Path, axial: int, laws: list[str] | None) -> Path:
@@ -159,6 +234,13 @@ def main(argv: list[str] | None = None) -> int:
                 "eliminated_contacts_percent": res.get("eliminated_contacts_percent"),
                 "jobdir": str(jobdir),
             }
+            if res["status"] == "ok" and column in ("liggghts", "yade"):
+                try:
+                    rows[job.law][column]["breakdown"] = (
+                        liggghts_breakdown(jobdir) if sim == "liggghts" else yade_breakdown(jobdir)
+                    )
+                except (OSError, KeyError, ValueError) as err:
+                    print(f"  (no timing breakdown: {err})")
             print(
                 f"  -> {res['status']} {res.get('wall_time') or 0:.1f} s "
                 f"(elapsed {time.perf_counter() - t0:.0f} s) {res.get('failure_reason') or ''}",
@@ -182,6 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         r["ratio_yade_liggghts"] = ratio
         cells = " ".join(f"{wall(r.get(c, {})):>14s}" for c in columns)
         print(f"{law:12s} {cells} {'-' if ratio is None else f'{ratio:.2f}':>14s}")
+    print_breakdown(rows)
     summary = {"setup": setup_id, "threads": args.threads, "columns": columns, "laws": rows}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
     print(f"\nsummary: {args.out / 'summary.json'}")

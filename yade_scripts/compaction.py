@@ -394,6 +394,8 @@ class Compaction:
             secant_shear=bool(inter["yade_secant_shear"]),
         )
         self.iter_offset = 0
+        #: wall time and steps of each stage (settling, compaction, ...)
+        self.stage_times: dict[str, dict[str, float]] = {}
         self.rows = []
         self.parked = 0
         self.escaped = []
@@ -477,18 +479,40 @@ class Compaction:
             ids=upper_stl, translationAxis=(0, 0, 1), velocity=0.0, label="punch"
         )
         self.verlet = opts.verlet_radii * float(self.radius.min())
+        self.wall_young_poisson = (w["young"], w["poisson"])
+        self.install()
+        self.matrix_removed = False
+        if opts.vtk:
+            from yade import export
+
+            (self.jobdir / "vtk").mkdir(exist_ok=True)
+            self.vtk = export.VTKExporter(str(self.jobdir / "vtk" / "compaction"))
+        else:
+            self.vtk = None
+
+    def install(self) -> None:
+        """The engines of ``self.model`` with ``opts.surfaces`` (also to switch models)."""
+        files = self.setup["derived"]["files"]
+        young, poisson = self.wall_young_poisson
         mesh_walls = []
-        if opts.surfaces == "mesh":  # LIGGGHTS's mesh contacts, computed by the callback
-            material = self.model.wall_material(w["young"], w["poisson"])
+        if self.opts.surfaces == "mesh":  # LIGGGHTS's mesh contacts, computed by the callback
+            material = self.model.wall_material(young, poisson)
             skin = yade_cohesion.DEFAULT_SKIN_RADII * float(self.radius.min())
             for name, ids in self.stl.items():
                 for i in ids:
                     O.bodies[i].mask = DISABLED_MASK
                 tri = yade_walls.read_ascii_stl(self.jobdir / files[name])
                 wall = yade_walls.MeshWall(name, yade_walls.topology(tri), material, skin)
-                mesh_walls.append((wall, ids[0] if name == "upper_punch" else None))
+                anchor = None
+                if name == "upper_punch":  # it moves with its facets: where they are now
+                    anchor = ids[0]
+                    wall.offset = np.array([0.0, 0.0, self.punch_z() - self.upper_z0])
+                mesh_walls.append((wall, anchor))
             facet_ids, groups = [], []
         else:
+            for ids in self.stl.values():
+                for i in ids:
+                    O.bodies[i].mask = FACET_MASK
             facet_ids = [i for v in self.stl.values() for i in v]
             groups = list(self.stl.values())
         engines, self.callback = yade_cohesion.install(
@@ -496,7 +520,7 @@ class Compaction:
             self.radius.tolist(),
             facet_ids=facet_ids,
             rigid_groups=groups,
-            gravity=tuple(spec["process"]["gravity"]),
+            gravity=tuple(self.spec["process"]["gravity"]),
             extra_engines=[self.punch],
             verlet_dist=self.verlet,
             mesh_walls=mesh_walls,
@@ -509,14 +533,6 @@ class Compaction:
         # pair of facets with overlapping bounds (all pairs of a punch's fan triangles)
         self.collider.avoidSelfInteractionMask = SELF_AVOID_MASK
         O.engines = engines
-        self.matrix_removed = False
-        if opts.vtk:
-            from yade import export
-
-            (self.jobdir / "vtk").mkdir(exist_ok=True)
-            self.vtk = export.VTKExporter(str(self.jobdir / "vtk" / "compaction"))
-        else:
-            self.vtk = None
 
     # ---------------------------------------------------------- measurements
 
@@ -722,8 +738,14 @@ class Compaction:
             self.prepare_chunk(step)
             # O.step() in a loop: O.run(n, True) polls for the end every 40 ms
             run_step = O.step
+            t_chunk = time.perf_counter()
             for _ in range(event - step):
                 run_step()
+            stage = self.stage_times.setdefault(
+                stage_at(p["stages"], step)["name"], {"seconds": 0.0, "steps": 0}
+            )
+            stage["seconds"] += time.perf_counter() - t_chunk
+            stage["steps"] += event - step
             step = event
             if O.iter - self.iter_offset != step - p["start"]:
                 raise RuntimeError(f"YADE ran {O.iter} steps, expected {step - p['start']}")
@@ -764,6 +786,7 @@ class Compaction:
             "snapshot_steps": p["snapshots"],
             "callback": self.callback.stats() if self.callback is not None else None,
             "engines": self.engine_timings(),
+            "stages": self.stage_times,
             "closed_servers": _CLOSED_SERVERS,
             "surfaces": self.opts.surfaces,
             "contact_model": self.model.describe(),
