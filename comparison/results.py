@@ -19,16 +19,30 @@ LIGGGHTS dumps by the backend):
 (written atomically). Definitions, used for both simulators alike:
 
 porosity
-    1 − V_solid / V_cavity, V_cavity = die polygon area × height; V_solid is the
-    volume of the *union* of the spheres inside that cavity: the sum of the
-    sphere volumes minus every pairwise lens overlap, minus the caps beyond the
-    punch faces (triple overlaps are neglected). ``porosity_initial``: at the
-    start of compaction, height = top of the bed (highest sphere top);
-    ``porosity_final``: at maximum compaction, height = punch gap.
+    every porosity is a fraction (the report prints percent). 1 − V_solid / V_cavity,
+    V_cavity = die polygon area × height; V_solid is the volume of the *union* of
+    the spheres inside that cavity (overlaps counted once): the sum of the sphere
+    volumes minus every pairwise lens overlap, minus the caps beyond the punch
+    faces and beyond the die's side planes (triple overlaps and the wedge beyond
+    two side planes at a polygon vertex are neglected; on the demo bed at 8 mm the
+    union agrees with a Monte Carlo estimate to 3e-4). ``porosity_initial``: the
+    poured bed at the start of compaction, height = top of the bed (highest sphere
+    top); ``porosity_final``: at maximum compaction, height = punch gap;
+    ``porosity_compact``: the ejected compact at rest (snapshot ``final``), the
+    largest cluster of touching spheres in its own envelope, the cylinder
+    measured from the particles (``compact_height`` = highest sphere top − lowest
+    sphere bottom, ``compact_radius`` = largest distance of a sphere's surface from
+    the cluster's axis through its centroid, ``compact_particles``).
+    ``porosity_nominal_*``: 1 − Σ sphere volumes / V, overlaps counted as solid
+    twice, as a porosity computed from the particles' mass and density is:
+    ``_initial`` (die area × bed top), ``_final`` (× punch gap), ``_retraction``
+    (× retraction gap), ``_compact`` (the compact's envelope); ``porosity_factory``:
+    1 − the factory's solid fraction (the initial packing in its generation region).
 contacts
     particle–particle pairs with a positive overlap, counted from the snapshots
     at matrix removal + ``contact_times`` (0.01 s and 0.05 s);
-    ``eliminated_contacts_percent`` = 100 (N₁ − N₂)/N₁ (paper §2.3).
+    ``eliminated_contacts_percent`` = 100 (N₁ − N₂)/N₁ (paper §2.3,
+    :func:`eliminated_percent`).
 stability
     ``stable``, ``instability_gap`` [m] (None when stable), ``peak_kinetic_energy`` [J]
     and the other keys of :mod:`comparison.stability`, from the timeseries alone
@@ -36,7 +50,8 @@ stability
     re-evaluated).
 particles lost
     particles below the lower punch face minus one diameter, or outside the
-    domain, at the end.
+    domain (escaped: LIGGGHTS drops them, YADE parks them; neither writes them to
+    a snapshot), at the end (:func:`particles_lost`).
 """
 
 from __future__ import annotations
@@ -68,7 +83,12 @@ TIMESERIES_FILE = "timeseries.csv"
 RESULT_KEYS = (
     "status", "failure_reason", "job_id", "simulator", "simulator_version", "law",
     "friction_cap", "max_punch_force", "eliminated_contacts_percent", "contacts_t1",
-    "contacts_t2", "porosity_initial", "porosity_final", "particles_lost",
+    "contacts_t2", "porosity_initial", "porosity_final", *(
+        # the other porosity definitions and the compact's envelope
+        "porosity_compact", "compact_height", "compact_radius", "compact_particles",
+        "porosity_nominal_initial", "porosity_nominal_final",
+        "porosity_nominal_retraction", "porosity_nominal_compact", "porosity_factory"),
+    "particles_lost",
     "kinetic_energy_final", "wall_time", "n_steps", "steps_per_second",
     *stability.RESULT_KEYS,
 )
@@ -132,8 +152,34 @@ def cap_volume(r: np.ndarray, h: np.ndarray) -> np.ndarray:
     return math.pi * h * h * (3.0 * r - h) / 3.0
 
 
-def solid_volume(snapshot: pd.DataFrame, z_bottom: float, z_top: float) -> float:
-    """Union volume of the spheres between two planes (pairwise lens correction)."""
+def die_wall_caps(pos: np.ndarray, r: np.ndarray, die_radius: float,
+                  n_sides: int) -> np.ndarray:
+    """Volume of each sphere beyond the side planes of the die (regular ``n_sides``-gon
+    inscribed in ``die_radius``, a vertex at angle 0, as :mod:`comparison.geometry`).
+
+    Each sphere loses its cap beyond the side plane it crosses most: a sphere at a
+    vertex also crosses the neighbouring plane, and summing both caps would count
+    nearly the whole cap twice at many sides. What lies beyond the second plane
+    only is neglected (none at a side's middle, a sliver near a vertex).
+    """
+    pos = np.asarray(pos, float).reshape(-1, 3)
+    r = np.asarray(r, float)
+    if not len(r):
+        return np.zeros(0)
+    angles = math.pi * (2.0 * np.arange(n_sides) + 1.0) / n_sides  # side normals
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    apothem = die_radius * math.cos(math.pi / n_sides)
+    out = pos[:, :2] @ normals.T - apothem  # signed distance of the centre beyond each side
+    return cap_volume(r, r + out.max(axis=1))
+
+
+def solid_volume(snapshot: pd.DataFrame, z_bottom: float, z_top: float,
+                 die: tuple[float, int] | None = None) -> float:
+    """Union volume of the spheres between two planes (pairwise lens correction).
+
+    ``die``: (radius, sides) of the die polygon; the parts of the spheres beyond
+    its side planes are not counted either.
+    """
     pos = snapshot[["x", "y", "z"]].to_numpy(float)
     r = snapshot["radius"].to_numpy(float)
     inside = (pos[:, 2] + r > z_bottom) & (pos[:, 2] - r < z_top)
@@ -141,6 +187,8 @@ def solid_volume(snapshot: pd.DataFrame, z_bottom: float, z_top: float) -> float
     v = 4.0 / 3.0 * math.pi * r**3
     v -= cap_volume(r, z_bottom - (pos[:, 2] - r))
     v -= cap_volume(r, (pos[:, 2] + r) - z_top)
+    if die is not None:
+        v -= die_wall_caps(pos, r, *die)
     pairs, _ = contact_pairs(pos, r)
     total = float(v.sum())
     if len(pairs):
@@ -150,9 +198,73 @@ def solid_volume(snapshot: pd.DataFrame, z_bottom: float, z_top: float) -> float
     return total
 
 
-def porosity(snapshot: pd.DataFrame, area: float, z_bottom: float, z_top: float) -> float:
+def porosity(snapshot: pd.DataFrame, area: float, z_bottom: float, z_top: float,
+             die: tuple[float, int] | None = None) -> float:
     """1 − V_solid/V_cavity for the cavity of cross-section ``area`` between two planes."""
-    return 1.0 - solid_volume(snapshot, z_bottom, z_top) / (area * (z_top - z_bottom))
+    return 1.0 - solid_volume(snapshot, z_bottom, z_top, die) / (area * (z_top - z_bottom))
+
+
+def sphere_volume(snapshot: pd.DataFrame) -> float:
+    """Sum of the sphere volumes (overlaps counted twice) [m³]."""
+    return float((4.0 / 3.0 * math.pi * snapshot["radius"].to_numpy(float) ** 3).sum())
+
+
+def nominal_porosity(solid: float, volume: float) -> float:
+    """1 − ``solid``/``volume``: a porosity from the particles' summed volume."""
+    return 1.0 - solid / volume
+
+
+def largest_cluster(snapshot: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the largest set of spheres connected by contacts (positive overlap)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(snapshot)
+    if n < 2:
+        return snapshot
+    pos = snapshot[["x", "y", "z"]].to_numpy(float)
+    pairs, _ = contact_pairs(pos, snapshot["radius"].to_numpy(float))
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    return snapshot[label == np.bincount(label).argmax()]
+
+
+def compact_envelope(snapshot: pd.DataFrame) -> dict[str, Any]:
+    """The ejected compact: its envelope measured from the particles and its porosities.
+
+    The compact is :func:`largest_cluster`; its envelope the cylinder about the
+    vertical axis through the cluster's centroid, from the lowest sphere bottom to
+    the highest sphere top, of radius the largest distance of a sphere surface from
+    that axis. ``porosity_compact`` counts the union volume (overlaps once),
+    ``porosity_nominal_compact`` the summed sphere volumes.
+    """
+    c = largest_cluster(snapshot)
+    r = c["radius"].to_numpy(float)
+    x, y, z = (c[k].to_numpy(float) for k in ("x", "y", "z"))
+    rho = np.hypot(x - x.mean(), y - y.mean()) + r
+    z_bottom, z_top = float((z - r).min()), float((z + r).max())
+    radius = float(rho.max())
+    volume = math.pi * radius**2 * (z_top - z_bottom)
+    return {
+        "compact_particles": len(c),
+        "compact_height": z_top - z_bottom,
+        "compact_radius": radius,
+        "porosity_compact": 1.0 - solid_volume(c, z_bottom, z_top) / volume,
+        "porosity_nominal_compact": nominal_porosity(sphere_volume(c), volume),
+    }
+
+
+def eliminated_percent(c1: int, c2: int) -> float | None:
+    """Contacts lost between the two counting instants, percent of the first (paper §2.3)."""
+    return 100.0 * (c1 - c2) / c1 if c1 else None
+
+
+def particles_lost(final: pd.DataFrame, n0: int) -> int:
+    """Particles of the ``n0`` not in the final snapshot, or in it below the lower punch face
+    (z = 0) minus one diameter, or with a non-finite height."""
+    z = final["z"].to_numpy(float)
+    kept = np.isfinite(z) & (z > -2.0 * final["radius"].to_numpy(float))
+    return n0 - int(kept.sum())
 
 
 def bed_top(snapshot: pd.DataFrame) -> float:
@@ -189,6 +301,8 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     stages = derived["schedule"]
     ts["stage"] = [_stage_at(t, stages) for t in ts["time"]]
     area = derived["cross_section_area"]
+    geom = spec["geometry"]
+    die = (0.5 * geom["die_diameter"], int(derived["n_segments"]))
     snaps = {n: read_snapshot(snapshot_path(jobdir, n)) for n in SNAPSHOTS}
     gap_final = spec["process"]["compaction_gap"]
     c1 = count_contacts(snaps["removal_t1"])
@@ -196,7 +310,21 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     compaction = ts[ts["stage"].isin(["compaction", "retraction"])]
     n0 = derived["n_particles"]
     final = snaps["final"]
-    lost = n0 - int(((final["z"] > -final["radius"] * 2.0) & np.isfinite(final["z"])).sum())
+    lost = particles_lost(final, n0)
+    start = snaps["compaction_start"]
+    top = bed_top(start)
+    v_spheres = sphere_volume(start)
+    factory = derived.get("factory_solid_fraction")
+    porosities = {
+        "porosity_initial": porosity(start, area, 0.0, top, die),
+        "porosity_final": porosity(snaps["max_compaction"], area, 0.0, gap_final, die),
+        **compact_envelope(final),
+        "porosity_nominal_initial": nominal_porosity(v_spheres, area * top),
+        "porosity_nominal_final": nominal_porosity(v_spheres, area * gap_final),
+        "porosity_nominal_retraction": nominal_porosity(
+            v_spheres, area * spec["process"]["retraction_gap"]),
+        "porosity_factory": None if factory is None else 1.0 - float(factory),
+    }
     wall_time = float(run_info["wall_time"])
     n_steps = int(run_info["n_steps"])
     results = {
@@ -210,12 +338,10 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
         "max_punch_force": float(compaction["punch_force"].max()),
         "max_punch_force_time": float(compaction.loc[compaction["punch_force"].idxmax(),
                                                      "time"]),
-        "eliminated_contacts_percent": 100.0 * (c1 - c2) / c1 if c1 else None,
+        "eliminated_contacts_percent": eliminated_percent(c1, c2),
         "contacts_t1": c1,
         "contacts_t2": c2,
-        "porosity_initial": porosity(snaps["compaction_start"], area, 0.0,
-                                     bed_top(snaps["compaction_start"])),
-        "porosity_final": porosity(snaps["max_compaction"], area, 0.0, gap_final),
+        **porosities,
         "particles_lost": lost,
         "kinetic_energy_final": float(ts["kinetic_energy"].iloc[-1]),
         **stability.of_timeseries(ts, setup).as_dict(),
