@@ -98,8 +98,9 @@ def tost(d: np.ndarray, margin: float) -> dict[str, Any]:
     half = float(stats.t.ppf(0.95, n - 1)) * sd / math.sqrt(n)
     lo, hi = out["mean_diff"] - half, out["mean_diff"] + half
     out.update(ci_low=lo, ci_high=hi)
-    if sd == 0.0:
-        out["p_tost"] = 0.0 if abs(out["mean_diff"]) < margin else 1.0
+    if sd == 0.0:  # the limit of the p-value as sd -> 0: t = (mean -+ margin) / 0
+        dist = abs(out["mean_diff"])
+        out["p_tost"] = 0.0 if dist < margin else 0.5 if dist == margin else 1.0
     else:
         out["p_tost"] = float(ttost_paired(d, np.zeros_like(d), -margin, margin)[0])
     if -margin < lo and hi < margin:

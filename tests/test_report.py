@@ -8,6 +8,7 @@ campaign is tested in test_campaign.py.
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import numpy as np
@@ -43,6 +44,71 @@ def test_tost_ci_is_the_t_interval():
     half = stats.t.ppf(0.95, 3) * d.std(ddof=1) / 2.0
     assert res["ci_low"] == pytest.approx(2.5 - half)
     assert res["ci_high"] == pytest.approx(2.5 + half)
+
+
+def test_tost_by_hand():
+    # d = 1, 2, 3: mean 2, s.d. 1, n 3, s.e. 1/sqrt(3). With 2 degrees of freedom Student's
+    # t has closed forms: P(T > t) = (1 - t / sqrt(t^2 + 2)) / 2, so the 95 % quantile
+    # solves t / sqrt(t^2 + 2) = 0.9: t^2 = 1.62 / 0.19, and the half-width of the 90 % CI
+    # is sqrt(162/19) / sqrt(3) = sqrt(54/19) = 1.68585.
+    d = np.array([1.0, 2.0, 3.0])
+    half = math.sqrt(54.0 / 19.0)
+    res = tost(d, margin=5.0)
+    assert res["n"] == 3 and res["mean_diff"] == 2.0
+    assert res["ci_low"] == pytest.approx(2.0 - half, rel=1e-12)
+    assert res["ci_high"] == pytest.approx(2.0 + half, rel=1e-12)
+    # the two one-sided tests: t_low = (2 + 5) sqrt(3) = sqrt(147), t_up = (2 - 5) sqrt(3)
+    # = -sqrt(27); p_low = (1 - sqrt(147/149)) / 2 = 0.00337, p_up = (1 - sqrt(27/29)) / 2
+    # = 0.01755; TOST p = the larger
+    p_up = (1.0 - math.sqrt(27.0 / 29.0)) / 2.0
+    assert p_up == pytest.approx(0.017549, abs=1e-6)
+    assert res["p_tost"] == pytest.approx(p_up, rel=1e-9)
+    assert res["verdict"] == "equivalent"
+    # shifted by 6: the CI [6.31, 9.69] lies above +5: different; p = 1 - p_up
+    far = tost(d + 6.0, margin=5.0)
+    assert far["verdict"] == "different"
+    assert far["p_tost"] == pytest.approx(1.0 - p_up, rel=1e-9)
+    # scipy's arithmetic agrees with the closed form
+    from scipy import stats
+
+    assert stats.t.ppf(0.95, 2) == pytest.approx(math.sqrt(162.0 / 19.0), rel=1e-12)
+    assert stats.t.sf(math.sqrt(27.0), 2) == pytest.approx(p_up, rel=1e-12)
+
+
+def test_tost_zero_variance():
+    inside = tost(np.full(3, 0.5), margin=1.0)
+    assert (inside["ci_low"], inside["ci_high"]) == (0.5, 0.5)
+    assert inside["p_tost"] == 0.0 and inside["verdict"] == "equivalent"
+    outside = tost(np.full(3, -2.0), margin=1.0)
+    assert outside["p_tost"] == 1.0 and outside["verdict"] == "different"
+    # every difference exactly on the margin: the interval [1, 1] is neither inside (-1, 1)
+    # nor outside [-1, 1]; t = 0 for any s.d. > 0, so the p-value's limit is 1/2
+    for m in (1.0, -1.0):
+        edge = tost(np.full(4, m), margin=1.0)
+        assert edge["verdict"] == "inconclusive" and edge["p_tost"] == 0.5
+
+
+def test_tost_interval_exactly_on_the_margin():
+    d = np.array([1.0, 2.0, 3.0])
+    hi = tost(d, margin=100.0)["ci_high"]  # 2 + sqrt(54/19)
+    assert hi == pytest.approx(2.0 + math.sqrt(54.0 / 19.0), rel=1e-12)
+    on = tost(d, margin=hi)
+    # the upper bound on +margin: not inside (-m, m), so not equivalent, and the TOST
+    # p-value is exactly alpha = 0.05 (the CI bound is where p crosses alpha)
+    assert on["verdict"] == "inconclusive"
+    assert on["p_tost"] == pytest.approx(0.05, rel=1e-9)
+    wider = tost(d, margin=hi * (1 + 1e-9))
+    assert wider["verdict"] == "equivalent" and wider["p_tost"] < 0.05
+    narrower = tost(d, margin=hi * (1 - 1e-9))
+    assert narrower["verdict"] == "inconclusive" and narrower["p_tost"] > 0.05
+    # the lower bound on -margin, mirrored
+    low = tost(-d, margin=hi)
+    assert low["ci_low"] == -hi and low["verdict"] == "inconclusive"
+    # the lower bound exactly on +margin: the CI touches [-m, m], so not "different"
+    lo = tost(d, margin=100.0)["ci_low"]  # 2 - sqrt(54/19) = 0.314
+    touching = tost(d, margin=lo)
+    assert touching["verdict"] == "inconclusive"
+    assert tost(d, margin=lo * (1 - 1e-9))["verdict"] == "different"
 
 
 def fake_results(job, force, elim, porosity_final, wall=10.0):
