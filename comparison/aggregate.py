@@ -22,11 +22,15 @@ TABLE_FILE = "results.csv"
 #: Columns taken from setup.json (definition and derived numbers).
 DEFINITION = ["job_id", "setup", "psd", "law", "friction_cap", "simulator", "seed",
               "timestep", "rayleigh_percent", "tolerance", "n_facets", "punch_speed",
-              "n_particles", "simulated_time", "process_time", "n_steps_planned"]
+              "n_particles", "simulated_time", "process_time", "n_steps_planned",
+              "solid_volume", "cross_section_area"]
 #: Columns taken from results.json.
 MEASURED = ["status", "failure_reason", "max_punch_force", "max_punch_force_time",
             "eliminated_contacts_percent", "contacts_t1", "contacts_t2", "porosity_initial",
-            "porosity_final", "particles_lost", "kinetic_energy_final", "stable",
+            "porosity_final", "porosity_compact", "compact_height", "compact_radius",
+            "compact_particles", "porosity_nominal_initial", "porosity_nominal_final",
+            "porosity_nominal_retraction", "porosity_nominal_compact", "porosity_factory",
+            "particles_lost", "kinetic_energy_final", "stable",
             "instability_gap", "peak_kinetic_energy", "peak_kinetic_energy_rotational",
             "wall_time", "n_steps",
             "steps_per_second", "simulator_version", "package_version", "git_commit", "host",

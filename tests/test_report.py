@@ -246,3 +246,61 @@ def test_cross_simulator_needs_both_simulators():
     ok = _parity_frame([("shared", 17, "MP", "linear", 1, "yade", 1.0, 0.0, 20.0)])
     assert cross_simulator(ok).empty
     assert settling_effect(cross_simulator(ok)).empty
+
+
+def _porosity_jobs(nominal_final: float = 11.24) -> pd.DataFrame:
+    """Two MP jobs of two models, porosities in percent as ok_jobs leaves them."""
+    v = 556 * 4.0 / 3.0 * math.pi * 1.05e-3**3  # 2696.07 mm^3
+    area = 379.676e-6  # the 74-gon's, mm^2 -> m^2
+    base = {"psd": "MP", "n_particles": 556, "solid_volume": v, "cross_section_area": area,
+            "porosity_initial": 60.0, "porosity_nominal_initial": 59.9,
+            "porosity_final": 22.0, "porosity_nominal_final": nominal_final,
+            "porosity_nominal_retraction": 55.6, "porosity_compact": 46.0,
+            "porosity_nominal_compact": 45.9, "porosity_factory": 65.7,
+            "compact_height": 0.014, "compact_radius": 0.0115}
+    rows = [{**base, "model": "linear/yade", "porosity_compact": 45.0},
+            {**base, "model": "sjkr/liggghts", "porosity_compact": 47.0}]
+    return pd.DataFrame(rows)
+
+
+def test_porosity_table_puts_each_definition_next_to_the_paper():
+    from comparison.report import POROSITIES, porosity_table
+
+    t = porosity_table(_porosity_jobs()).set_index("definition")
+    assert set(t.index) == set(POROSITIES) - {"porosity_compact_in_die"}  # no such column
+    row = t.loc["porosity_compact"]
+    assert (row["linear/yade"], row["sjkr/liggghts"], row["all models"]) == (45.0, 47.0, 46.0)
+    assert row["paper"] == 44.7 and row["ours − paper"] == pytest.approx(1.3)
+    assert t.loc["porosity_initial", "paper"] == 54.5  # before compaction: the initial number
+    assert t.loc["porosity_factory", "paper"] == 54.5
+    assert t.loc["porosity_nominal_retraction", "paper"] == 44.7
+
+
+def test_porosity_arithmetic_by_hand():
+    from comparison.report import porosity_arithmetic, porosity_table
+
+    ok = _porosity_jobs()
+    (text,) = porosity_arithmetic(ok, porosity_table(ok))
+    # 2696.07 mm^3 in 379.676 mm^2 at porosity p is a bed 2696.07 / 379.676 / (1 - p) high:
+    # 7.1010 / 0.455 = 15.61 mm (54.5 %), 7.1010 / 0.553 = 12.84 mm (44.7 %), ratio 1.215
+    assert "beds 15.6 mm and 12.8 mm high (ratio 1.215)" in text
+    # summed volume at 8 mm 88.76 %: 44.7 % needs overlaps of 1 - 55.3 / 88.76 = 37.7 %;
+    # measured 1 - 78.0 / 88.76 = 12.1 %
+    assert "88.8 % of the cavity" in text and "take 38 % of the spheres' volume" in text
+    assert "we measure 12.1 %" in text
+    # the poured bed: 7.1010 / (1 - 0.599) = 17.7 mm; the compact 14.0 mm x 11.50 mm
+    assert "the poured bed is 17.7–17.7 mm high" in text
+    assert "14.0–14.0 mm high with a radius of 11.50–11.50 mm" in text
+    # initial: porosity_initial 60.0 and nominal 59.9 -> nominal closest, 5.4 points off
+    assert "Closest to the paper's initial 54.5 %: porosity_nominal_initial" in text
+    assert "(+5.4 points): no definition fits" in text
+    # final: the compact's 46.0 % is 1.3 points from 44.7: it fits
+    assert "Closest to the paper's final 44.7 %: porosity_nominal_compact" in text
+    assert "(+1.2 points): it fits (within 2 points)" in text
+
+
+def test_report_has_the_porosity_section(campaign):
+    out, _ = campaign
+    html = report(out).read_text()
+    assert "Porosity, every definition, next to the paper" in html
+    assert "porosity_final" in html and "44.7" in html
