@@ -239,6 +239,9 @@ def compact_envelope(snapshot: pd.DataFrame) -> dict[str, Any]:
     ``porosity_nominal_compact`` the summed sphere volumes.
     """
     c = largest_cluster(snapshot)
+    if c.empty:  # every particle lost
+        return dict.fromkeys(("compact_particles", "compact_height", "compact_radius",
+                              "porosity_compact", "porosity_nominal_compact"))
     r = c["radius"].to_numpy(float)
     x, y, z = (c[k].to_numpy(float) for k in ("x", "y", "z"))
     rho = np.hypot(x - x.mean(), y - y.mean()) + r

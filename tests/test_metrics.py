@@ -221,6 +221,15 @@ def test_compact_envelope_of_a_lattice_and_a_loose_sphere():
         1.0 - n**3 * sphere(RAD) / volume, rel=1e-12)
 
 
+def test_compact_envelope_of_nothing_and_of_one_sphere():
+    assert set(R.compact_envelope(snap(np.empty((0, 3)))).values()) == {None}
+    one = R.compact_envelope(snap([[0.003, 0.0, RAD]]))
+    assert one["compact_particles"] == 1
+    assert (one["compact_height"], one["compact_radius"]) == (2 * RAD, RAD)
+    # a sphere in its circumscribed cylinder: 1 - (4/3 pi r^3) / (pi r^2 2r) = 1/3
+    assert one["porosity_compact"] == pytest.approx(1.0 / 3.0, rel=1e-12)
+
+
 # ---------------------------------------------------------------- measure, end to end
 
 
