@@ -692,6 +692,74 @@ def _figure_force_gap(ok: pd.DataFrame, out: Path, path: Path) -> bool:
     return True
 
 
+#: Timeseries columns the after-removal figure draws: column -> (label, scale, log y).
+AFTER_REMOVAL = {
+    "n_contacts": ("particle–particle contacts", 1.0, False),
+    "bed_top": ("compact height, highest sphere top (mm)", 1000.0, False),
+    "kinetic_energy": ("kinetic energy (J)", 1.0, True),
+}
+
+
+def after_removal(ts: pd.DataFrame, setup: dict[str, Any]) -> tuple[pd.DataFrame, list[float]]:
+    """The rows of a job's ``timeseries.csv`` from matrix removal on, with ``t_after``
+    (time since removal, s), and the instants after removal at which contacts are counted."""
+    removal = float(setup["derived"]["matrix_removal_time"])
+    times = [float(t) for t in setup["spec"]["process"]["contact_times"]]
+    sel = ts[ts["time"] >= removal - 1e-12].copy()
+    sel["t_after"] = sel["time"] - removal
+    return sel.reset_index(drop=True), times
+
+
+def _figure_after_removal(ok: pd.DataFrame, out: Path, path: Path) -> bool:
+    """Contacts, compact height and kinetic energy against time from matrix removal, one
+    line per model, for the first (setup, PSD, seed, creation) whose series have them."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if ok.empty:
+        return False
+    frame = ok.assign(creation=ok["creation"].fillna("per-simulator") if "creation" in ok
+                      else "per-simulator")
+    key = ["setup", "psd", "seed", "creation"]
+    for group, sel in frame.sort_values(key).groupby(key, sort=False):
+        series = []
+        for _, row in sel.sort_values("model").iterrows():
+            ts_path = out / row["job_id"] / "timeseries.csv"
+            try:
+                ts = pd.read_csv(ts_path)
+                setup = json.loads((out / row["job_id"] / "setup.json").read_text())
+            except (OSError, ValueError):
+                continue
+            if not set(AFTER_REMOVAL) <= set(ts.columns):
+                continue  # measured before these columns were recorded
+            series.append((row["model"], *after_removal(ts, setup)))
+        if not series:
+            continue
+        fig, axes = plt.subplots(len(AFTER_REMOVAL), 1, figsize=(6.5, 8.5), sharex=True)
+        for model, ts, _ in series:
+            for ax, (col, (_, scale, _)) in zip(axes, AFTER_REMOVAL.items(), strict=True):
+                ax.plot(1000.0 * ts["t_after"], scale * ts[col], label=model)
+        for ax, (label, _, logy) in zip(axes, AFTER_REMOVAL.values(), strict=True):
+            for t in series[0][2]:
+                ax.axvline(1000.0 * t, color="0.4", linestyle="--", linewidth=1)
+            if logy:
+                ax.set_yscale("log")
+            ax.set_ylabel(label, fontsize=8)
+        axes[0].set_title("setup {}, {}, seed {}, {}: after matrix removal (dashed: the "
+                          "contact counting instants)".format(*group), fontsize=8)
+        axes[-1].set_xlabel("time since matrix removal (ms)")
+        axes[0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        return True
+    return False
+
+
 # ---------------------------------------------------------------- HTML
 
 
@@ -751,6 +819,10 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
         figures.append(("models_by_psd.png", "Mean results per model and PSD (paper Figure 8)"))
     if _figure_force_gap(ok, out, report / "force_gap.png"):
         figures.append(("force_gap.png", "Punch force against punch gap"))
+    if _figure_after_removal(ok, out, report / "after_removal.png"):
+        figures.append(("after_removal.png", "Contacts, compact height and kinetic energy "
+                        "against time from matrix removal; dashed: the two instants the "
+                        "eliminated contacts are counted at"))
     sections.append("<h2>Figures</h2>" + "".join(
         f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}'
         "</figcaption></figure>" for n, c in figures) if figures else

@@ -304,3 +304,38 @@ def test_report_has_the_porosity_section(campaign):
     html = report(out).read_text()
     assert "Porosity, every definition, next to the paper" in html
     assert "porosity_final" in html and "44.7" in html
+
+
+def test_after_removal_starts_at_matrix_removal():
+    from comparison.report import after_removal
+
+    ts = pd.DataFrame({"time": [0.148, 0.149, 0.15, 0.151, 0.2],
+                       "n_contacts": [5, 6, 7, 8, 9]})
+    setup = {"derived": {"matrix_removal_time": 0.15000000000000002},
+             "spec": {"process": {"contact_times": [0.01, 0.05]}}}
+    sel, times = after_removal(ts, setup)
+    assert sel["n_contacts"].tolist() == [7, 8, 9]  # 0.15 is removal within round-off
+    assert sel["t_after"].to_numpy() == pytest.approx([0.0, 0.001, 0.05], abs=1e-12)
+    assert times == [0.01, 0.05]
+
+
+def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
+    from comparison.report import _figure_after_removal
+
+    study = load_study(STUDY)
+    sel = J.select(J.expand(study), setup=[17], psd=["MP"], seed=[1], law=["linear"])
+    rows = []
+    for job, d, _ in J.prepare(sel, tmp_path):
+        t = np.arange(0.0, 0.2005, 0.001)
+        pd.DataFrame({"time": t, "n_contacts": 1000 + (t > 0.15), "bed_top": 0.014,
+                      "kinetic_energy": 1e-6 + t}).to_csv(d / "timeseries.csv", index=False)
+        rows.append({"job_id": job.job_id, "setup": 17, "psd": "MP", "seed": 1,
+                     "creation": None, "model": f"linear/{job.simulator}"})
+    ok = pd.DataFrame(rows)
+    assert _figure_after_removal(ok, tmp_path, tmp_path / "a.png")
+    assert (tmp_path / "a.png").stat().st_size > 1000
+    # a series without the columns (measured before they were recorded): nothing drawn
+    for r in rows:
+        ts = pd.read_csv(tmp_path / r["job_id"] / "timeseries.csv")
+        ts.drop(columns="n_contacts").to_csv(tmp_path / r["job_id"] / "timeseries.csv")
+    assert not _figure_after_removal(ok, tmp_path, tmp_path / "b.png")
