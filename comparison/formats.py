@@ -7,12 +7,15 @@ the column lists exist once. Units are SI.
 from __future__ import annotations
 
 #: raw/timeseries.csv: one row per save interval. ``kinetic_energy`` is the total,
-#: translational (sum of m v^2 / 2) plus rotational (sum of I w^2 / 2), of the particles.
+#: translational (sum of m v^2 / 2) plus rotational (sum of I w^2 / 2), of the particles;
+#: ``n_contacts`` the particle–particle pairs in contact (overlap > 0 in YADE, >= 0 in
+#: LIGGGHTS's ``compute contact/atom``), ``bed_top`` the highest sphere top (max z + r).
 TIMESERIES_COLUMNS = ["time", "punch_z", "punch_force", "lower_punch_force",
                       "kinetic_energy", "kinetic_energy_translational",
-                      "kinetic_energy_rotational", "n_particles"]
+                      "kinetic_energy_rotational", "n_particles", "n_contacts", "bed_top"]
 #: Columns raw output written before they existed lacks (readers treat them as optional).
-TIMESERIES_OPTIONAL = ("kinetic_energy_translational", "kinetic_energy_rotational")
+TIMESERIES_OPTIONAL = ("kinetic_energy_translational", "kinetic_energy_rotational",
+                       "n_contacts", "bed_top")
 #: raw/snapshot_<name>.csv: particle state at the named instants.
 SNAPSHOT_COLUMNS = ["id", "radius", "x", "y", "z", "vx", "vy", "vz"]
 #: Instants at which backends write snapshots.

@@ -10,7 +10,8 @@ LIGGGHTS dumps by the backend):
     punch, positive pushing it up) [N], ``lower_punch_force`` [N] (same sign
     convention, positive pushing it down), ``kinetic_energy`` [J] (translational
     + rotational, particles; the parts as ``kinetic_energy_translational`` and
-    ``kinetic_energy_rotational``), ``n_particles`` (particles still in the domain).
+    ``kinetic_energy_rotational``), ``n_particles`` (particles still in the domain),
+    ``n_contacts`` (particle–particle contacts) and ``bed_top`` (highest sphere top) [m].
 ``raw/snapshot_<name>.csv``
     particle state at the named instants (:data:`SNAPSHOTS`), columns
     ``id, radius, x, y, z, vx, vy, vz``.
@@ -355,7 +356,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     }
     out = ts[["time", "stage", "punch_z", "punch_gap", "punch_force", "lower_punch_force",
               *(c for c in TIMESERIES_COLUMNS if c.startswith("kinetic_energy") and c in ts),
-              "n_particles"]]
+              "n_particles", *(c for c in ("n_contacts", "bed_top") if c in ts)]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
     from comparison.integrity import write_results
 

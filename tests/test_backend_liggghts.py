@@ -293,6 +293,11 @@ def test_timeseries_keeps_the_first_row_of_each_step():
     assert first["kinetic_energy_translational"] == 1.1687054460181907e-06  # c_ke
     assert first["kinetic_energy_rotational"] == 1.4556196160618716e-07  # c_erot
     assert ts["n_particles"].tolist() == [32] * len(ts)
+    # contacts (half of contact/atom's sum) and bed top at max compaction are the snapshot's
+    snap = L.snapshot_frame(parse_dump(DATA / "snapshot_max_compaction.dump"))
+    assert row["n_contacts"] == results.count_contacts(snap) > 0
+    assert row["bed_top"] == pytest.approx(results.bed_top(snap), rel=1e-12)
+    assert ts["n_contacts"].dtype == np.int64
     short = [b[b["step"] < 15000] for b in blocks]
     with pytest.raises(L.ReadError, match="stops before step 15000"):
         L.timeseries_frame(short, pl)
@@ -332,7 +337,27 @@ def _check_full_run(jobdir: Path, res: dict) -> pd.DataFrame:
     for name in results.SNAPSHOTS:
         snap = results.read_snapshot(results.snapshot_path(jobdir, name))
         assert list(snap.columns) == results.SNAPSHOT_COLUMNS
+    _check_contact_columns(jobdir, setup, ts)
     return ts
+
+
+def _check_contact_columns(jobdir: Path, setup: dict, ts: pd.DataFrame) -> None:
+    """The timeseries' contacts and bed top at each snapshot instant are the snapshot's."""
+    sched = {s["name"]: s for s in setup["derived"]["schedule"]}
+    t1, t2 = setup["spec"]["process"]["contact_times"]
+    rest = sched["rest"]["start"]
+    instants = {"compaction_start": sched["compaction"]["start"],
+                "max_compaction": sched["compaction"]["end"], "removal_t1": rest + t1,
+                "removal_t2": rest + t2, "final": sched["rest"]["end"]}
+    counted = 0
+    for name, t in instants.items():
+        snap = results.read_snapshot(results.snapshot_path(jobdir, name))
+        row = ts.iloc[int((ts["time"] - t).abs().idxmin())]
+        assert row["time"] == pytest.approx(t, abs=1e-12)
+        assert row["n_contacts"] == results.count_contacts(snap), name
+        assert row["bed_top"] == pytest.approx(results.bed_top(snap), rel=1e-12), name
+        counted += row["n_contacts"]
+    assert counted > 0
 
 
 @pytest.mark.parametrize("law", laws.LAW_NAMES)

@@ -175,6 +175,13 @@ def test_raw_output_schema_and_save_grid(ran):
         "final": sched["rest"]["end"],
     }
     assert run["snapshot_steps"] == {k: round(v / dt) for k, v in want.items()}
+    # the timeseries' contacts and bed top at each snapshot instant are the snapshot's
+    for name, t in want.items():
+        snap = results.read_snapshot(results.snapshot_path(d, name))
+        row = ts.iloc[int((ts["time"] - t).abs().idxmin())]
+        assert row["n_contacts"] == results.count_contacts(snap), name
+        assert row["bed_top"] == pytest.approx(results.bed_top(snap), rel=1e-12), name
+    assert ts["n_contacts"].max() > 0
     # no facet-facet pairs are kept by the collider
     assert all("facet-facet" not in c for c in run["interaction_counts"].values())
 

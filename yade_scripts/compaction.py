@@ -597,10 +597,33 @@ class Compaction:
             ke_trans,
             ke_rot,
             int(self.active.sum()),
+            self.contact_count(),
+            self.bed_top(),
         ]
         if not all(math.isfinite(v) for v in row):
             raise NonFinite(f"non-finite measurement {row} at step {step}")
         self.rows.append(row)
+
+    def contact_count(self) -> int:
+        """Sphere–sphere contacts (positive overlap) between active spheres."""
+        n, act = len(self.sphere_ids), self.active
+        return sum(
+            1
+            for i in O.interactions
+            if i.isReal
+            and i.id1 < n
+            and i.id2 < n
+            and act[i.id1]
+            and act[i.id2]
+            and i.geom.penetrationDepth > 0.0
+        )
+
+    def bed_top(self) -> float:
+        """Highest sphere top of the active spheres [m] (0 when none is left)."""
+        act = self.active
+        if not act.any():
+            return 0.0
+        return float((self.positions()[2][act] + self.radius[act]).max())
 
     def snapshot(self, name: str) -> None:
         rows = []

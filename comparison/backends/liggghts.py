@@ -30,7 +30,10 @@ is positive pushing the punch up: the sign of ``punch_force``). The lower punch'
 ``lower_punch_force = -f_lower_punch[3]``. ``kinetic_energy`` is ``compute ke``
 (translational, also ``kinetic_energy_translational``) plus ``compute erotate/sphere``
 (``kinetic_energy_rotational``); ``n_particles`` is the thermo
-``atoms`` count (atoms leaving the box are lost: ``thermo_modify lost ignore``).
+``atoms`` count (atoms leaving the box are lost: ``thermo_modify lost ignore``);
+``n_contacts`` is half the sum of ``compute contact/atom`` (it counts each
+particle–particle pair, overlap ≥ 0, on both particles; walls are not atoms) and
+``bed_top`` the largest ``z + radius``.
 
 Stages run as separate ``run`` commands of ``round(duration/dt)`` steps (setup
 derived schedule): settling with the upper punch at rest; compaction with
@@ -104,6 +107,8 @@ THERMO_COLUMNS: dict[str, str] = {
     "c_erot": "ke_rotational",
     "f_dt_check[1]": "rayleigh_fraction",
     "f_dt_check[3]": "skin_fraction",
+    "c_ncontacts": "contacts_twice",  # contact/atom counts a pair on both of its particles
+    "c_top": "bed_top",
 }
 #: The header LIGGGHTS prints for the keywords it renames.
 _THERMO_HEADERS = {"Step": "step", "Atoms": "atoms"}
@@ -664,6 +669,8 @@ def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
             "kinetic_energy_translational": t["ke_translational"].to_numpy(float),
             "kinetic_energy_rotational": t["ke_rotational"].to_numpy(float),
             "n_particles": t["atoms"].to_numpy(np.int64),
+            "n_contacts": np.rint(t["contacts_twice"].to_numpy(float) / 2.0).astype(np.int64),
+            "bed_top": t["bed_top"].to_numpy(float),
         }
     )[results.TIMESERIES_COLUMNS]
 
