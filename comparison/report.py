@@ -1,5 +1,9 @@
 """The comparison report: figures, equivalence table, the paper's findings checked.
 
+Every porosity is printed in percent (the records hold fractions); the porosity
+section sets each definition of :mod:`comparison.results` next to the paper's
+numbers and works out which the paper's numbers can be.
+
 ``write_report(DIR)`` collects the job table (:mod:`comparison.aggregate`) and
 writes ``DIR/report/index.html`` with its PNG figures beside it: one
 self-contained folder that opens from disk.
