@@ -1,5 +1,9 @@
 """The comparison report: figures, equivalence table, the paper's findings checked.
 
+Every porosity is printed in percent (the records hold fractions); the porosity
+section sets each definition of :mod:`comparison.results` next to the paper's
+numbers and works out which the paper's numbers can be.
+
 ``write_report(DIR)`` collects the job table (:mod:`comparison.aggregate`) and
 writes ``DIR/report/index.html`` with its PNG figures beside it: one
 self-contained folder that opens from disk.
@@ -64,14 +68,19 @@ def model_name(law: str, simulator: str) -> str:
 
 
 def ok_jobs(df: pd.DataFrame) -> pd.DataFrame:
-    """Finished jobs with the porosity as a percentage and the tolerance in mm."""
+    """Finished jobs with every porosity as a percentage and the tolerance in mm."""
     ok = df[df["status"] == "ok"].copy()
-    for col in ["max_punch_force", "eliminated_contacts_percent", "porosity_final",
-                "porosity_initial", "wall_time", "rayleigh_percent", "tolerance",
-                "punch_speed"]:
-        ok[col] = pd.to_numeric(ok[col], errors="coerce")
-    ok["porosity_final"] = 100.0 * ok["porosity_final"]
-    ok["porosity_initial"] = 100.0 * ok["porosity_initial"]
+    porosities = [c for c in ok.columns if c.startswith("porosity_")]
+    for col in ["max_punch_force", "eliminated_contacts_percent", *porosities, "wall_time",
+                "rayleigh_percent", "tolerance", "punch_speed", "compact_height",
+                "compact_radius", "solid_volume", "cross_section_area"]:
+        if col in ok:
+            ok[col] = pd.to_numeric(ok[col], errors="coerce")
+    for col in porosities:
+        ok[col] = 100.0 * ok[col]
+    if {"compact_height", "solid_volume", "cross_section_area"} <= set(ok.columns):
+        ok["porosity_compact_in_die"] = 100.0 * (1.0 - ok["solid_volume"] / (
+            ok["cross_section_area"] * ok["compact_height"]))
     ok["tolerance_mm"] = 1000.0 * ok["tolerance"]
     ok["model"] = [model_name(a, b) for a, b in zip(ok["law"], ok["simulator"], strict=True)]
     return ok
@@ -98,8 +107,9 @@ def tost(d: np.ndarray, margin: float) -> dict[str, Any]:
     half = float(stats.t.ppf(0.95, n - 1)) * sd / math.sqrt(n)
     lo, hi = out["mean_diff"] - half, out["mean_diff"] + half
     out.update(ci_low=lo, ci_high=hi)
-    if sd == 0.0:
-        out["p_tost"] = 0.0 if abs(out["mean_diff"]) < margin else 1.0
+    if sd == 0.0:  # the limit of the p-value as sd -> 0: t = (mean -+ margin) / 0
+        dist = abs(out["mean_diff"])
+        out["p_tost"] = 0.0 if dist < margin else 0.5 if dist == margin else 1.0
     else:
         out["p_tost"] = float(ttost_paired(d, np.zeros_like(d), -margin, margin)[0])
     if -margin < lo and hi < margin:
@@ -348,6 +358,124 @@ def paper_findings(ok: pd.DataFrame) -> list[Finding]:
     return out
 
 
+# ---------------------------------------------------------------- porosity, every definition
+
+#: Every porosity a reader could mean: column -> (state, volume, solid, paper's number
+#: it is compared with: "initial" before compaction, "final" after).
+POROSITIES = {
+    "porosity_factory": ("initial packing", "the factory region", "sphere volumes",
+                         "initial"),
+    "porosity_initial": ("poured bed", "die area × bed top", "union", "initial"),
+    "porosity_nominal_initial": ("poured bed", "die area × bed top", "sphere volumes",
+                                 "initial"),
+    "porosity_final": ("at the 8 mm gap", "die area × punch gap", "union", "final"),
+    "porosity_nominal_final": ("at the 8 mm gap", "die area × punch gap", "sphere volumes",
+                               "final"),
+    "porosity_nominal_retraction": ("after retraction (punch at 16 mm)",
+                                    "die area × retraction gap", "sphere volumes", "final"),
+    "porosity_compact": ("ejected compact at rest", "its envelope", "union", "final"),
+    "porosity_nominal_compact": ("ejected compact at rest", "its envelope", "sphere volumes",
+                                 "final"),
+    "porosity_compact_in_die": ("ejected compact at rest", "die area × its height",
+                                "sphere volumes", "final"),
+}
+#: How close (points) a definition must come to the paper's number to fit it.
+POROSITY_FIT_POINTS = 2.0
+
+
+def porosity_table(ok: pd.DataFrame) -> pd.DataFrame:
+    """Per PSD and porosity definition: the mean over the finished jobs (percent) per model
+    and over all models, the paper's number for that state and the difference."""
+    rows = []
+    for psd, g in ok.groupby("psd"):
+        paper = PAPER_POROSITY.get(psd)
+        for col, (state, volume, solid, which) in POROSITIES.items():
+            if col not in g or g[col].isna().all():
+                continue
+            ref = None if paper is None else paper[0 if which == "initial" else 1]
+            row: dict[str, Any] = {"psd": psd, "definition": col, "state": state,
+                                   "volume": volume, "solid": solid}
+            for model, m in g.groupby("model"):
+                row[model] = float(m[col].mean())
+            row["all models"] = float(g[col].mean())
+            row["paper"] = math.nan if ref is None else ref
+            row["ours − paper"] = row["all models"] - row["paper"]
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def porosity_arithmetic(ok: pd.DataFrame, table: pd.DataFrame) -> list[str]:
+    """Per PSD: what the paper's porosities can be, worked out from the particles."""
+    out = []
+    for psd, g in ok.groupby("psd"):
+        paper = PAPER_POROSITY.get(psd)
+        need = ["solid_volume", "cross_section_area", "porosity_final", "porosity_nominal_final",
+                "porosity_nominal_initial", "compact_height", "compact_radius"]
+        if paper is None or any(c not in g or g[c].isna().all() for c in need):
+            continue  # jobs measured before these columns existed
+        v = float(g["solid_volume"].mean())
+        area = float(g["cross_section_area"].mean())
+        n = int(g["n_particles"].iloc[0])
+        # the height of a cylinder of the die's cross-section holding v at porosity p
+        height = {k: 1e3 * v / (area * (1.0 - p / 100.0)) for k, p in zip(
+            ("initial", "final"), paper, strict=True)}
+        solid8 = 100.0 - float(g["porosity_nominal_final"].mean())
+        union8 = 100.0 - float(g["porosity_final"].mean())
+        parts = [f"{psd}: {n} spheres of {1e9 * v:.0f} mm³ in all; the die's cross-section is "
+                 f"{1e6 * area:.1f} mm². At the 8 mm gap their summed volume is {solid8:.1f} % "
+                 f"of the cavity: the paper's {paper[1]} % there would need the overlaps to "
+                 f"take {100.0 * (1.0 - (100.0 - paper[1]) / solid8):.0f} % of the spheres' "
+                 f"volume; we measure {100.0 * (1.0 - union8 / solid8):.1f} % (porosity with "
+                 f"overlaps counted once {100.0 - union8:.1f} %). The paper's {paper[0]} % and "
+                 f"{paper[1]} % are, in the die's cross-section, beds {height['initial']:.1f} mm "
+                 f"and {height['final']:.1f} mm high (ratio "
+                 f"{height['initial'] / height['final']:.3f})."]
+        bed = 1e3 * v / (area * (1.0 - g["porosity_nominal_initial"] / 100.0))
+        parts.append(f"Ours: the poured bed is {bed.min():.1f}–{bed.max():.1f} mm high, the "
+                     f"ejected compact {1e3 * g['compact_height'].min():.1f}–"
+                     f"{1e3 * g['compact_height'].max():.1f} mm high with a radius of "
+                     f"{1e3 * g['compact_radius'].min():.2f}–"
+                     f"{1e3 * g['compact_radius'].max():.2f} mm (a circle of the die's area: "
+                     f"{1e3 * math.sqrt(area / math.pi):.2f} mm).")
+        t = table[table["psd"] == psd]
+        for which, ref in zip(("initial", "final"), paper, strict=True):
+            cand = t[[POROSITIES[c][3] == which for c in t["definition"]]]
+            if cand.empty:
+                continue
+            best = cand.loc[cand["ours − paper"].abs().idxmin()]
+            fits = abs(best["ours − paper"]) <= POROSITY_FIT_POINTS
+            parts.append(
+                f"Closest to the paper's {'initial' if which == 'initial' else 'final'} "
+                f"{ref} %: {best['definition']} ({best['state']}, {best['solid']} in "
+                f"{best['volume']}), {best['all models']:.1f} % "
+                f"({best['ours − paper']:+.1f} points): "
+                + ("it fits (within " if fits else "no definition fits (none within ")
+                + f"{POROSITY_FIT_POINTS:g} points).")
+        out.append(" ".join(parts))
+    return out
+
+
+def _porosity_section(ok: pd.DataFrame) -> str:
+    head = "<h2>Porosity, every definition, next to the paper's</h2>"
+    table = porosity_table(ok) if len(ok) else pd.DataFrame()
+    if table.empty:
+        return head + "<p>No finished jobs.</p>"
+    fmt = {c: "{:.1f}" for c in table.columns
+           if c not in ("psd", "definition", "state", "volume", "solid")}
+    return (head + "<p>Percent, mean over the finished jobs (every setup present; the "
+            "paper's numbers are for setup 16, §3.4: "
+            + ", ".join(f"{k} {a} → {b} %" for k, (a, b) in PAPER_POROSITY.items())
+            + "). <i>union</i>: the spheres' union volume inside the volume (overlaps "
+            "counted once, what pokes through a punch face or the die wall cut off); "
+            "<i>sphere volumes</i>: their summed volume, as a porosity from mass and "
+            "density is. The ejected compact's envelope is the cylinder measured from its "
+            "particles (height and radius); the retraction row is the compact's spheres in "
+            "the die up to the 16 mm retraction gap. Each definition is compared with the "
+            "paper's initial number when it describes the bed before compaction, with its "
+            "final one otherwise.</p>" + _table(table, fmt)
+            + "".join(f"<p>{html.escape(t)}</p>" for t in porosity_arithmetic(ok, table)))
+
+
 # ---------------------------------------------------------------- stability, dt convergence
 
 
@@ -568,6 +696,74 @@ def _figure_force_gap(ok: pd.DataFrame, out: Path, path: Path) -> bool:
     return True
 
 
+#: Timeseries columns the after-removal figure draws: column -> (label, scale, log y).
+AFTER_REMOVAL = {
+    "n_contacts": ("particle–particle contacts", 1.0, False),
+    "bed_top": ("compact height, highest sphere top (mm)", 1000.0, False),
+    "kinetic_energy": ("kinetic energy (J)", 1.0, True),
+}
+
+
+def after_removal(ts: pd.DataFrame, setup: dict[str, Any]) -> tuple[pd.DataFrame, list[float]]:
+    """The rows of a job's ``timeseries.csv`` from matrix removal on, with ``t_after``
+    (time since removal, s), and the instants after removal at which contacts are counted."""
+    removal = float(setup["derived"]["matrix_removal_time"])
+    times = [float(t) for t in setup["spec"]["process"]["contact_times"]]
+    sel = ts[ts["time"] >= removal - 1e-12].copy()
+    sel["t_after"] = sel["time"] - removal
+    return sel.reset_index(drop=True), times
+
+
+def _figure_after_removal(ok: pd.DataFrame, out: Path, path: Path) -> bool:
+    """Contacts, compact height and kinetic energy against time from matrix removal, one
+    line per model, for the first (setup, PSD, seed, creation) whose series have them."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if ok.empty:
+        return False
+    frame = ok.assign(creation=ok["creation"].fillna("per-simulator") if "creation" in ok
+                      else "per-simulator")
+    key = ["setup", "psd", "seed", "creation"]
+    for group, sel in frame.sort_values(key).groupby(key, sort=False):
+        series = []
+        for _, row in sel.sort_values("model").iterrows():
+            ts_path = out / row["job_id"] / "timeseries.csv"
+            try:
+                ts = pd.read_csv(ts_path)
+                setup = json.loads((out / row["job_id"] / "setup.json").read_text())
+            except (OSError, ValueError):
+                continue
+            if not set(AFTER_REMOVAL) <= set(ts.columns):
+                continue  # measured before these columns were recorded
+            series.append((row["model"], *after_removal(ts, setup)))
+        if not series:
+            continue
+        fig, axes = plt.subplots(len(AFTER_REMOVAL), 1, figsize=(6.5, 8.5), sharex=True)
+        for model, ts, _ in series:
+            for ax, (col, (_, scale, _)) in zip(axes, AFTER_REMOVAL.items(), strict=True):
+                ax.plot(1000.0 * ts["t_after"], scale * ts[col], label=model)
+        for ax, (label, _, logy) in zip(axes, AFTER_REMOVAL.values(), strict=True):
+            for t in series[0][2]:
+                ax.axvline(1000.0 * t, color="0.4", linestyle="--", linewidth=1)
+            if logy:
+                ax.set_yscale("log")
+            ax.set_ylabel(label, fontsize=8)
+        axes[0].set_title("setup {}, {}, seed {}, {}: after matrix removal (dashed: the "
+                          "contact counting instants)".format(*group), fontsize=8)
+        axes[-1].set_xlabel("time since matrix removal (ms)")
+        axes[0].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        return True
+    return False
+
+
 # ---------------------------------------------------------------- HTML
 
 
@@ -627,6 +823,10 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
         figures.append(("models_by_psd.png", "Mean results per model and PSD (paper Figure 8)"))
     if _figure_force_gap(ok, out, report / "force_gap.png"):
         figures.append(("force_gap.png", "Punch force against punch gap"))
+    if _figure_after_removal(ok, out, report / "after_removal.png"):
+        figures.append(("after_removal.png", "Contacts, compact height and kinetic energy "
+                        "against time from matrix removal; dashed: the two instants the "
+                        "eliminated contacts are counted at"))
     sections.append("<h2>Figures</h2>" + "".join(
         f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}'
         "</figcaption></figure>" for n, c in figures) if figures else
@@ -645,6 +845,7 @@ def write_report(out: Path, margins: Margins | None = None) -> Path:
     if len(eq):
         write_text_atomic(report / "equivalence.csv", eq.to_csv(index=False))
     sections.append(_parity_section(ok))
+    sections.append(_porosity_section(ok))
     cross = cross_simulator(ok)
     if len(cross):
         write_text_atomic(report / "parity.csv", cross.to_csv(index=False))

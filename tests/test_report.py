@@ -8,6 +8,7 @@ campaign is tested in test_campaign.py.
 from __future__ import annotations
 
 import json
+import math
 import re
 
 import numpy as np
@@ -43,6 +44,71 @@ def test_tost_ci_is_the_t_interval():
     half = stats.t.ppf(0.95, 3) * d.std(ddof=1) / 2.0
     assert res["ci_low"] == pytest.approx(2.5 - half)
     assert res["ci_high"] == pytest.approx(2.5 + half)
+
+
+def test_tost_by_hand():
+    # d = 1, 2, 3: mean 2, s.d. 1, n 3, s.e. 1/sqrt(3). With 2 degrees of freedom Student's
+    # t has closed forms: P(T > t) = (1 - t / sqrt(t^2 + 2)) / 2, so the 95 % quantile
+    # solves t / sqrt(t^2 + 2) = 0.9: t^2 = 1.62 / 0.19, and the half-width of the 90 % CI
+    # is sqrt(162/19) / sqrt(3) = sqrt(54/19) = 1.68585.
+    d = np.array([1.0, 2.0, 3.0])
+    half = math.sqrt(54.0 / 19.0)
+    res = tost(d, margin=5.0)
+    assert res["n"] == 3 and res["mean_diff"] == 2.0
+    assert res["ci_low"] == pytest.approx(2.0 - half, rel=1e-12)
+    assert res["ci_high"] == pytest.approx(2.0 + half, rel=1e-12)
+    # the two one-sided tests: t_low = (2 + 5) sqrt(3) = sqrt(147), t_up = (2 - 5) sqrt(3)
+    # = -sqrt(27); p_low = (1 - sqrt(147/149)) / 2 = 0.00337, p_up = (1 - sqrt(27/29)) / 2
+    # = 0.01755; TOST p = the larger
+    p_up = (1.0 - math.sqrt(27.0 / 29.0)) / 2.0
+    assert p_up == pytest.approx(0.017549, abs=1e-6)
+    assert res["p_tost"] == pytest.approx(p_up, rel=1e-9)
+    assert res["verdict"] == "equivalent"
+    # shifted by 6: the CI [6.31, 9.69] lies above +5: different; p = 1 - p_up
+    far = tost(d + 6.0, margin=5.0)
+    assert far["verdict"] == "different"
+    assert far["p_tost"] == pytest.approx(1.0 - p_up, rel=1e-9)
+    # scipy's arithmetic agrees with the closed form
+    from scipy import stats
+
+    assert stats.t.ppf(0.95, 2) == pytest.approx(math.sqrt(162.0 / 19.0), rel=1e-12)
+    assert stats.t.sf(math.sqrt(27.0), 2) == pytest.approx(p_up, rel=1e-12)
+
+
+def test_tost_zero_variance():
+    inside = tost(np.full(3, 0.5), margin=1.0)
+    assert (inside["ci_low"], inside["ci_high"]) == (0.5, 0.5)
+    assert inside["p_tost"] == 0.0 and inside["verdict"] == "equivalent"
+    outside = tost(np.full(3, -2.0), margin=1.0)
+    assert outside["p_tost"] == 1.0 and outside["verdict"] == "different"
+    # every difference exactly on the margin: the interval [1, 1] is neither inside (-1, 1)
+    # nor outside [-1, 1]; t = 0 for any s.d. > 0, so the p-value's limit is 1/2
+    for m in (1.0, -1.0):
+        edge = tost(np.full(4, m), margin=1.0)
+        assert edge["verdict"] == "inconclusive" and edge["p_tost"] == 0.5
+
+
+def test_tost_interval_exactly_on_the_margin():
+    d = np.array([1.0, 2.0, 3.0])
+    hi = tost(d, margin=100.0)["ci_high"]  # 2 + sqrt(54/19)
+    assert hi == pytest.approx(2.0 + math.sqrt(54.0 / 19.0), rel=1e-12)
+    on = tost(d, margin=hi)
+    # the upper bound on +margin: not inside (-m, m), so not equivalent, and the TOST
+    # p-value is exactly alpha = 0.05 (the CI bound is where p crosses alpha)
+    assert on["verdict"] == "inconclusive"
+    assert on["p_tost"] == pytest.approx(0.05, rel=1e-9)
+    wider = tost(d, margin=hi * (1 + 1e-9))
+    assert wider["verdict"] == "equivalent" and wider["p_tost"] < 0.05
+    narrower = tost(d, margin=hi * (1 - 1e-9))
+    assert narrower["verdict"] == "inconclusive" and narrower["p_tost"] > 0.05
+    # the lower bound on -margin, mirrored
+    low = tost(-d, margin=hi)
+    assert low["ci_low"] == -hi and low["verdict"] == "inconclusive"
+    # the lower bound exactly on +margin: the CI touches [-m, m], so not "different"
+    lo = tost(d, margin=100.0)["ci_low"]  # 2 - sqrt(54/19) = 0.314
+    touching = tost(d, margin=lo)
+    assert touching["verdict"] == "inconclusive"
+    assert tost(d, margin=lo * (1 - 1e-9))["verdict"] == "different"
 
 
 def fake_results(job, force, elim, porosity_final, wall=10.0):
@@ -180,3 +246,96 @@ def test_cross_simulator_needs_both_simulators():
     ok = _parity_frame([("shared", 17, "MP", "linear", 1, "yade", 1.0, 0.0, 20.0)])
     assert cross_simulator(ok).empty
     assert settling_effect(cross_simulator(ok)).empty
+
+
+def _porosity_jobs(nominal_final: float = 11.24) -> pd.DataFrame:
+    """Two MP jobs of two models, porosities in percent as ok_jobs leaves them."""
+    v = 556 * 4.0 / 3.0 * math.pi * 1.05e-3**3  # 2696.07 mm^3
+    area = 379.676e-6  # the 74-gon's, mm^2 -> m^2
+    base = {"psd": "MP", "n_particles": 556, "solid_volume": v, "cross_section_area": area,
+            "porosity_initial": 60.0, "porosity_nominal_initial": 59.9,
+            "porosity_final": 22.0, "porosity_nominal_final": nominal_final,
+            "porosity_nominal_retraction": 55.6, "porosity_compact": 46.0,
+            "porosity_nominal_compact": 45.9, "porosity_factory": 65.7,
+            "compact_height": 0.014, "compact_radius": 0.0115}
+    rows = [{**base, "model": "linear/yade", "porosity_compact": 45.0},
+            {**base, "model": "sjkr/liggghts", "porosity_compact": 47.0}]
+    return pd.DataFrame(rows)
+
+
+def test_porosity_table_puts_each_definition_next_to_the_paper():
+    from comparison.report import POROSITIES, porosity_table
+
+    t = porosity_table(_porosity_jobs()).set_index("definition")
+    assert set(t.index) == set(POROSITIES) - {"porosity_compact_in_die"}  # no such column
+    row = t.loc["porosity_compact"]
+    assert (row["linear/yade"], row["sjkr/liggghts"], row["all models"]) == (45.0, 47.0, 46.0)
+    assert row["paper"] == 44.7 and row["ours − paper"] == pytest.approx(1.3)
+    assert t.loc["porosity_initial", "paper"] == 54.5  # before compaction: the initial number
+    assert t.loc["porosity_factory", "paper"] == 54.5
+    assert t.loc["porosity_nominal_retraction", "paper"] == 44.7
+
+
+def test_porosity_arithmetic_by_hand():
+    from comparison.report import porosity_arithmetic, porosity_table
+
+    ok = _porosity_jobs()
+    (text,) = porosity_arithmetic(ok, porosity_table(ok))
+    # 2696.07 mm^3 in 379.676 mm^2 at porosity p is a bed 2696.07 / 379.676 / (1 - p) high:
+    # 7.1010 / 0.455 = 15.61 mm (54.5 %), 7.1010 / 0.553 = 12.84 mm (44.7 %), ratio 1.215
+    assert "beds 15.6 mm and 12.8 mm high (ratio 1.215)" in text
+    # summed volume at 8 mm 88.76 %: 44.7 % needs overlaps of 1 - 55.3 / 88.76 = 37.7 %;
+    # measured 1 - 78.0 / 88.76 = 12.1 %
+    assert "88.8 % of the cavity" in text and "take 38 % of the spheres' volume" in text
+    assert "we measure 12.1 %" in text
+    # the poured bed: 7.1010 / (1 - 0.599) = 17.7 mm; the compact 14.0 mm x 11.50 mm
+    assert "the poured bed is 17.7–17.7 mm high" in text
+    assert "14.0–14.0 mm high with a radius of 11.50–11.50 mm" in text
+    # initial: porosity_initial 60.0 and nominal 59.9 -> nominal closest, 5.4 points off
+    assert "Closest to the paper's initial 54.5 %: porosity_nominal_initial" in text
+    assert "(+5.4 points): no definition fits" in text
+    # final: the compact's 46.0 % is 1.3 points from 44.7: it fits
+    assert "Closest to the paper's final 44.7 %: porosity_nominal_compact" in text
+    assert "(+1.2 points): it fits (within 2 points)" in text
+
+
+def test_report_has_the_porosity_section(campaign):
+    out, _ = campaign
+    html = report(out).read_text()
+    assert "Porosity, every definition, next to the paper" in html
+    assert "porosity_final" in html and "44.7" in html
+
+
+def test_after_removal_starts_at_matrix_removal():
+    from comparison.report import after_removal
+
+    ts = pd.DataFrame({"time": [0.148, 0.149, 0.15, 0.151, 0.2],
+                       "n_contacts": [5, 6, 7, 8, 9]})
+    setup = {"derived": {"matrix_removal_time": 0.15000000000000002},
+             "spec": {"process": {"contact_times": [0.01, 0.05]}}}
+    sel, times = after_removal(ts, setup)
+    assert sel["n_contacts"].tolist() == [7, 8, 9]  # 0.15 is removal within round-off
+    assert sel["t_after"].to_numpy() == pytest.approx([0.0, 0.001, 0.05], abs=1e-12)
+    assert times == [0.01, 0.05]
+
+
+def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
+    from comparison.report import _figure_after_removal
+
+    study = load_study(STUDY)
+    sel = J.select(J.expand(study), setup=[17], psd=["MP"], seed=[1], law=["linear"])
+    rows = []
+    for job, d, _ in J.prepare(sel, tmp_path):
+        t = np.arange(0.0, 0.2005, 0.001)
+        pd.DataFrame({"time": t, "n_contacts": 1000 + (t > 0.15), "bed_top": 0.014,
+                      "kinetic_energy": 1e-6 + t}).to_csv(d / "timeseries.csv", index=False)
+        rows.append({"job_id": job.job_id, "setup": 17, "psd": "MP", "seed": 1,
+                     "creation": None, "model": f"linear/{job.simulator}"})
+    ok = pd.DataFrame(rows)
+    assert _figure_after_removal(ok, tmp_path, tmp_path / "a.png")
+    assert (tmp_path / "a.png").stat().st_size > 1000
+    # a series without the columns (measured before they were recorded): nothing drawn
+    for r in rows:
+        ts = pd.read_csv(tmp_path / r["job_id"] / "timeseries.csv")
+        ts.drop(columns="n_contacts").to_csv(tmp_path / r["job_id"] / "timeseries.csv")
+    assert not _figure_after_removal(ok, tmp_path, tmp_path / "b.png")
