@@ -547,6 +547,8 @@ class CohesionCallback:
                 p = O.bodies[anchor].state.pos
                 p0 = np.array([p[0], p[1], p[2]]) - wall.offset
             self.mesh_walls[wall.name] = (wall, anchor, p0)
+        #: the walls evaluated together, one numpy pass per step
+        self._wall_group = walls_mod.MeshGroup([w for w, _, _ in self.mesh_walls.values()])
         # counters
         self.calls = 0
         self.calls_before = 0
@@ -809,7 +811,8 @@ class CohesionCallback:
 
     def remove_wall(self, name: str) -> None:
         """Stop computing the contacts of mesh wall ``name`` (e.g. the matrix removed)."""
-        self.mesh_walls.pop(name, None)
+        if self.mesh_walls.pop(name, None) is not None:
+            self._wall_group.remove(name)
 
     def wall(self, name: str) -> walls_mod.MeshWall:
         """The mesh wall ``name`` (its :attr:`~comparison.yade_walls.MeshWall.force` etc.)."""
@@ -823,32 +826,30 @@ class CohesionCallback:
         xs = np.ascontiguousarray(x.T)
         vs = np.ascontiguousarray(v.T)
         dt = omega.dt
-        found = []
         for wall, anchor, p0 in self.mesh_walls.values():
             if anchor is not None:
                 s = omega.bodies[anchor].state
                 p, u = s.pos, s.vel
                 wall.offset = np.array([p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]])
                 wall.velocity = np.array([u[0], u[1], u[2]])
-            found.append((wall, wall.contacts(xs, self.radius)))
-        touching = np.unique(np.concatenate([c.sphere for _, c in found]))
-        spin = np.zeros((self.n, 3))  # read once per sphere touching any wall
-        if touching.size:
-            t0 = time.perf_counter()
-            states = self._states
-            flat = []
-            for i in touching.tolist():
-                w = states[i].angVel
-                flat += (w[0], w[1], w[2])
-            spin[touching] = np.asarray(flat).reshape(-1, 3)
-            self.split["read"] += time.perf_counter() - t0
-        for wall, c in found:
-            f, t = wall.forces(
-                c, vs, spin[c.sphere], self.radius, self.mass, self.young, self.poisson, dt
-            )
-            if c.sphere.size:
-                _accumulate(fx, c.sphere, f.T)
-                _accumulate(tq, c.sphere, t.T)
+        group = self._wall_group
+        c = group.contacts(xs, self.radius)
+        if c.sphere.size == 0:
+            group.forces(c, vs, np.zeros((0, 3)), self.radius, self.mass, self.young,
+                         self.poisson, dt)  # fmt: skip
+            return
+        touching, where = np.unique(c.sphere, return_inverse=True)
+        t0 = time.perf_counter()  # one spin read per sphere touching any wall
+        states = self._states
+        flat = []
+        for i in touching.tolist():
+            w = states[i].angVel
+            flat += (w[0], w[1], w[2])
+        spin = np.asarray(flat).reshape(-1, 3)[where]
+        self.split["read"] += time.perf_counter() - t0
+        f, t = group.forces(c, vs, spin, self.radius, self.mass, self.young, self.poisson, dt)
+        _accumulate(fx, c.sphere, f.T)
+        _accumulate(tq, c.sphere, t.T)
 
     def positions(self) -> np.ndarray:
         """Sphere centres as a (3, n) array, read in bulk (the spheres are bodies 0..n-1)."""

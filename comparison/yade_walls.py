@@ -45,6 +45,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -168,18 +169,30 @@ def closest_points(
         (vb <= 0) & (d2 >= 0) & (d6 <= 0),
         (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
     ]
-    feature = np.select(conds, [CORNER0, CORNER1, EDGE0, CORNER2, EDGE2, EDGE1], FACE)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_ab = d1 / (d1 - d3)
         t_ac = d2 / (d2 - d6)
         t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         denom = 1.0 / (va + vb + vc)
         v, w = vb * denom, vc * denom
-    q = np.select(
-        [feature[:, None] == f for f in (CORNER0, CORNER1, EDGE0, CORNER2, EDGE2, EDGE1)],
-        [a, b, a + t_ab[:, None] * ab, c, a + t_ac[:, None] * ac, b + t_bc[:, None] * (c - b)],
-        a + ab * v[:, None] + ac * w[:, None],
-    )
+    # q = a + s ab + t ac; the first region that holds wins (Ericson's order), so the
+    # regions are applied from the last to the first
+    feature = np.full(len(p), FACE)
+    s, t = v, w
+    for cond, code, s_k, t_k in reversed(
+        [
+            (conds[0], CORNER0, 0.0, 0.0),
+            (conds[1], CORNER1, 1.0, 0.0),
+            (conds[2], EDGE0, t_ab, 0.0),
+            (conds[3], CORNER2, 0.0, 1.0),
+            (conds[4], EDGE2, 0.0, t_ac),
+            (conds[5], EDGE1, 1.0 - t_bc, t_bc),
+        ]
+    ):
+        feature = np.where(cond, code, feature)
+        s = np.where(cond, s_k, s)
+        t = np.where(cond, t_k, t)
+    q = a + ab * s[:, None] + ac * t[:, None]
     return q, feature
 
 
@@ -250,8 +263,8 @@ class MeshWall:
 
     def __post_init__(self) -> None:
         tri = self.topo.triangles
-        self._centre = tri.mean(axis=1)
-        self._bound = np.linalg.norm(tri - self._centre[:, None, :], axis=2).max(axis=1)
+        self._lo = tri.min(axis=1)
+        self._hi = tri.max(axis=1)
         self._n_surfaces = int(self.topo.surface.max()) + 1 if len(tri) else 0
 
     # ---------------------------------------------------------- candidates
@@ -264,8 +277,12 @@ class MeshWall:
         edges' Gram determinant, so that a step needs only the sphere centres.
         """
         p = x - self.offset  # sphere centres in the mesh's frame
-        d = np.linalg.norm(p[:, None, :] - self._centre[None, :, :], axis=2)
-        s, t = np.nonzero(d < self._bound[None, :] + radius[:, None] + self.skin)
+        # pairs within r + skin of the triangle's bounding box (tall die-wall triangles
+        # have bounding spheres as large as the die)
+        out = np.maximum(self._lo[None, :, :] - p[:, None, :], 0.0)
+        out = np.maximum(out, p[:, None, :] - self._hi[None, :, :])
+        reach = radius + self.skin
+        s, t = np.nonzero(np.einsum("ijk,ijk->ij", out, out) < (reach * reach)[:, None])
         if s.size:
             tri = self.topo.triangles[t]
             q, _ = closest_points(p[s], tri[:, 0], tri[:, 1], tri[:, 2])
@@ -304,53 +321,9 @@ class MeshWall:
         radius cannot touch and is dropped first.
         """
         s, t = self._candidates(x, radius)
-        empty = Contacts(
-            np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)),
-            np.zeros(0),
-        )  # fmt: skip
-        if s.size == 0:
-            return empty
-        a, ab, ac, nrm, bb, bc, cc, inv = self._cand_geom
-        p = x[s] - self.offset
-        ap = p - a
-        h = np.einsum("ij,ij->i", ap, nrm)  # signed distance from the plane
-        near = np.flatnonzero(np.abs(h) < radius[s])
-        if near.size == 0:
-            return empty
-        if near.size < s.size:
-            s, t, p, ap, h = s[near], t[near], p[near], ap[near], h[near]
-            a, ab, ac, nrm = a[near], ab[near], ac[near], nrm[near]
-            bb, bc, cc, inv = bb[near], bc[near], cc[near], inv[near]
-        d1 = np.einsum("ij,ij->i", ab, ap)
-        d2 = np.einsum("ij,ij->i", ac, ap)
-        v = (cc * d1 - bc * d2) * inv
-        w = (bb * d2 - bc * d1) * inv
-        face = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
-        q = p - h[:, None] * nrm
-        dist = np.abs(h)
-        hit = dist < radius[s]
-        off = np.flatnonzero(~face)
-        if off.size:  # edges and corners: Ericson's regions, LIGGGHTS's active features
-            qo, feat = closest_points(p[off], a[off], a[off] + ab[off], a[off] + ac[off])
-            q[off] = qo
-            go = p[off] - qo
-            dist[off] = np.sqrt(np.einsum("ij,ij->i", go, go))
-            hit[off] = (dist[off] < radius[s[off]]) & feature_active(self.topo, t[off], feat)
-        hit &= dist > 0.0
-        if not hit.any():
-            return empty
-        s, t, q, dist = s[hit], t[hit], q[hit], dist[hit]
-        gap = p[hit] - q
-        # one contact per sphere and coplanar surface: the nearest
-        key = s * self._n_surfaces + self.topo.surface[t]
-        order = np.lexsort((dist, key))
-        key = key[order]
-        first = np.concatenate(([True], key[1:] != key[:-1]))
-        sel = order[first]
-        return Contacts(
-            s[sel], t[sel], q[sel] + self.offset, gap[sel] / dist[sel, None],
-            radius[s[sel]] - dist[sel],
-        )  # fmt: skip
+        return find_contacts(
+            self.topo, self._n_surfaces, x, radius, s, t, self._cand_geom, self.offset
+        )[0]
 
     # ---------------------------------------------------------- forces
 
@@ -374,73 +347,286 @@ class MeshWall:
         ``young``, ``poisson`` per sphere. With ``update`` the shear histories
         advance (False: a dry evaluation that changes nothing).
         """
-        k = c.sphere.size
+        key = c.sphere * self._n_surfaces + self.topo.surface[c.triangle]
+        f, tq, hist_key, hist_shear = contact_forces(
+            self.material, c, key, self._hist_key, self._hist_shear, v, omega, self.velocity,
+            radius, mass, young, poisson, dt,
+        )  # fmt: skip
         if update:
-            self.n_contacts = k
-        if k == 0:
-            if update:
-                self.force = np.zeros(3)
-                self.radial_force = 0.0
-                self._hist_key = np.zeros(0, dtype=np.int64)
-                self._hist_shear = np.zeros((0, 3))
-            return np.zeros((0, 3)), np.zeros((0, 3))
-        mat = self.material
-        s, en, delta = c.sphere, c.normal, c.overlap
-        r = radius[s]
-        w = np.asarray(omega, dtype=float).reshape(k, 3)
-        vrel = v[s] - self.velocity
-        vn = np.einsum("ij,ij->i", vrel, en)
-        vt = vrel - vn[:, None] * en
-        cr = r - 0.5 * delta
-        vtr = vt - cr[:, None] * np.cross(w, en)
-        ystar = laws.effective_young(young[s], poisson[s], mat.young, mat.poisson)
-        gstar = laws.effective_shear(young[s], poisson[s], mat.young, mat.poisson)
-        sqrtval = np.sqrt(r * delta)
-        st = 8.0 * gstar * sqrtval
-        m = mass[s]
-        fn = np.asarray(
-            laws.hertz_normal_force(delta, -vn, ystar, r, m, mat.restitution, clip=mat.clip)
-        )
-        fcoh = np.zeros(k)
-        if mat.cohesion_energy_density > 0.0:
-            fcoh = np.asarray(
-                laws.cohesion_force(mat.law, mat.cohesion_energy_density, delta, r), float
-            )
-        cap_mode = mat.cap if mat.cohesion_energy_density > 0.0 else "hertz"
-        cap = np.asarray(laws.coulomb_cap(mat.friction, fn, fcoh, cap_mode), float)
-        # shear history per (sphere, surface)
-        key = s * self._n_surfaces + self.topo.surface[c.triangle]
-        shear = np.zeros((k, 3))
-        if self._hist_key.size:
-            idx = np.searchsorted(self._hist_key, key)
-            idx = np.minimum(idx, self._hist_key.size - 1)
-            found = self._hist_key[idx] == key
-            shear[found] = self._hist_shear[idx[found]]
-        shear = shear + vtr * dt
-        shear -= np.einsum("ij,ij->i", shear, en)[:, None] * en
-        ft = -st[:, None] * shear
-        ft_mag = np.sqrt(np.einsum("ij,ij->i", ft, ft))
-        slide = ft_mag > cap
-        if slide.any():
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.where(ft_mag > 0.0, cap / ft_mag, 0.0)
-            ft[slide] *= ratio[slide, None]
-            shear[slide] = -ft[slide] / st[slide, None]
-        stick = ~slide
-        if stick.any():
-            gammat = -2.0 * math.sqrt(5.0 / 6.0) * laws.damping_beta(mat.restitution)
-            gammat = gammat * np.sqrt(st[stick] * m[stick])
-            ft[stick] -= gammat[:, None] * vtr[stick]
-        f = (fn - fcoh)[:, None] * en + ft
-        tq = -cr[:, None] * np.cross(en, ft)
-        if update:
-            order = np.argsort(key)
-            self._hist_key = key[order]
-            self._hist_shear = shear[order]
+            self.n_contacts = c.sphere.size
+            self._hist_key, self._hist_shear = hist_key, hist_shear
             self.force = -f.sum(axis=0)
-            rxy = c.point[:, :2]
-            rn = np.linalg.norm(rxy, axis=1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                radial = np.where(rn > 0.0, np.einsum("ij,ij->i", -f[:, :2], rxy) / rn, 0.0)
-            self.radial_force = float(radial.sum())
+            self.radial_force = float(radial_components(c.point, f).sum())
         return f, tq
+
+
+def _empty_contacts() -> Contacts:
+    return Contacts(
+        np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)),
+        np.zeros(0),
+    )  # fmt: skip
+
+
+def find_contacts(
+    topo: Topology,
+    n_surfaces: int,
+    x: np.ndarray,
+    radius: np.ndarray,
+    s: np.ndarray,
+    t: np.ndarray,
+    geom: tuple[np.ndarray, ...],
+    offset: np.ndarray,
+) -> tuple[Contacts, np.ndarray]:
+    """The LIGGGHTS contacts among candidate rows (sphere ``s``, triangle ``t`` of ``topo``).
+
+    ``geom`` holds each row's triangle in the mesh's own frame (node a, edges ab and
+    ac, unit normal, ab·ab, ab·ac, ac·ac and the inverse Gram determinant), ``offset``
+    where that frame is, ``(3,)`` or per row ``(len(s), 3)``. The closest point is the
+    projection onto the triangle's plane where it falls inside the triangle (a face
+    contact, the common case), else :func:`closest_points`; a row farther from the
+    plane than its radius cannot touch and is dropped first. Returns the contacts
+    (one per sphere and coplanar surface: the nearest) and the row of each.
+    """
+    if s.size == 0:
+        return _empty_contacts(), np.zeros(0, np.int64)
+    a, ab, ac, nrm, bb, bc, cc, inv = geom
+    off = np.broadcast_to(offset, (s.size, 3))
+    p = x[s] - off
+    ap = p - a
+    h = np.einsum("ij,ij->i", ap, nrm)  # signed distance from the plane
+    rows = np.flatnonzero(np.abs(h) < radius[s])
+    if rows.size == 0:
+        return _empty_contacts(), rows
+    if rows.size < s.size:
+        s, t, p, ap, h, off = s[rows], t[rows], p[rows], ap[rows], h[rows], off[rows]
+        a, ab, ac, nrm = a[rows], ab[rows], ac[rows], nrm[rows]
+        bb, bc, cc, inv = bb[rows], bc[rows], cc[rows], inv[rows]
+    d1 = np.einsum("ij,ij->i", ab, ap)
+    d2 = np.einsum("ij,ij->i", ac, ap)
+    v = (cc * d1 - bc * d2) * inv
+    w = (bb * d2 - bc * d1) * inv
+    face = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+    q = p - h[:, None] * nrm
+    dist = np.abs(h)
+    hit = dist < radius[s]
+    edge = np.flatnonzero(~face)
+    if edge.size:  # edges and corners: Ericson's regions, LIGGGHTS's active features
+        qe, feat = closest_points(p[edge], a[edge], a[edge] + ab[edge], a[edge] + ac[edge])
+        q[edge] = qe
+        ge = p[edge] - qe
+        dist[edge] = np.sqrt(np.einsum("ij,ij->i", ge, ge))
+        hit[edge] = (dist[edge] < radius[s[edge]]) & feature_active(topo, t[edge], feat)
+    hit &= dist > 0.0
+    if not hit.any():
+        return _empty_contacts(), np.zeros(0, np.int64)
+    hit_rows = np.flatnonzero(hit)
+    s, t, q, dist = s[hit_rows], t[hit_rows], q[hit_rows], dist[hit_rows]
+    gap = p[hit_rows] - q
+    # one contact per sphere and coplanar surface: the nearest
+    key = s * n_surfaces + topo.surface[t]
+    order = np.lexsort((dist, key))
+    key = key[order]
+    first = np.concatenate(([True], key[1:] != key[:-1]))
+    sel = order[first]
+    contacts = Contacts(
+        s[sel], t[sel], q[sel] + off[hit_rows[sel]], gap[sel] / dist[sel, None],
+        radius[s[sel]] - dist[sel],
+    )  # fmt: skip
+    return contacts, rows[hit_rows[sel]]
+
+
+def contact_forces(
+    mat: WallMaterial,
+    c: Contacts,
+    key: np.ndarray,
+    hist_key: np.ndarray,
+    hist_shear: np.ndarray,
+    v: np.ndarray,
+    omega: np.ndarray,
+    wall_velocity: np.ndarray,
+    radius: np.ndarray,
+    mass: np.ndarray,
+    young: np.ndarray,
+    poisson: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """LIGGGHTS's Hertz + shear-history forces and torques ``(k, 3)`` of contacts ``c``.
+
+    ``key`` identifies each contact's history (sphere and surface); ``hist_key``
+    (sorted) and ``hist_shear`` are the histories of the last step. ``v`` are the
+    (n, 3) sphere velocities v(n − 1/2), ``omega`` the angular velocities of the
+    contact rows, ``wall_velocity`` ``(3,)`` or per contact. Returns the forces,
+    torques and the new (sorted) histories.
+    """
+    k = c.sphere.size
+    if k == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 3))
+    s, en, delta = c.sphere, c.normal, c.overlap
+    r = radius[s]
+    w = np.asarray(omega, dtype=float).reshape(k, 3)
+    vrel = v[s] - wall_velocity
+    vn = np.einsum("ij,ij->i", vrel, en)
+    vt = vrel - vn[:, None] * en
+    cr = r - 0.5 * delta
+    vtr = vt - cr[:, None] * _cross(w, en)
+    ystar = laws.effective_young(young[s], poisson[s], mat.young, mat.poisson)
+    gstar = laws.effective_shear(young[s], poisson[s], mat.young, mat.poisson)
+    sqrtval = np.sqrt(r * delta)
+    st = 8.0 * gstar * sqrtval
+    m = mass[s]
+    fn = np.asarray(
+        laws.hertz_normal_force(delta, -vn, ystar, r, m, mat.restitution, clip=mat.clip)
+    )
+    fcoh = np.zeros(k)
+    if mat.cohesion_energy_density > 0.0:
+        k_coh = mat.cohesion_energy_density
+        fcoh = np.asarray(laws.cohesion_force(mat.law, k_coh, delta, r), float)
+    cap_mode = mat.cap if mat.cohesion_energy_density > 0.0 else "hertz"
+    cap = np.asarray(laws.coulomb_cap(mat.friction, fn, fcoh, cap_mode), float)
+    # shear history per (sphere, surface)
+    shear = np.zeros((k, 3))
+    if hist_key.size:
+        idx = np.minimum(np.searchsorted(hist_key, key), hist_key.size - 1)
+        found = hist_key[idx] == key
+        shear[found] = hist_shear[idx[found]]
+    shear = shear + vtr * dt
+    shear -= np.einsum("ij,ij->i", shear, en)[:, None] * en
+    ft = -st[:, None] * shear
+    ft_mag = np.sqrt(np.einsum("ij,ij->i", ft, ft))
+    slide = ft_mag > cap
+    if slide.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(ft_mag > 0.0, cap / ft_mag, 0.0)
+        ft[slide] *= ratio[slide, None]
+        shear[slide] = -ft[slide] / st[slide, None]
+    stick = ~slide
+    if stick.any():
+        gammat = -2.0 * math.sqrt(5.0 / 6.0) * laws.damping_beta(mat.restitution)
+        gammat = gammat * np.sqrt(st[stick] * m[stick])
+        ft[stick] -= gammat[:, None] * vtr[stick]
+    f = (fn - fcoh)[:, None] * en + ft
+    tq = -cr[:, None] * _cross(en, ft)
+    order = np.argsort(key)
+    return f, tq, key[order], shear[order]
+
+
+def radial_components(point: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Each contact's reaction −f along the outward horizontal direction at ``point``."""
+    rxy = point[:, :2]
+    rn = np.linalg.norm(rxy, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(rn > 0.0, np.einsum("ij,ij->i", -f[:, :2], rxy) / rn, 0.0)
+
+
+@dataclass
+class MeshGroup:
+    """Several :class:`MeshWall` evaluated as one mesh each step (one numpy pass).
+
+    Each wall keeps its own candidates, offset and velocity (set by the caller);
+    the group concatenates their candidate rows, finds the contacts and computes
+    the forces once, keeps the shear histories (per sphere and surface, the
+    surfaces of different walls distinct) and writes each wall's
+    :attr:`~MeshWall.force`, :attr:`~MeshWall.radial_force` and
+    :attr:`~MeshWall.n_contacts`. The same numbers as the walls one by one.
+    """
+
+    walls: list[MeshWall]
+
+    def __post_init__(self) -> None:
+        if len({w.material for w in self.walls}) > 1:
+            raise ValueError("the walls of a group share one wall material")
+        empty = Topology(np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3), bool),
+                         np.zeros((0, 3), bool), np.zeros(0, np.int64))  # fmt: skip
+        topos = [w.topo for w in self.walls] or [empty]
+        sizes = [len(t.triangles) for t in topos]
+        self._tri_offset = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
+        surf = [w._n_surfaces for w in self.walls] or [0]
+        surf_offset = np.concatenate(([0], np.cumsum(surf)[:-1])).astype(np.int64)
+        self.topo = Topology(
+            np.concatenate([t.triangles for t in topos]).reshape(-1, 3, 3),
+            np.concatenate([t.normals for t in topos]).reshape(-1, 3),
+            np.concatenate([t.edge_active for t in topos]).reshape(-1, 3),
+            np.concatenate([t.corner_active for t in topos]).reshape(-1, 3),
+            np.concatenate([t.surface + o for t, o in zip(topos, surf_offset, strict=True)]),
+        )
+        self.n_surfaces = int(sum(surf))
+        self.active = [True] * len(self.walls)
+        self._rows_key: tuple[Any, ...] | None = None
+        self._rows: tuple[Any, ...] = ()
+        self._hist_key = np.zeros(0, dtype=np.int64)
+        self._hist_shear = np.zeros((0, 3))
+        self._wall_of_contact = np.zeros(0, np.int64)
+
+    def remove(self, name: str) -> None:
+        """Stop computing the contacts of wall ``name``."""
+        for k, w in enumerate(self.walls):
+            if w.name == name:
+                self.active[k] = False
+                w.force, w.radial_force, w.n_contacts = np.zeros(3), 0.0, 0
+
+    def _candidates(self, x: np.ndarray, radius: np.ndarray) -> tuple[Any, ...]:
+        live = [k for k, on in enumerate(self.active) if on]
+        parts = [(k, *self.walls[k]._candidates(x, radius)) for k in live]
+        key = tuple((k, self.walls[k].rebuilds) for k in live)
+        if key != self._rows_key:
+            s = np.concatenate([p[1] for p in parts] or [np.zeros(0, np.int64)])
+            t = np.concatenate([p[2] + self._tri_offset[p[0]] for p in parts]
+                               or [np.zeros(0, np.int64)])  # fmt: skip
+            wall = np.concatenate([np.full(p[1].size, p[0]) for p in parts]
+                                  or [np.zeros(0, np.int64)]).astype(np.int64)  # fmt: skip
+            geom = tuple(
+                np.concatenate([self.walls[k]._cand_geom[j] for k in live])
+                for j in range(8)
+            ) if live else ()  # fmt: skip
+            self._rows, self._rows_key = (s, t, wall, geom), key
+        return self._rows
+
+    def contacts(self, x: np.ndarray, radius: np.ndarray) -> Contacts:
+        """The contacts of every active wall (``triangle`` indexes :attr:`topo`)."""
+        s, t, wall, geom = self._candidates(x, radius)
+        offsets = np.array([w.offset for w in self.walls]).reshape(-1, 3)
+        c, rows = find_contacts(
+            self.topo, self.n_surfaces, x, radius, s, t, geom, offsets[wall]
+        ) if s.size else (_empty_contacts(), np.zeros(0, np.int64))  # fmt: skip
+        self._wall_of_contact = wall[rows]
+        return c
+
+    def forces(
+        self,
+        c: Contacts,
+        v: np.ndarray,
+        omega: np.ndarray,
+        radius: np.ndarray,
+        mass: np.ndarray,
+        young: np.ndarray,
+        poisson: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Forces and torques of the last :meth:`contacts`; each wall's reaction updated."""
+        wall = self._wall_of_contact
+        velocities = np.array([w.velocity for w in self.walls]).reshape(-1, 3)
+        key = c.sphere * self.n_surfaces + self.topo.surface[c.triangle]
+        mat = self.walls[0].material
+        f, tq, self._hist_key, self._hist_shear = contact_forces(
+            mat, c, key, self._hist_key, self._hist_shear, v, omega, velocities[wall],
+            radius, mass, young, poisson, dt,
+        )  # fmt: skip
+        n = len(self.walls)
+        count = np.bincount(wall, minlength=n)
+        radial = np.bincount(wall, weights=radial_components(c.point, f), minlength=n)
+        react = [np.bincount(wall, weights=-f[:, j], minlength=n) for j in range(3)]
+        for k, w in enumerate(self.walls):
+            if self.active[k]:
+                w.n_contacts = int(count[k])
+                w.force = np.array([react[0][k], react[1][k], react[2][k]])
+                w.radial_force = float(radial[k])
+        return f, tq
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(k, 3)`` arrays (``np.cross`` costs ~10x on small k)."""
+    out = np.empty_like(u)
+    out[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    out[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    out[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return out

@@ -236,3 +236,59 @@ def test_hertz_force_of_a_face_contact():
     assert math.isclose(np.linalg.norm(f[0]), expected, rel_tol=1e-6)
     assert np.allclose(f[0, :2] / np.linalg.norm(f[0, :2]), [-math.cos(phi), -math.sin(phi)])
     assert np.abs(t).max() == 0.0
+
+
+def test_a_group_of_walls_is_the_walls_one_by_one():
+    """MeshGroup (the callback's one numpy pass over the die and both punches) gives each
+    sphere the forces and torques, and each wall the reaction, radial force and contact
+    count, of the walls evaluated one by one, over steps with a moving punch (shear
+    histories included) and after one wall is removed."""
+    tri = meshes(1e-4)
+    rng = np.random.default_rng(3)
+    x = np.concatenate([
+        wall_spheres(1e-4),  # pressed into the die wall
+        [[0.002, 0.001, 0.9 * R], [0.008, -0.003, 0.95 * R]],  # on the lower punch
+        [[-0.004, 0.002, 0.025 - 0.9 * R], [0.0095, 0.0, 0.025 - 0.8 * R]],  # upper punch
+    ])  # fmt: skip
+    k = len(x)
+    v = rng.normal(scale=0.05, size=(k, 3))
+    w = rng.normal(scale=50.0, size=(k, 3))
+    radius, mass = np.full(k, R), np.full(k, PARTICLE["density"] * 4 / 3 * math.pi * R**3)
+    young, poisson = np.full(k, PARTICLE["young"]), np.full(k, PARTICLE["poisson"])
+    mat = yw.WallMaterial(WALL["young"], WALL["poisson"], MU, E_REST)
+
+    def walls() -> list:
+        return [yw.MeshWall(n, yw.topology(t), mat, skin=0.25 * R) for n, t in tri.items()]
+
+    alone, grouped = walls(), walls()
+    group = yw.MeshGroup(grouped)
+    dt = 2e-6
+    for step in range(4):
+        if step == 3:
+            alone = [m for m in alone if m.name != "matrix"]
+            group.remove("matrix")
+        F1, T1 = np.zeros((k, 3)), np.zeros((k, 3))
+        for m in alone + [g for g in grouped if g.name == "upper_punch"]:
+            if m.name == "upper_punch":
+                m.offset = np.array([0.0, 0.0, -2e-6 * step])
+                m.velocity = np.array([0.0, 0.0, -1.0])
+        for m in alone:
+            c = m.contacts(x, radius)
+            f, t = m.forces(c, v, w[c.sphere], radius, mass, young, poisson, dt)
+            np.add.at(F1, c.sphere, f)
+            np.add.at(T1, c.sphere, t)
+        c = group.contacts(x, radius)
+        f, t = group.forces(c, v, w[c.sphere], radius, mass, young, poisson, dt)
+        F2, T2 = np.zeros((k, 3)), np.zeros((k, 3))
+        np.add.at(F2, c.sphere, f)
+        np.add.at(T2, c.sphere, t)
+        scale = np.abs(F1).max()
+        assert scale > 0.0 and np.abs(F2 - F1).max() <= 1e-12 * scale
+        assert np.abs(T2 - T1).max() <= 1e-12 * np.abs(T1).max()
+        for m in alone:
+            g = next(g for g in grouped if g.name == m.name)
+            assert g.n_contacts == m.n_contacts > 0
+            np.testing.assert_allclose(g.force, m.force, rtol=1e-12, atol=1e-12 * scale)
+            assert g.radial_force == pytest.approx(m.radial_force, rel=1e-12, abs=1e-12 * scale)
+        x = x + v * dt
+    assert next(g for g in grouped if g.name == "matrix").n_contacts == 0
