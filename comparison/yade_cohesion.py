@@ -476,6 +476,7 @@ class CohesionCallback:
         #: per Verlet pair: the contact's MindlinPhys (or None) and the overlap of the
         #: last call (see :meth:`_contact_phys`)
         self._phys = np.zeros(0, dtype=object)
+        self._phys_ok = np.zeros(0, dtype=bool)  #: whether ``_phys`` holds the live one
         self._delta_prev: np.ndarray | None = None
         self._delta_last = np.zeros(0)
         self._phys_iter = -2
@@ -673,7 +674,7 @@ class CohesionCallback:
         """
         omega = self._O
         it = omega.iter
-        cache = self._phys
+        cache, ok = self._phys, self._phys_ok
         prev = self._delta_prev
         touching = delta > 0.0
         if prev is None or it != self._phys_iter + 1:
@@ -681,10 +682,9 @@ class CohesionCallback:
             check = np.flatnonzero(touching)  # unknown history: ask YADE
         else:
             edge = np.abs(prev) <= EDGE_OVERLAP * self._rsum
-            check = np.flatnonzero(touching & (edge | ((prev > 0.0) & np.equal(cache, None))))
-        gone = ~touching | (prev <= 0.0)
-        cache[gone] = None
+            check = np.flatnonzero(touching & (edge | ((prev > 0.0) & ~ok)))
         live = touching & (prev > 0.0)
+        ok &= live  # a pair that is not in contact (or only starts now) has no valid phys
         if check.size:
             t0 = time.perf_counter()
             interactions = omega.interactions
@@ -692,12 +692,11 @@ class CohesionCallback:
                                self._pj[check].tolist(), strict=True):  # fmt: skip
                 inter = interactions[i, j] if interactions.has(i, j) else None
                 if inter is None or not inter.isReal:
-                    cache[r] = None
-                    live[r] = False
+                    ok[r] = live[r] = False
                     continue
                 cache[r] = inter.phys
                 prev[r] = inter.geom.penetrationDepth
-                live[r] = prev[r] > 0.0
+                ok[r] = live[r] = prev[r] > 0.0
             self.split["contacts"] += time.perf_counter() - t0
         self._delta_prev = delta
         self._delta_last = prev
@@ -730,15 +729,17 @@ class CohesionCallback:
         n = self.n
         key = pi * n + pj  # sorted: the list is ordered by (pi, pj)
         phys = np.full(key.size, None, dtype=object)
+        ok = np.zeros(key.size, dtype=bool)
         prev = np.full(key.size, -1.0)
         old_key = getattr(self, "_pair_key", None)
         if old_key is not None and old_key.size and self._delta_prev is not None:
             idx = np.minimum(np.searchsorted(old_key, key), old_key.size - 1)
             same = old_key[idx] == key
             phys[same] = self._phys[idx[same]]
+            ok[same] = self._phys_ok[idx[same]]
             prev[same] = self._delta_prev[idx[same]]
         self._pair_key = key
-        self._phys = phys
+        self._phys, self._phys_ok = phys, ok
         if self._delta_prev is not None:
             self._delta_prev = prev
 
@@ -764,6 +765,7 @@ class CohesionCallback:
                 if not inter.isReal:
                     continue
                 self._phys[int(sel[k])] = inter.phys
+                self._phys_ok[int(sel[k])] = True
                 e = inter.phys.shearElastic
                 inters.append(inter)
                 rows.append(k)
