@@ -19,6 +19,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +38,8 @@ from comparison.particles import (
     rayleigh_time_study,
     reference_particles,
 )
-from comparison.schedule import Schedule, punch_schedule, steps
+from comparison.schedule import Schedule, SettlingPlan, punch_schedule, steps
+from comparison.schedule import settling_plan as _settling_plan
 from comparison.schema import to_plain
 from comparison.study import Setup, Study
 
@@ -92,7 +94,7 @@ class Job:
             "interactions": to_plain(s.interactions),
             "geometry": to_plain(s.geometry),
             "factory": to_plain(s.factory),
-            "process": to_plain(s.process),
+            "process": process_spec(s),
             "psd": to_plain(s.psds[self.psd]),
         }
 
@@ -113,13 +115,58 @@ class Job:
 
     @property
     def schedule(self) -> Schedule:
-        """Stage times of this job."""
+        """Stage times of this job, settling for its longest (``settling.max_time``).
+
+        Until rest, settling really ends at the first check where the bed is at
+        rest; the run records that time and every later stage moves with it
+        (:func:`comparison.schedule.shift_stages`).
+        """
         p, g = self.study.process, self.study.geometry
         return punch_schedule(
-            settling_time=p.settling_time, initial_gap=g.initial_gap,
+            settling_time=nominal_settling_time(self.study), initial_gap=g.initial_gap,
             compaction_gap=p.compaction_gap, retraction_gap=p.retraction_gap,
             punch_speed=self.setup.punch_speed, rest_time=p.rest_time,
         )
+
+
+def nominal_settling_time(study: Study) -> float:
+    """Settling time of the schedule: ``settling_time``, else ``settling.max_time`` [s]."""
+    p = study.process
+    if p.settling_time is not None:
+        return p.settling_time
+    assert p.settling is not None
+    return p.settling.max_time
+
+
+def process_spec(study: Study) -> dict[str, Any]:
+    """The process as spec data; the settling key not given is left out.
+
+    A study gives one of ``settling_time`` (fixed) and ``settling`` (until rest).
+    Leaving the other out (rather than writing null) keeps the ids of jobs
+    defined before ``settling`` existed; a study that settles until rest has new
+    ids, as any change of a defining value gives.
+    """
+    out = to_plain(study.process)
+    for key in ("settling_time", "settling"):
+        if out.get(key) is None:
+            out.pop(key, None)
+    return out
+
+
+def settling_plan(job: Job) -> SettlingPlan:
+    """When the job's settling may end, and its rest criterion (setup.json's
+    ``derived.settling``)."""
+    p = job.study.process
+    if p.settling is None:
+        return _settling_plan(dt=job.timestep, settling_time=p.settling_time)
+    st = p.settling
+    plist = particles(job.study, job.psd)
+    g = math.sqrt(sum(x * x for x in p.gravity))
+    weight_times_diameter = float((plist.mass * g * 2.0 * plist.radius).sum())
+    return _settling_plan(dt=job.timestep, until=st.until, max_time=st.max_time,
+                          check_interval=st.check_interval, min_time=st.min_time,
+                          kinetic_energy_ratio=st.kinetic_energy_ratio,
+                          weight_times_diameter=weight_times_diameter)
 
 
 def spec_id(spec: dict[str, Any]) -> str:
@@ -270,6 +317,7 @@ def resolved_setup(job: Job) -> dict[str, Any]:
             **plan_row(job),
             "schedule": [dataclasses.asdict(s) for s in sched.stages],
             "matrix_removal_time": sched.matrix_removal,
+            "settling": settling_plan(job).as_dict(),
             "facets": facet_counts(job.die),
             "cross_section_area": geometry.cross_section_area(job.die),
             "factory_solid_fraction": solid_fraction(plist.radius, factory_cylinder(job.study)),

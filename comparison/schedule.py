@@ -16,6 +16,7 @@ i.e. 0.175 s at 0.2 m/s and 250.05 s at 0.0001 m/s.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -91,3 +92,120 @@ def punch_schedule(
 def steps(duration: float, dt: float) -> int:
     """Whole number of timesteps in ``duration`` (rounded to the nearest)."""
     return round(duration / dt)
+
+
+# ---------------------------------------------------------------- settling
+
+
+#: Settling protocols: a fixed time, or until the bed is at rest.
+SETTLING_MODES = ("time", "rest")
+
+
+@dataclass(frozen=True)
+class SettlingPlan:
+    """When settling may end, in steps from t = 0, and the rest criterion.
+
+    ``until == "time"``: settling ends at ``max_step`` (``first_check`` is
+    ``max_step`` too). ``until == "rest"``: the bed's kinetic energy (translational
+    + rotational) is checked at ``first_check``, ``first_check + check_every``, ...;
+    settling ends at the first check where it is at most ``kinetic_energy_threshold``
+    [J], at the latest at ``max_step`` (a check step too).
+    """
+
+    until: str
+    check_every: int
+    first_check: int
+    max_step: int
+    kinetic_energy_threshold: float | None
+
+    def check_steps(self) -> list[int]:
+        """Every step at which the criterion is checked, in order."""
+        if self.until == "time":
+            return [self.max_step]
+        return list(range(self.first_check, self.max_step + 1, self.check_every))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The plan as plain data (setup.json's ``derived.settling``)."""
+        return dict(until=self.until, check_every=self.check_every,
+                    first_check=self.first_check, max_step=self.max_step,
+                    kinetic_energy_threshold=self.kinetic_energy_threshold)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SettlingPlan:
+        """Inverse of :meth:`as_dict`."""
+        thr = d["kinetic_energy_threshold"]
+        return cls(str(d["until"]), int(d["check_every"]), int(d["first_check"]),
+                   int(d["max_step"]), None if thr is None else float(thr))
+
+
+def settling_plan(
+    *,
+    dt: float,
+    settling_time: float | None = None,
+    until: str = "time",
+    max_time: float | None = None,
+    check_interval: float | None = None,
+    min_time: float = 0.0,
+    kinetic_energy_ratio: float | None = None,
+    weight_times_diameter: float | None = None,
+) -> SettlingPlan:
+    """The settling plan of a process (all SI).
+
+    The fixed protocol gives ``settling_time`` (or ``until="time"`` and
+    ``max_time``). Until rest: checks every ``check_interval`` from the first
+    check at or after ``min_time`` (and not before one check interval), threshold
+    ``kinetic_energy_ratio x weight_times_diameter`` (sum over the particles of
+    m_i |g| d_i [J]).
+    """
+    if settling_time is not None:
+        n = steps(settling_time, dt)
+        return SettlingPlan("time", n, n, n, None)
+    if until not in SETTLING_MODES or max_time is None:
+        raise ValueError(f"settling needs until in {SETTLING_MODES} and max_time")
+    n_max = steps(max_time, dt)
+    if until == "time":
+        return SettlingPlan("time", n_max, n_max, n_max, None)
+    if check_interval is None or kinetic_energy_ratio is None or weight_times_diameter is None:
+        raise ValueError("settling until rest needs check_interval, kinetic_energy_ratio "
+                         "and weight_times_diameter")
+    every = steps(check_interval, dt)
+    if every < 1 or n_max % every:
+        raise ValueError(f"max_time {max_time!r} s is not a whole number of check intervals "
+                         f"{check_interval!r} s")
+    n_min = steps(min_time, dt)
+    first = min(max(every, -(-n_min // every) * every), n_max)
+    return SettlingPlan("rest", every, first, n_max,
+                        kinetic_energy_ratio * weight_times_diameter)
+
+
+def settling_end(plan: SettlingPlan, kinetic_energy: dict[int, float]) -> tuple[int, bool | None]:
+    """Where settling ends, from the kinetic energy at the check steps.
+
+    ``kinetic_energy`` maps steps to the bed's total kinetic energy [J] (at least
+    every check step up to the end). Returns ``(step, at_rest)``: the first check
+    step whose energy is at most the threshold and True, or ``max_step`` and False
+    when none is; ``(max_step, None)`` for the fixed protocol. A check step missing
+    from ``kinetic_energy`` before the end raises KeyError.
+    """
+    if plan.until == "time":
+        return plan.max_step, None
+    assert plan.kinetic_energy_threshold is not None
+    for step in plan.check_steps():
+        if kinetic_energy[step] <= plan.kinetic_energy_threshold:
+            return step, True
+    return plan.max_step, False
+
+
+def shift_stages(stages: list[dict[str, Any]], settled_time: float) -> list[dict[str, Any]]:
+    """A schedule (setup.json's ``derived.schedule``) with settling ending at ``settled_time``.
+
+    Every later stage keeps its duration and moves by the difference, so stage
+    boundaries, snapshot and contact-counting times all follow the settled time.
+    """
+    if not stages or stages[0]["name"] != "settling":
+        raise ValueError("the schedule must start with the settling stage")
+    shift = settled_time - float(stages[0]["end"])
+    out = [dict(stages[0], end=settled_time)]
+    for s in stages[1:]:
+        out.append(dict(s, start=float(s["start"]) + shift, end=float(s["end"]) + shift))
+    return out

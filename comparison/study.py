@@ -112,15 +112,54 @@ class Factory:
     )
 
 
+#: Default of ``process.settling.kinetic_energy_ratio``, chosen from LIGGGHTS settles of
+#: the demo's MP bed (README, "Settling"): below 1e-4 the pour is over in every law
+#: (lower punch load constant, rms particle speed ~2 mm/s, 1-2 % of the slowest demo
+#: punch speed) and what still moves are a few rattlers.
+REST_KINETIC_ENERGY_RATIO = 1e-4
+
+
+@dataclass(frozen=True)
+class Settling:
+    """Settle until the bed is at rest: the same kinetic-energy criterion in both codes."""
+
+    max_time: float = spec(
+        "settling ends here at the latest (the job records that the bed was not at rest); "
+        "a whole number of check intervals", unit="s", check=positive,
+    )
+    until: Literal["rest", "time"] = spec(
+        "rest: settling ends at the first check (every check_interval, from min_time on) at "
+        "which the bed's kinetic energy (translational + rotational, all particles) is at "
+        "most kinetic_energy_ratio x sum_i(m_i g d_i), or at max_time when it never is; "
+        "time: settle exactly max_time (the fixed protocol)", default="rest",
+    )
+    kinetic_energy_ratio: float = spec(
+        "rest criterion: kinetic energy over sum_i(m_i |g| d_i), the particles' weight times "
+        "their diameter (the energy of lifting every particle by its own diameter). 1e-4 "
+        "means an rms speed of sqrt(2e-4 |g| d) = 2 mm/s for MP. Measured on the demo's MP "
+        "bed in LIGGGHTS (556 x 2.1 mm, setup 17, seed 1, checks every 5 ms from 0.02 s): "
+        "the ratio peaks at 0.5 (t = 0.02 s), the load on the lower punch is steady from "
+        "0.06-0.08 s; 1e-3 holds first at 0.065 / 0.07 / 0.09 s (sjkr / sjkr2 / linear), "
+        "1e-4 at 0.105 / 0.125 / 0.135 s, 1e-5 at 0.12 / 0.13 / 0.185 s",
+        check=positive, default=REST_KINETIC_ENERGY_RATIO,
+    )
+    check_interval: float = spec(
+        "simulated time between two checks of the criterion (a whole number of save "
+        "intervals, so settling ends on a saved row)", unit="s", check=positive,
+        default=0.005,
+    )
+    min_time: float = spec(
+        "no check before this time: the pour must have started (a bed created at rest in "
+        "mid-air has no kinetic energy at t = 0)", unit="s", check=non_negative,
+        default=0.02,
+    )
+
+
 @dataclass(frozen=True)
 class Process:
     """The process stages: creation, compaction, retraction, matrix removal, rest."""
 
     gravity: Vector = spec("gravitational acceleration", unit="m/s^2")
-    settling_time: float = spec(
-        "time to let the created particles settle before the punch moves", unit="s",
-        check=positive,
-    )
     compaction_gap: float = spec("punch gap at the end of compaction", unit="m",
                                  check=positive)
     retraction_gap: float = spec("punch gap at the end of retraction", unit="m",
@@ -142,6 +181,16 @@ class Process:
     settling_cohesion: bool = spec(
         "the job's cohesion law acts while the bed settles (false: settle without cohesion, "
         "switch it on for compaction)", default=True,
+    )
+    settling_time: float | None = spec(
+        "the fixed settling protocol: let the created particles settle for exactly this time "
+        "before the punch moves (give this or `settling`, not both)", unit="s",
+        check=positive, default=None,
+    )
+    settling: Settling | None = spec(
+        "the settling protocol that ends when the bed is at rest (give this or "
+        "`settling_time`, not both); the punch schedule starts when settling ends",
+        default=None,
     )
 
 
@@ -280,6 +329,7 @@ def _cross_checks(s: Study, doc: Located) -> None:
             raise doc.error(("friction_caps", law), f"unknown law {law!r}; allowed: "
                             + ", ".join(laws.LAW_NAMES))
     _check_geometry(s, doc)
+    _check_settling(s, doc)
     for name, psd in s.psds.items():
         _check_psd(name, psd, doc)
     _check_setups(s, doc)
@@ -314,6 +364,36 @@ def _check_geometry(s: Study, doc: Located) -> None:
     if not t1 < t2 <= p.rest_time:
         raise doc.error(("process", "contact_times"), f"need t1 < t2 <= rest_time "
                         f"(got {t1:g}, {t2:g}, rest_time {p.rest_time:g})")
+
+
+def _whole_multiple(x: float, unit: float) -> bool:
+    ratio = x / unit
+    return round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-6 * ratio
+
+
+def _check_settling(s: Study, doc: Located) -> None:
+    p = s.process
+    if (p.settling_time is None) == (p.settling is None):
+        raise doc.error(("process",), "give exactly one of settling_time (settle for a fixed "
+                        "time) and settling (settle until the bed is at rest)",
+                        fix="e.g. `settling: {until: rest, max_time: 0.2}`")
+    st = p.settling
+    if st is None:
+        return
+    path = ("process", "settling")
+    if not _whole_multiple(st.check_interval, p.save_interval):
+        raise doc.error((*path, "check_interval"), f"must be a whole number of save "
+                        f"intervals (got {st.check_interval:g} s, save_interval "
+                        f"{p.save_interval:g} s)", fix="settling then ends on a saved row")
+    if not _whole_multiple(st.max_time, st.check_interval):
+        raise doc.error((*path, "max_time"), f"must be a whole number of check intervals "
+                        f"(got {st.max_time:g} s, check_interval {st.check_interval:g} s)")
+    if st.min_time > st.max_time:
+        raise doc.error((*path, "min_time"), f"must not exceed max_time (got "
+                        f"{st.min_time:g} > {st.max_time:g})")
+    if st.until == "rest" and not any(g != 0.0 for g in p.gravity):
+        raise doc.error((*path, "until"), "the rest criterion is relative to the particles' "
+                        "weight, and gravity is zero", fix="use `until: time`")
 
 
 def _check_psd(name: str, psd: PSD, doc: Located) -> None:
