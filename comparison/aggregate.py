@@ -30,7 +30,9 @@ MEASURED = ["status", "failure_reason", "max_punch_force", "max_punch_force_time
             "instability_gap", "peak_kinetic_energy", "peak_kinetic_energy_rotational",
             "wall_time", "n_steps",
             "steps_per_second", "simulator_version", "package_version", "git_commit", "host",
-            "threads", "creation", "started", "finished", "settled_by", "settle_wall_time"]
+            "threads", "creation", "started", "finished", "settled_by", "settle_wall_time",
+            "settling_until", "settling_time_taken", "settling_at_rest",
+            "settling_kinetic_energy"]
 
 
 def job_row(jobdir: Path) -> dict[str, Any] | None:
@@ -61,6 +63,10 @@ def job_row(jobdir: Path) -> dict[str, Any] | None:
 def stability_of(jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
     """The stability keys of a finished job, evaluated from its timeseries (None if absent)."""
     raw = jobdir / results.RAW_DIR / results.RAW_TIMESERIES
+    try:
+        setup = results.settled_setup(jobdir, setup)  # stages after the real settling
+    except (OSError, ValueError, KeyError):
+        pass
     for path in (raw, jobdir / results.TIMESERIES_FILE):  # raw: exact, as measure reads it
         try:
             return stability.of_timeseries(pd.read_csv(path), setup).as_dict()

@@ -22,3 +22,6 @@ SETTLED_COLUMNS = ["id", "radius", "density", "material", "x", "y", "z", "vx", "
                    "wx", "wy", "wz"]
 #: Run modes: the whole process; settling only; the process from a settled bed.
 MODES = ("full", "settle", "from_settled")
+#: raw/settling.json: how settling ended (step, time, kinetic energy, whether at rest),
+#: written by every run; a from_settled run copies it from its initial state's directory.
+SETTLING_FILE = "settling.json"

@@ -41,6 +41,7 @@ particles lost
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -50,12 +51,14 @@ import pandas as pd
 
 from comparison import stability
 from comparison.formats import (
+    SETTLING_FILE,
     SNAPSHOT_COLUMNS,
     SNAPSHOTS,
     TIMESERIES_COLUMNS,
     TIMESERIES_OPTIONAL,
 )
 from comparison.io import write_text_atomic
+from comparison.schedule import shift_stages
 
 __all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
 
@@ -71,7 +74,52 @@ RESULT_KEYS = (
     "contacts_t2", "porosity_initial", "porosity_final", "particles_lost",
     "kinetic_energy_final", "wall_time", "n_steps", "steps_per_second",
     *stability.RESULT_KEYS,
+    "settling_until", "settling_time_taken", "settling_steps", "settling_at_rest",
+    "settling_kinetic_energy", "settling_kinetic_energy_threshold",
 )
+#: results.json key -> raw/settling.json key.
+SETTLING_KEYS = {
+    "settling_until": "until",
+    "settling_time_taken": "time",
+    "settling_steps": "step",
+    "settling_at_rest": "at_rest",
+    "settling_kinetic_energy": "kinetic_energy",
+    "settling_kinetic_energy_threshold": "kinetic_energy_threshold",
+}
+
+
+def read_settling(jobdir: Path) -> dict[str, Any] | None:
+    """raw/settling.json of a job (how its settling ended), None when absent."""
+    path = Path(jobdir) / RAW_DIR / SETTLING_FILE
+    try:
+        return dict(json.loads(path.read_text()))
+    except FileNotFoundError:
+        return None
+
+
+def settling_results(record: dict[str, Any] | None) -> dict[str, Any]:
+    """The settling keys of results.json from a settling record (None without one)."""
+    if record is None:
+        return dict.fromkeys(SETTLING_KEYS)
+    return {k: record.get(v) for k, v in SETTLING_KEYS.items()}
+
+
+def settled_setup(jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
+    """``setup`` with its schedule moved to where the run's settling really ended.
+
+    setup.json's schedule settles for ``settling.max_time`` (or the fixed
+    ``settling_time``); raw/settling.json says when settling ended, and every later
+    stage, matrix removal and the contact-counting times move with it. Without a
+    record (raw output from before it existed) the setup is returned unchanged.
+    """
+    record = read_settling(jobdir)
+    if record is None:
+        return setup
+    derived = setup["derived"]
+    stages = shift_stages(derived["schedule"], float(record["time"]))
+    rest = next(st for st in stages if st["name"] == "rest")
+    return {**setup, "derived": {**derived, "schedule": stages,
+                                 "matrix_removal_time": rest["start"]}}
 
 
 def snapshot_path(jobdir: Path, name: str) -> Path:
@@ -176,6 +224,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     ``setup`` is the job's setup.json; ``run_info`` holds what only the backend
     knows: ``simulator_version``, ``wall_time``, ``n_steps`` and any extras.
     """
+    setup = settled_setup(jobdir, setup)
     spec, derived = setup["spec"], setup["derived"]
     ts = pd.read_csv(jobdir / RAW_DIR / RAW_TIMESERIES)
     missing = [c for c in TIMESERIES_COLUMNS if c not in ts.columns
@@ -219,6 +268,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
         "particles_lost": lost,
         "kinetic_energy_final": float(ts["kinetic_energy"].iloc[-1]),
         **stability.of_timeseries(ts, setup).as_dict(),
+        **settling_results(read_settling(jobdir)),
         "wall_time": wall_time,
         "n_steps": n_steps,
         "steps_per_second": n_steps / wall_time if wall_time > 0 else None,

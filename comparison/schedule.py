@@ -209,3 +209,42 @@ def shift_stages(stages: list[dict[str, Any]], settled_time: float) -> list[dict
     for s in stages[1:]:
         out.append(dict(s, start=float(s["start"]) + shift, end=float(s["end"]) + shift))
     return out
+
+
+def settling_record(
+    plan: SettlingPlan,
+    step: int,
+    at_rest: bool | None,
+    kinetic_energy: float | None,
+    *,
+    time: float,
+    simulator: str,
+    dt: float,
+) -> dict[str, Any]:
+    """raw/settling.json: how settling ended (the same keys from both codes).
+
+    ``time`` is the row time of ``step`` (k x save_interval, as the timeseries
+    writes it); ``at_rest`` is None for the fixed protocol.
+    """
+    return {
+        "until": plan.until,
+        "step": int(step),
+        "time": float(time),
+        "at_rest": at_rest,
+        "kinetic_energy": None if kinetic_energy is None else float(kinetic_energy),
+        "kinetic_energy_threshold": plan.kinetic_energy_threshold,
+        "check_every": plan.check_every,
+        "first_check_time": plan.first_check * dt,
+        "max_time": plan.max_step * dt,
+        "simulator": simulator,
+    }
+
+
+def settled_row_time(step: int, save_every: int, save_interval: float,
+                     nominal_step: int, nominal_time: float) -> float:
+    """Row time of the settling end: the nominal time when settling ran its planned
+    length (the fixed protocol: the schedule stays exactly as prepared), else
+    (step // save_every) x save_interval, the timeseries' time of that row."""
+    if step == nominal_step:
+        return nominal_time
+    return (step // save_every) * save_interval

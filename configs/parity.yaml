@@ -37,7 +37,6 @@ factory:                        # cylindrical factory inside the die, below the 
 
 process:
   gravity: [0.0, 0.0, -9.81]
-  settling_time: 0.1            # creation/settling before the punch moves (not in the paper)
   compaction_gap: 0.008         # punch moves down to an 8 mm gap ...
   retraction_gap: 0.016         # ... and back up to 16 mm, then the matrix is removed
   rest_time: 0.05
@@ -46,6 +45,12 @@ process:
   creation: shared              # settled once (in settle_simulator), compacted in both
   settle_simulator: liggghts    # who settles the bed when creation is shared
   settling_cohesion: true       # the law acts from creation on, as in the paper
+  settling:                     # settle until the bed is at rest (README, "Settling"), then
+    until: rest                 # the punch moves; `until: time` settles exactly max_time
+    kinetic_energy_ratio: 1.0e-4  # at rest: kinetic energy <= 1e-4 x sum(m g d) (MP: 2 mm/s rms)
+    check_interval: 0.005       # checked every 5 ms of simulated time ...
+    min_time: 0.02              # ... from 0.02 s on (the pour has started) ...
+    max_time: 0.2               # ... until 0.2 s at the latest (recorded as not at rest)
 
 psds:                           # reconstructed from the paper: README, "Particle lists"
   MP:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,19 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = ROOT / "configs" / "study_2018.yaml"
 DEMO = ROOT / "configs" / "demo.yaml"
+#: The shipped configs' ``process.settling`` block (settle until rest).
+SETTLING_BLOCK = re.compile(r"^  settling:[^\n]*\n(?:    [^\n]*\n)+", re.M)
+#: The fixed-time settling line the configs had before it; the tiny test studies
+#: derived from configs/demo.yaml start from it (their own settling times replace 0.1).
+FIXED_SETTLING = ("  settling_time: 0.1            # creation/settling before the punch moves "
+                  "(not in the paper)\n")
+
+
+def fixed_settling(text: str) -> str:
+    """A study text whose settling-until-rest block is the fixed 0.1 s settling line."""
+    new, n = SETTLING_BLOCK.subn(FIXED_SETTLING, text)
+    assert n == 1, "no process.settling block"
+    return new
 
 
 @pytest.fixture(scope="session")

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import DEMO
+from conftest import DEMO, fixed_settling
 
 from comparison import jobs as J
 from comparison import laws, results
@@ -69,7 +69,7 @@ TINY = [
 
 
 def tiny_study_text() -> str:
-    text = DEMO.read_text()
+    text = fixed_settling(DEMO.read_text())
     for pattern, replacement in TINY:
         text, n = re.subn(pattern, replacement, text)
         assert n >= 1, f"{pattern!r} not in {DEMO.name}"

@@ -87,6 +87,7 @@ def check_escapes(jobdir: Path, setup: dict[str, Any]) -> None:
     import pandas as pd
 
     ts = pd.read_csv(jobdir / results.RAW_DIR / results.RAW_TIMESERIES)
+    setup = results.settled_setup(jobdir, setup)  # matrix removal after the real settling
     n0 = setup["derived"]["n_particles"]
     before = ts[ts["time"] < setup["derived"]["matrix_removal_time"] - 1e-12]
     short = before[before["n_particles"] < n0]
@@ -275,6 +276,10 @@ def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, A
     from comparison.aggregate import stability_of  # whether it went unstable before failing
 
     res.update(stability_of(jobdir, setup))
+    try:
+        res.update(results.settling_results(results.read_settling(jobdir)))
+    except (OSError, ValueError):
+        pass  # no usable settling record: the keys stay None
     if log:
         res["log"] = str(Path(log).relative_to(jobdir)) if Path(log).is_relative_to(jobdir) \
             else str(log)

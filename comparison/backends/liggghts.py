@@ -65,6 +65,7 @@ at exactly the snapshot steps.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -80,9 +81,10 @@ from comparison import results
 from comparison.backends import SETTLED_FILE, RunOptions
 from comparison.contact.liggghts_backend import parse_dump
 from comparison.errors import InputError, ReadError, SimulationFailed
-from comparison.formats import SETTLED_COLUMNS
-from comparison.io import write_text_atomic
+from comparison.formats import SETTLED_COLUMNS, SETTLING_FILE
+from comparison.io import write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, STL_FILES
+from comparison.schedule import SettlingPlan, settled_row_time, settling_end, settling_record
 from comparison.schedule import steps as stage_steps
 from comparison.simulators import run_liggghts, version
 
@@ -153,6 +155,12 @@ class Plan:
     snapshots: dict[str, int]
     first_step: int
     last_step: int
+    #: When settling may end and its rest criterion (setup.json's derived.settling).
+    settling: SettlingPlan
+    #: Whether the deck settles until rest (a label/jump loop): step numbers from the
+    #: end of settling on are then those of a settling of ``settling.max_step`` steps
+    #: until :func:`plan` is given the settled step.
+    settle_loop: bool = False
 
     @property
     def n_steps(self) -> int:
@@ -175,8 +183,24 @@ class Plan:
         return np.arange(start, self.last_step + 1, self.every, dtype=np.int64)
 
 
-def plan(setup: dict[str, Any], mode: str) -> Plan:
-    """The step plan of ``setup`` in ``mode`` (full, settle, from_settled)."""
+def settling_of(setup: dict[str, Any]) -> SettlingPlan:
+    """The job's settling plan; a setup.json from before ``derived.settling`` settled
+    for the fixed length of its settling stage."""
+    derived = setup["derived"]
+    if "settling" in derived:
+        return SettlingPlan.from_dict(derived["settling"])
+    first = derived["schedule"][0]
+    n = stage_steps(first["end"] - first["start"], float(setup["spec"]["timestep"]))
+    return SettlingPlan("time", n, n, n, None)
+
+
+def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> Plan:
+    """The step plan of ``setup`` in ``mode`` (full, settle, from_settled).
+
+    ``settled_step``: the step at which settling ended (a from_settled run's start,
+    or what a run that settled until rest found); None: the planned end of settling
+    (``settling.max_step``).
+    """
     if mode not in MODES:
         raise InputError(f"unknown run mode {mode!r}; allowed: {', '.join(MODES)}")
     spec, derived = setup["spec"], setup["derived"]
@@ -188,10 +212,13 @@ def plan(setup: dict[str, Any], mode: str) -> Plan:
             f"save_interval {process['save_interval']!r} s is shorter than the timestep {dt!r} s",
             key="process.save_interval",
         )
+    settling = settling_of(setup)
     stages: dict[str, tuple[int, int]] = {}
     step = 0
     for stage in derived["schedule"]:
         n = stage_steps(stage["end"] - stage["start"], dt)
+        if stage["name"] == "settling" and settled_step is not None:
+            n = int(settled_step)
         stages[stage["name"]] = (step, step + n)
         step += n
     names = [s["name"] for s in derived["schedule"]]
@@ -216,7 +243,9 @@ def plan(setup: dict[str, Any], mode: str) -> Plan:
         snaps = {"compaction_start": last}
     elif mode == "from_settled":
         first = stages["settling"][1]
-    return Plan(mode, dt, every, float(process["save_interval"]), stages, snaps, first, last)
+    loop = settling.until == "rest" and mode != "from_settled"
+    return Plan(mode, dt, every, float(process["save_interval"]), stages, snaps, first, last,
+                settling, loop)
 
 
 # ------------------------------------------------------------------ inputs
@@ -368,6 +397,52 @@ class Block:
     time: str
     title: str
     commands: tuple[str, ...]
+    #: Where the block sits when its step is not known when the deck is written (after
+    #: a settling that ends when the bed is at rest): e.g. ``settled + 2000 steps``.
+    label: str = ""
+
+    @property
+    def heading(self) -> str:
+        """``step N (t = T s)``, or the label."""
+        return self.label or f"step {self.step} (t = {self.time} s)"
+
+
+#: The deck's marker line when settling ends (parsed by :func:`settled_step_of_log`).
+SETTLED_MARKER = "cohesion-study settled:"
+
+
+def settle_loop_lines(pl: Plan) -> list[str]:
+    """The settling loop: run to the first check, then one check interval at a time
+    until the kinetic energy (c_ke + c_erot, the same sum as the timeseries) is at
+    most the threshold or the step reaches the last check; then print the marker."""
+    st = pl.settling
+    assert st.kinetic_energy_threshold is not None
+    thr = lr.fmt(st.kinetic_energy_threshold)
+    return [
+        "variable        settle_step equal step",
+        "variable        settle_ke equal c_ke+c_erot",
+        f"variable        settle_rest equal (c_ke+c_erot)<={thr}",
+        f"run             {st.first_check}",
+        "label           settle_check",
+        'if              "${settle_rest} == 1" then "jump SELF settle_done"',
+        f'if              "${{settle_step}} >= {st.max_step}" then "jump SELF settle_done"',
+        f"run             {st.check_every}",
+        "jump            SELF settle_check",
+        "label           settle_done",
+        f'print           "{SETTLED_MARKER} step ${{settle_step}} kinetic_energy ${{settle_ke}} '
+        'at_rest ${settle_rest}"',
+    ]
+
+
+def settled_step_of_log(log: Path) -> int:
+    """The step at which the deck's settling loop ended (its marker line in the log)."""
+    import re
+
+    text = Path(log).read_text(errors="replace") if Path(log).exists() else ""
+    found = re.findall(rf"^{re.escape(SETTLED_MARKER)} step (\d+) ", text, re.M)
+    if not found:
+        raise ReadError(f"{log}: no line {SETTLED_MARKER!r} (the settling loop did not end)")
+    return int(found[-1])
 
 
 def _blocks(setup: dict[str, Any], pl: Plan, model: lr.GranularModel, vtk: bool) -> list[Block]:
@@ -432,14 +507,30 @@ def _blocks(setup: dict[str, Any], pl: Plan, model: lr.GranularModel, vtk: bool)
     events.setdefault(pl.last_step, [])
     titles.setdefault(pl.last_step, ["end"])
     steps = sorted(s for s in events if pl.start_step <= s <= pl.last_step)
+    settled = pl.stages["settling"][1]
+    if pl.settle_loop:
+        titles[0] = [
+            f"settling until rest: check the kinetic energy every {pl.settling.check_every} "
+            f"steps from step {pl.settling.first_check}, at most to step {pl.settling.max_step}"
+        ]
     blocks = []
     for i, step in enumerate(steps):
         commands = list(events[step])
-        if i + 1 < len(steps):
+        label = ""
+        if pl.settle_loop and step == 0:
+            commands.extend(settle_loop_lines(pl))  # runs to wherever settling ends
+        elif i + 1 < len(steps):
             commands.append(f"run             {steps[i + 1] - step}")
+        if pl.settle_loop and step >= settled:
+            label = (f"settled + {step - settled} steps (t = t_settled + "
+                     f"{(step - settled) * pl.dt:.12g} s)")
         blocks.append(
             Block(
-                step, f"{step * pl.dt:.12g}", "; ".join(titles[step]) or "continue", tuple(commands)
+                step,
+                f"{step * pl.dt:.12g}",
+                "; ".join(titles[step]) or "continue",
+                tuple(commands),
+                label,
             )
         )
     return blocks
@@ -452,15 +543,18 @@ def render(
     *,
     vtk: bool = False,
     edit: Callable[[dict[str, Any]], None] | None = None,
+    settled_step: int | None = None,
 ) -> dict[str, str]:
     """The input set ``{filename: text}`` of a job: the deck and its data file.
 
-    ``edit``, if given, may change the template context (``compaction.in.j2``'s
-    names: ``meshes``, ``wall_gran``, ``body_forces``, ``blocks``, ...) before the
-    deck is rendered: other tools (:mod:`comparison.frozen`) reuse the deck this way.
+    ``settled_step``: where a from_settled run starts (its initial state's settling
+    record); None: the planned end of settling. ``edit``, if given, may change the
+    template context (``compaction.in.j2``'s names: ``meshes``, ``wall_gran``,
+    ``body_forces``, ``blocks``, ...) before the deck is rendered: other tools
+    (:mod:`comparison.frozen`) reuse the deck this way.
     """
     spec = setup["spec"]
-    pl = plan(setup, mode)
+    pl = plan(setup, mode, settled_step)
     model = mapping(setup)
     mats = spec["materials"]
     names = list(spec["mixture"])
@@ -513,14 +607,38 @@ def render(
             f"dump            vtk_matrix all mesh/vtk {pl.every} {VTK_DIR}/matrix_*.vtk matrix id",
         ]
     rmin = min(a.radius for a in atoms)
-    stage_notes = [
-        f"{name:<11} steps {a:>9} .. {b:<9} (t {a * pl.dt:.12g} .. {b * pl.dt:.12g} s)"
-        for name, (a, b) in pl.stages.items()
-    ]
+    if pl.settle_loop:
+        s0 = pl.stages["settling"][1]
+        st = pl.settling
+        assert st.kinetic_energy_threshold is not None
+        stage_notes = [
+            f"settling    until rest: kinetic energy (c_ke + c_erot) <= "
+            f"{lr.fmt(st.kinetic_energy_threshold)} J, checked every {st.check_every} steps "
+            f"from step {st.first_check} (t {st.first_check * pl.dt:.12g} s), at most to step "
+            f"{st.max_step} (t {st.max_step * pl.dt:.12g} s); the settled step is t_settled",
+            *(
+                f"{name:<11} steps settled + {a - s0} .. settled + {b - s0}"
+                for name, (a, b) in pl.stages.items()
+                if name != "settling"
+            ),
+        ]
+        span = f"steps 0 .. at most {pl.last_step}"
+    else:
+        stage_notes = [
+            f"{name:<11} steps {a:>9} .. {b:<9} (t {a * pl.dt:.12g} .. {b * pl.dt:.12g} s)"
+            for name, (a, b) in pl.stages.items()
+        ]
+        span = f"steps {pl.first_step} .. {pl.last_step} ({pl.n_steps} steps)"
+    snap_notes = (
+        ", ".join(f"{k} at step settled + {s - pl.stages['settling'][1]}"
+                  for k, s in pl.snapshots.items())
+        if pl.settle_loop
+        else ", ".join(f"{k} at step {s}" for k, s in pl.snapshots.items())
+    )
     notes = [
-        f"mode {mode}: steps {pl.first_step} .. {pl.last_step} ({pl.n_steps} steps)",
+        f"mode {mode}: {span}",
         *stage_notes,
-        "snapshots (write_dump): " + ", ".join(f"{k} at step {s}" for k, s in pl.snapshots.items()),
+        "snapshots (write_dump): " + snap_notes,
         f"law {spec['law']} (friction cap {spec['friction_cap']}): "
         + (
             f"cohesion {model.cohesion}, tangential_reduce "
@@ -693,6 +811,76 @@ def _csv(frame: pd.DataFrame) -> str:
     return frame.to_csv(index=False, float_format=_exact)
 
 
+# ------------------------------------------------------------------ settling
+
+
+def start_record(setup: dict[str, Any], options: RunOptions) -> dict[str, Any] | None:
+    """A from_settled run's settling record: its initial state's ``settling.json``
+    (with ``source``), or, for a state without one, the planned end of settling."""
+    if options.mode != "from_settled":
+        return None
+    if options.initial_state is None:
+        raise InputError("mode from_settled needs options.initial_state (a settled.csv)")
+    path = Path(options.initial_state).parent / SETTLING_FILE
+    if path.is_file():
+        try:
+            record = dict(json.loads(path.read_text()))
+            int(record["step"]), float(record["time"])
+        except (ValueError, KeyError, TypeError) as err:
+            raise ReadError(f"{path}: not a settling record: {err}") from None
+        return {**record, "source": str(path)}
+    sp = settling_of(setup)
+    first = setup["derived"]["schedule"][0]
+    return {**settling_record(sp, sp.max_step, None, None, time=float(first["end"]),
+                              simulator="unknown", dt=float(setup["spec"]["timestep"])),
+            "source": None}
+
+
+def _check_energies(blocks: list[pd.DataFrame], steps: list[int]) -> dict[int, float]:
+    """Kinetic energy (translational + rotational) of the bed at ``steps``, from thermo."""
+    thermo = pd.concat(blocks, ignore_index=True).drop_duplicates("step", keep="first")
+    thermo = thermo.set_index("step")
+    have = [s for s in steps if s in thermo.index]
+    ke = (thermo.loc[have, "ke_translational"] + thermo.loc[have, "ke_rotational"])
+    return {int(s): float(v) for s, v in ke.items()}
+
+
+def _settled(
+    blocks: list[pd.DataFrame], pl: Plan, setup: dict[str, Any], log: Path
+) -> tuple[Plan, dict[str, Any]]:
+    """Where the deck's settling loop ended: its marker, checked against the criterion
+    evaluated here on the thermo rows of the check steps; the plan from there on."""
+    step = settled_step_of_log(log)
+    sp = pl.settling
+    checks = [s for s in sp.check_steps() if s <= step]
+    ke = _check_energies(blocks, checks)
+    try:
+        expected, at_rest = settling_end(sp, ke)
+    except KeyError as err:
+        raise ReadError(f"thermo output lacks the check step {err}") from None
+    if expected != step:
+        raise ReadError(
+            f"LIGGGHTS ended settling at step {step}, the criterion holds first at step "
+            f"{expected}"
+        )
+    new = plan(setup, pl.mode, step)
+    time = settled_row_time(step, new.every, new.save_interval, sp.max_step,
+                            float(setup["derived"]["schedule"][0]["end"]))
+    return new, settling_record(sp, step, at_rest, ke[step], time=time,
+                                simulator="liggghts", dt=pl.dt)
+
+
+def _fixed_settling_record(
+    blocks: list[pd.DataFrame], pl: Plan, setup: dict[str, Any]
+) -> dict[str, Any]:
+    """The settling record of a run that settled for the fixed time."""
+    step = pl.stages["settling"][1]
+    ke = _check_energies(blocks, [step]).get(step)
+    return settling_record(pl.settling, step, None, ke,
+                           time=float(setup["derived"]["schedule"][0]["end"]),
+                           simulator="liggghts", dt=pl.dt)
+
+
 # ------------------------------------------------------------------ running
 
 
@@ -708,8 +896,13 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
     writes ``ERROR``, times out, or leaves missing, incomplete or non-finite output.
     """
     jobdir = Path(jobdir)
-    pl = plan(setup, options.mode)
-    files = render(setup, options.mode, initial_atoms(jobdir, setup, options), vtk=options.vtk)
+    start = start_record(setup, options)
+    settled_step = None if start is None else int(start["step"])
+    pl = plan(setup, options.mode, settled_step)
+    files = render(
+        setup, options.mode, initial_atoms(jobdir, setup, options), vtk=options.vtk,
+        settled_step=settled_step,
+    )
     for name in _outputs(pl):
         (jobdir / name).unlink(missing_ok=True)
     lr.write_files(files, jobdir)
@@ -739,6 +932,12 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
     raw = jobdir / results.RAW_DIR
     try:
         blocks = parse_thermo(jobdir / THERMO_FILE)
+        record = start
+        if pl.settle_loop:
+            pl, record = _settled(blocks, pl, setup, log)
+        elif start is None:  # settled for the fixed time
+            record = _fixed_settling_record(blocks, pl, setup)
+        info["n_steps"] = pl.n_steps
         ts = timeseries_frame(blocks, pl)
         snaps = {n: snapshot_frame(parse_dump(jobdir / snapshot_dump(n))) for n in pl.snapshots}
         settled = (
@@ -758,6 +957,8 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
         if not np.isfinite(frame.drop(columns="id").to_numpy(float)).all():
             raise SimulationFailed(f"non-finite value in snapshot {name}", log=str(log))
     write_text_atomic(raw / results.RAW_TIMESERIES, _csv(ts))
+    write_json_atomic(raw / SETTLING_FILE, record)
+    info["settling"] = record
     for name, frame in snaps.items():
         write_text_atomic(results.snapshot_path(jobdir, name), _csv(frame))
     if settled is not None:
