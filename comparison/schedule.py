@@ -234,8 +234,8 @@ def settling_record(
         "kinetic_energy": None if kinetic_energy is None else float(kinetic_energy),
         "kinetic_energy_threshold": plan.kinetic_energy_threshold,
         "check_every": plan.check_every,
-        "first_check_time": plan.first_check * dt,
-        "max_time": plan.max_step * dt,
+        "first_check_time": float(f"{plan.first_check * dt:.12g}"),
+        "max_time": float(f"{plan.max_step * dt:.12g}"),
         "simulator": simulator,
     }
 

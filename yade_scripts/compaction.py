@@ -121,9 +121,16 @@ from comparison import yade_cohesion, yade_walls  # noqa: E402
 from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
     MODES,
     SETTLED_COLUMNS,
+    SETTLING_FILE,
     SNAPSHOT_COLUMNS,
     SNAPSHOTS,
     TIMESERIES_COLUMNS,
+)
+from comparison.schedule import (  # noqa: E402  (the settling criterion, defined once)
+    SettlingPlan,
+    settled_row_time,
+    settling_end,
+    settling_record,
 )
 
 #: Collider Verlet distance in units of the smallest radius. Measured on the demo bed
@@ -209,8 +216,23 @@ def parse_options(argv: list[str]) -> argparse.Namespace:
 # ------------------------------------------------------------------ the plan
 
 
-def plan(setup: dict[str, Any], mode: str) -> dict[str, Any]:
-    """Steps of every event: stage boundaries, saves, snapshots; pure arithmetic."""
+def settling_of(setup: dict[str, Any]) -> SettlingPlan:
+    """The job's settling plan (setup.json's derived.settling); a setup.json from before
+    it settled for the fixed length of its settling stage."""
+    derived = setup["derived"]
+    if "settling" in derived:
+        return SettlingPlan.from_dict(derived["settling"])
+    n = round(derived["schedule"][0]["end"] / float(setup["spec"]["timestep"]))
+    return SettlingPlan("time", n, n, n, None)
+
+
+def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> dict[str, Any]:
+    """Steps of every event: stage boundaries, saves, snapshots; pure arithmetic.
+
+    ``settled_step``: where settling ended (a from_settled run's start, or what a run
+    that settles until rest found); every later stage moves with it. None: the
+    planned end of settling (``settling.max_step``).
+    """
     spec, derived = setup["spec"], setup["derived"]
     dt = float(spec["timestep"])
     proc = spec["process"]
@@ -224,6 +246,14 @@ def plan(setup: dict[str, Any], mode: str) -> dict[str, Any]:
         dict(s, first=round(s["start"] / dt), last=round(s["end"] / dt))
         for s in derived["schedule"]
     ]
+    if settled_step is not None:  # the settling stage ends there, the others follow
+        shift = int(settled_step) - stages[0]["last"]
+        stages = [dict(stages[0], last=int(settled_step), end=settled_step * dt)] + [
+            dict(s, first=s["first"] + shift, last=s["last"] + shift,
+                 start=(s["first"] + shift) * dt, end=(s["last"] + shift) * dt)
+            for s in stages[1:]
+        ]
+    settling = settling_of(setup)
     by = {s["name"]: s for s in stages}
     removal = by["rest"]["first"]
     c1, c2 = proc["contact_times"]
@@ -264,7 +294,29 @@ def plan(setup: dict[str, Any], mode: str) -> dict[str, Any]:
         "stages": stages,
         "removal": removal,
         "events": events,
+        "settling": settling,
+        # settle until rest first (Compaction.settle_until_rest), then replan
+        "settle_loop": settling.until == "rest" and mode != "from_settled"
+        and settled_step is None,
     }
+
+
+def start_record(setup: dict[str, Any], initial_state: Path) -> dict[str, Any]:
+    """A from_settled run's settling record: the initial state's settling.json (with
+    ``source``), or, for a state without one, the planned end of settling."""
+    path = Path(initial_state).parent / SETTLING_FILE
+    if path.is_file():
+        try:
+            record = dict(json.loads(path.read_text()))
+            int(record["step"]), float(record["time"])
+        except (ValueError, KeyError, TypeError) as err:
+            raise InputProblem(f"{path}: not a settling record: {err}") from None
+        return {**record, "source": str(path)}
+    sp = settling_of(setup)
+    end = float(setup["derived"]["schedule"][0]["end"])
+    rec = settling_record(sp, sp.max_step, None, None, time=end, simulator="unknown",
+                          dt=float(setup["spec"]["timestep"]))
+    return {**rec, "source": None}
 
 
 def stage_at(stages: list[dict[str, Any]], step: int) -> dict[str, Any]:
@@ -379,7 +431,13 @@ class Compaction:
         except FileNotFoundError:
             raise InputProblem(f"{self.jobdir} is not a prepared job (no setup.json)") from None
         self.spec = spec = self.setup["spec"]
-        self.plan = plan(self.setup, opts.mode)
+        #: how settling ended (raw/settling.json): known at the start of a from_settled run
+        self.settling = (
+            start_record(self.setup, opts.initial_state) if opts.mode == "from_settled" else None
+        )
+        self.plan = plan(
+            self.setup, opts.mode, None if self.settling is None else int(self.settling["step"])
+        )
         self.raw = self.jobdir / "raw"
         self.raw.mkdir(exist_ok=True)
         inter = spec["interactions"]
@@ -691,17 +749,73 @@ class Compaction:
         if self.callback is not None:
             self.callback.remove_wall("matrix")
 
-    def at_event(self, step: int) -> None:
+    def at_event(self, step: int, snapshots: bool = True) -> None:
         p = self.plan
         self.check_and_park(step)
         if step in p["saves"]:
             self.record(step)
             if self.vtk is not None:
                 self.export_vtk(step)
-        for name, s in p["snapshots"].items():
+        if snapshots:
+            self.snapshots_at(step)
+        if self.settling is None and not p["settle_loop"] and step == p["stages"][0]["last"]:
+            # the fixed protocol: settling ends here
+            trans, rot = self.kinetic_energies()
+            self.settled_at(step, None, trans + rot)
+
+    def snapshots_at(self, step: int) -> None:
+        for name, s in self.plan["snapshots"].items():
             if s == step:
                 self.snapshot(name)
                 self.counts[name] = self.interaction_counts()
+
+    def settled_at(self, step: int, at_rest: bool | None, kinetic_energy: float) -> None:
+        """Record how settling ended (raw/settling.json)."""
+        p, sp = self.plan, self.plan["settling"]
+        nominal_end = float(self.setup["derived"]["schedule"][0]["end"])
+        time = settled_row_time(step, p["save_every"], p["save_interval"], sp.max_step,
+                                nominal_end)
+        self.settling = settling_record(sp, step, at_rest, kinetic_energy, time=time,
+                                        simulator="yade", dt=p["dt"])
+
+    def settle_until_rest(self, step: int) -> int:
+        """Settle until the bed is at rest: the kinetic energy (translational +
+        rotational) at every check step against the threshold, at the latest to the
+        last check; then the plan from the settled step on. Returns that step."""
+        p = self.plan
+        sp = p["settling"]
+        checks = sp.check_steps()
+        events = sorted({*(s for s in p["saves"] if s <= sp.max_step), *checks})
+        ke: dict[int, float] = {}
+        self.prepare_chunk(step)
+        for event in events:
+            if event <= step:
+                continue
+            run_step = O.step
+            for _ in range(event - step):
+                run_step()
+            step = event
+            if O.iter - self.iter_offset != step - p["start"]:
+                raise RuntimeError(f"YADE ran {O.iter} steps, expected {step - p['start']}")
+            self.at_event(step, snapshots=False)
+            if step in checks:
+                trans, rot = self.kinetic_energies()
+                ke[step] = trans + rot
+                if ke[step] <= sp.kinetic_energy_threshold or step >= sp.max_step:
+                    break
+        settled, at_rest = settling_end(sp, ke)
+        if settled != step:
+            raise RuntimeError(f"settling stopped at step {step}, the criterion says {settled}")
+        self.settled_at(step, at_rest, ke[step])
+        print(
+            f"[compaction] settled at t = {self.settling['time']:.6g} s (step {step}): kinetic "
+            f"energy {ke[step]:.6g} J, threshold {sp.kinetic_energy_threshold:.6g} J, "
+            f"{'at rest' if at_rest else 'NOT at rest (max_time reached)'}",
+            flush=True,
+        )
+        self.plan = plan(self.setup, self.opts.mode, step)
+        self.snapshots_at(step)
+        return step
 
     def run(self) -> float:
         p = self.plan
@@ -716,6 +830,9 @@ class Compaction:
             O.dt = p["dt"]
             self.iter_offset = 1
         self.at_event(step)
+        if p["settle_loop"]:
+            step = self.settle_until_rest(step)
+            p = self.plan
         for event in p["events"]:
             if event <= step:
                 continue
@@ -765,6 +882,7 @@ class Compaction:
             "callback": self.callback.stats() if self.callback is not None else None,
             "engines": self.engine_timings(),
             "closed_servers": _CLOSED_SERVERS,
+            "settling": self.settling,
             "surfaces": self.opts.surfaces,
             "contact_model": self.model.describe(),
             "threads": O.numThreads,
@@ -792,6 +910,8 @@ def main(argv: list[str]) -> None:
         )
         raise
     job.write_timeseries()
+    if job.settling is not None:
+        write_json(job.raw / SETTLING_FILE, job.settling)
     write_json(job.raw / "yade_run.json", job.info(seconds, "ok"))
     steps = O.iter - job.iter_offset
     print(

@@ -26,6 +26,7 @@ from typing import Any
 from comparison import results, simulators
 from comparison.backends import SETTLED_FILE
 from comparison.errors import SimulationFailed
+from comparison.formats import SETTLING_FILE
 
 #: The YADE-side script.
 SCRIPT = simulators.YADE_SCRIPTS / "compaction.py"
@@ -50,7 +51,7 @@ def command_args(jobdir: Path, options: Any) -> list[str]:
 def expected_outputs(mode: str) -> list[str]:
     """Raw files (relative to the job directory) a successful run leaves."""
     raw = results.RAW_DIR
-    files = [f"{raw}/{results.RAW_TIMESERIES}", f"{raw}/{RUN_FILE}"]
+    files = [f"{raw}/{results.RAW_TIMESERIES}", f"{raw}/{RUN_FILE}", f"{raw}/{SETTLING_FILE}"]
     if mode == "settle":
         files.append(f"{raw}/{SETTLED_FILE}")
         files.append(f"{raw}/snapshot_compaction_start.csv")
@@ -113,6 +114,7 @@ def run(jobdir: Path, setup: dict[str, Any], options: Any) -> dict[str, Any]:
         info[f"yade_{key}"] = inner.get(key)
     info["yade_particles_out_of_box"] = len(inner.get("particles_out_of_box") or [])
     info["yade_surfaces"] = inner.get("surfaces")
+    info["settling"] = inner.get("settling")  # how settling ended (also raw/settling.json)
     cb = inner.get("callback") or {}
     info["yade_callback_seconds"] = cb.get("seconds")
     return info
