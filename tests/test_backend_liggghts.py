@@ -166,6 +166,58 @@ def test_rendered_decks_match_golden(fname, law, mode, vtk, process):
     assert deck == (GOLDEN / fname).read_text(), f"{fname} differs from golden (see module doc)"
 
 
+#: The stored setup settling until rest: checks every 500 steps from step 2000, at most
+#: to step 5000 (its fixed settling's 0.01 s), threshold 1e-8 J.
+UNTIL_REST = {"until": "rest", "check_every": 500, "first_check": 2000, "max_step": 5000,
+              "kinetic_energy_threshold": 1e-8}
+REST_GOLDEN = [
+    ("compaction_sjkr2_until_rest.in", "full", None),
+    ("compaction_sjkr2_settle_until_rest.in", "settle", None),
+    ("compaction_sjkr2_from_settled_at_3500.in", "from_settled", 3500),
+]
+
+
+def rest_setup() -> dict:
+    setup = stored_setup("sjkr2")
+    process = setup["spec"]["process"]
+    process.pop("settling_time")
+    process["settling"] = {"until": "rest", "kinetic_energy_ratio": 1e-4,
+                           "check_interval": 0.001, "min_time": 0.004, "max_time": 0.01}
+    setup["derived"]["settling"] = dict(UNTIL_REST)
+    return setup
+
+
+@pytest.mark.parametrize(("fname", "mode", "settled"), REST_GOLDEN,
+                         ids=[c[0] for c in REST_GOLDEN])
+def test_until_rest_decks_match_golden(fname, mode, settled):
+    setup = rest_setup()
+    deck = L.render(setup, mode, stored_atoms(setup), settled_step=settled)[L.DECK]
+    if REGEN:
+        (GOLDEN / fname).write_text(deck)
+    assert deck == (GOLDEN / fname).read_text(), f"{fname} differs from golden (see module doc)"
+
+
+def test_until_rest_deck_loops_on_the_kinetic_energy():
+    """The settling loop: a first run to the first check, then check-interval runs; the
+    criterion is c_ke + c_erot against the threshold written exactly; compaction's run
+    lengths are those of the fixed deck (relative to the settled step)."""
+    deck = L.render(rest_setup(), "full", stored_atoms(rest_setup()))[L.DECK]
+    fixed = L.render(stored_setup(), "full", stored_atoms(stored_setup()))[L.DECK]
+    lines = deck.splitlines()
+    runs = [ln.split()[1] for ln in lines if ln.startswith("run ")]
+    fixed_runs = [ln.split()[1] for ln in fixed.splitlines() if ln.startswith("run ")]
+    assert runs[:2] == ["2000", "500"]  # to the first check, then one check interval
+    assert runs[2:] == fixed_runs[1:]  # compaction, retraction, rest: unchanged lengths
+    assert "variable        settle_rest equal (c_ke+c_erot)<=1e-08" in lines
+    assert 'if              "${settle_step} >= 5000" then "jump SELF settle_done"' in lines
+    assert lines.index("label           settle_check") < lines.index(
+        "jump            SELF settle_check") < lines.index("label           settle_done")
+    # from_settled at step 3500: the fixed deck's stages, 1500 steps earlier
+    fs = L.plan(rest_setup(), "from_settled", 3500)
+    assert fs.first_step == 3500 and fs.snapshots["max_compaction"] == 3500 + 7000
+    assert not fs.settle_loop
+
+
 def test_deck_structure_follows_the_law_mapping():
     for law in laws.LAW_NAMES:
         setup = stored_setup(law)

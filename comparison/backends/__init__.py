@@ -52,7 +52,8 @@ class RunOptions:
 
     ``mode``: ``full`` settles from ``particles.txt`` then runs the process;
     ``settle`` runs only the settling stage and writes ``raw/settled.csv``;
-    ``from_settled`` starts from ``initial_state`` at t = settling_time and runs
+    ``from_settled`` starts from ``initial_state`` where its settling ended (the
+    ``settling.json`` beside it; the planned end of settling without one) and runs
     compaction, retraction, matrix removal and rest.
     """
 
@@ -262,8 +263,11 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
                                             "log": err.log})
             raise SimulationFailed(f"settling failed: {err.reason}", log=err.log) from None
         seconds = time.perf_counter() - t0
+        # how the bed's settling ended (raw/settling.json beside the state): every job
+        # compacting this bed starts from that step (the backends read it in from_settled)
+        record = results.read_settling(settle_dir)
         write_json_atomic(status_file, {"status": "ok", "simulator": simulator,
-                                        "wall_time": seconds})
+                                        "wall_time": seconds, "settling": record})
         return state, seconds
 
 
