@@ -38,8 +38,9 @@ def test_plan_rows(all_jobs):
     facets = [by[(s, "MP", "sjkr")]["n_facets"] for s in (7, 2, 8, 9)]  # 0.001 … 1 mm
     assert facets == sorted(facets, reverse=True) and len(set(facets)) == 4
     assert facets == [932, 296, 96, 32]
-    assert by[(2, "MP", "sjkr")]["n_steps"] == round(0.275 / 2e-6)
-    assert by[(10, "UD", "sjkr")]["simulated_time"] == pytest.approx(250.15)
+    # settling until rest for at most settling.max_time = 0.2 s: upper bounds
+    assert by[(2, "MP", "sjkr")]["n_steps"] == round(0.375 / 2e-6)
+    assert by[(10, "UD", "sjkr")]["simulated_time"] == pytest.approx(250.25)
     assert by[(17, "MP", "linear")]["process_time"] == pytest.approx(0.1)
 
 
@@ -67,7 +68,9 @@ def test_job_id_is_stable():
     """Pinned: a change here means every existing job directory is invalidated."""
     job = J.select(J.expand(load_study(DEMO)), setup=[16], law=["sjkr2"],
                    simulator=["liggghts"], seed=[1])[0]
-    assert job.job_id == hashlib_id(job.spec) == "7c8d50a6bbc7d3e9"
+    # d544...: since the demo settles until rest (process.settling); with the fixed
+    # settling_time it was 7c8d50a6bbc7d3e9, which that protocol keeps (test_settling.py)
+    assert job.job_id == hashlib_id(job.spec) == "d54445000952132d"
 
 
 def hashlib_id(spec):
