@@ -77,6 +77,10 @@ def refined_setup(setup: dict[str, Any], factor: int) -> dict[str, Any]:
                    n_steps=steps(derived["simulated_time"], dt))
     if derived.get("rayleigh_time"):
         derived["rayleigh_percent"] = 100.0 * dt / derived["rayleigh_time"]
+    if derived.get("settling"):  # the same check times and threshold, in the finer steps
+        derived["settling"] = {**derived["settling"], **{
+            k: int(derived["settling"][k]) * factor
+            for k in ("check_every", "first_check", "max_step")}}
     parent = setup.get("converge", {}).get("parent", setup["job_id"])
     return {**setup, "job_id": job_id, "spec": spec, "derived": derived,
             "converge": {"parent": parent, "factor": factor}}

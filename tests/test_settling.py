@@ -216,6 +216,7 @@ def rest_jobs(tmp: Path, simulator: str, *, ratio: float, min_time: float, max_t
               f"0.001, min_time: {min_time}, max_time: {max_time}}} ")]
     if creation != "per-simulator":
         extra.append(("creation: per-simulator", f"creation: {creation}"))
+    tmp.mkdir(parents=True, exist_ok=True)
     study = load_study(tiny_study(tmp, extra))
     sims = ["yade", "liggghts"] if simulator == "both" else [simulator]
     sel = J.select(J.expand(study), setup=[17], law=list(laws), simulator=sims, seed=[1])
@@ -347,3 +348,22 @@ def check_schedule_follows_from_settled(d: Path, bed: dict) -> None:
     moved = results.settled_setup(d, setup)["derived"]
     rest = ts[ts["stage"] == "rest"]
     assert rest["time"].min() == pytest.approx(moved["matrix_removal_time"] + 0.0005)
+
+
+def test_converge_refines_the_settling_plan_to_the_finer_timestep(tmp_path):
+    """dt/2 (``cohesion-study converge``): the same check times and threshold in twice the
+    steps, exactly the settling plan a study with that timestep gives."""
+    from comparison import converge as C
+
+    (d,) = rest_jobs(tmp_path / "a", "liggghts", **REACHABLE)
+    (tmp_path / "b").mkdir()
+    fine_text = (tmp_path / "a" / "tiny.yaml").read_text().replace(
+        "{id: 17, timestep: {MP: 2.0e-6}", "{id: 17, timestep: {MP: 1.0e-6}", 1)
+    assert fine_text != (tmp_path / "a" / "tiny.yaml").read_text()
+    (tmp_path / "b" / "fine.yaml").write_text(fine_text)
+    fine = J.select(J.expand(load_study(tmp_path / "b" / "fine.yaml")), setup=[17],
+                    law=["sjkr2"], simulator=["liggghts"], seed=[1])[0]
+    refined = C.refined_setup(load_setup(d), 2)
+    assert refined["derived"]["settling"] == J.resolved_setup(fine)["derived"]["settling"]
+    assert refined["derived"]["settling"]["max_step"] == 2 * load_setup(d)["derived"][
+        "settling"]["max_step"]
