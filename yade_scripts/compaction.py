@@ -37,11 +37,20 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
 * the stages of ``derived.schedule``: settling (punch at rest), compaction (upper
   punch at -v), retraction (+v), rest (the matrix facets are erased at its start).
   Stage boundaries are steps ``round(t/dt)``; t = step * dt from the start of
-  settling, also in mode from_settled (which starts at the step of
-  ``settling_time`` and first runs one step with a vanishing dt so that its first row
+  settling, also in mode from_settled (which starts at the step where settling ended
+  and first runs one step with a vanishing dt so that its first row
   holds the settled bed's contact forces), so times match the full schedule. The
   steps are run with ``O.step()`` in a loop: ``O.run(n, True)`` polls for its end
   every 40 ms, which cost more than the simulation of a small job.
+* settling until rest (``derived.settling.until == "rest"``, modes full and settle): the
+  kinetic energy of the spheres (translational + rotational) is computed at every check
+  step (``derived.settling``: every ``check_every`` steps from ``first_check`` to
+  ``max_step``, the steps LIGGGHTS's deck checks at); settling ends at the first check
+  where it is at most ``kinetic_energy_threshold``, else at ``max_step``, and every later
+  stage starts that many steps earlier (:func:`plan` with the settled step). A
+  from_settled run starts at the step recorded in the ``settling.json`` beside its
+  initial state. ``raw/settling.json`` (and ``yade_run.json``'s ``settling``) records the
+  step, the row time, the kinetic energy, the threshold and whether the bed was at rest.
 
 Walls (``--surfaces``). ``mesh`` (default): the matrix and both punches meet the
 particles as LIGGGHTS's meshes do, computed by the cohesion callback from the same STL
@@ -801,6 +810,12 @@ class Compaction:
             if step in checks:
                 trans, rot = self.kinetic_energies()
                 ke[step] = trans + rot
+                print(
+                    f"[compaction] settling check t = {step * p['dt']:.6g} s (step {step}): "
+                    f"kinetic energy {ke[step]:.6g} J (threshold "
+                    f"{sp.kinetic_energy_threshold:.6g} J)",
+                    flush=True,
+                )
                 if ke[step] <= sp.kinetic_energy_threshold or step >= sp.max_step:
                     break
         settled, at_rest = settling_end(sp, ke)

@@ -44,6 +44,18 @@ With ``process.settling_cohesion`` false, :func:`comparison.backends.run_job`
 settles the bed in a separate ``settle`` run (written here with cohesion energy
 density 0) and compacts ``from_settled``; a ``full`` run of such a setup is refused.
 
+Settling until rest (``derived.settling.until == "rest"``, modes full and settle): the
+settling block is a ``label``/``jump`` loop: ``run`` to the first check step, then, while
+``(c_ke+c_erot) <= threshold`` (the timeseries' kinetic energy, against the threshold
+written exactly) is false and the step is below the last check, ``run`` one check
+interval; then a marker line (:data:`SETTLED_MARKER`) prints the settled step. The later
+stages' ``run`` lengths are relative, so they start wherever settling ended; the deck's
+headers count their steps from ``settled``. After the run, :func:`run` reads the marker,
+evaluates the criterion itself on the thermo rows of the check steps
+(:func:`comparison.schedule.settling_end`; a disagreement is an unusable output), and
+builds the plan from the settled step; ``raw/settling.json`` records it. A from_settled
+run starts at the step in the ``settling.json`` beside its initial state.
+
 Timing
 ------
 Step n is t = n·dt from the start of settling; output rows are at the multiples
