@@ -68,11 +68,11 @@ every later run double-counts. :func:`timeseries_frame` therefore keeps the
 first row of each step, i.e. the previous run's last row. A ``full`` run starts
 with no particle touching a wall (the packing keeps a clearance), so its row at
 t = 0 is right. A ``from_settled`` run reads the settled state, calls
-``reset_timestep`` to one step before the settling step count and runs that one
-step with dt = 0 (nothing moves; positions, velocities and spins stay those read),
-so the row at t = settling_time holds the settled bed's wall forces and all
-output times match a ``full`` run. ``write_dump`` snapshots come between runs,
-at exactly the snapshot steps.
+``reset_timestep`` to one step before the step where its settling ended (the
+settling record beside the state) and runs that one step with dt = 0 (nothing
+moves; positions, velocities and spins stay those read), so the row at the settled
+time holds the settled bed's wall forces and all output times match a ``full`` run.
+``write_dump`` snapshots come between runs, at exactly the snapshot steps.
 """
 
 from __future__ import annotations
