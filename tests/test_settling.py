@@ -367,3 +367,23 @@ def test_converge_refines_the_settling_plan_to_the_finer_timestep(tmp_path):
     assert refined["derived"]["settling"] == J.resolved_setup(fine)["derived"]["settling"]
     assert refined["derived"]["settling"]["max_step"] == 2 * load_setup(d)["derived"][
         "settling"]["max_step"]
+
+
+def test_escape_check_follows_the_recorded_settling(tmp_path):
+    """Particles may leave once the matrix is removed: after the *recorded* settling, the
+    removal comes earlier than setup.json's schedule says, and the check follows it."""
+    from comparison.backends import check_escapes
+    from comparison.errors import SimulationFailed
+
+    setup = json.loads((ROOT / "tests" / "data" / "liggghts" / "setup.json").read_text())
+    n0 = setup["derived"]["n_particles"]
+    removal = setup["derived"]["matrix_removal_time"]  # 0.028 s when settling ends at 0.01 s
+    (tmp_path / "raw").mkdir()
+    times = [i * 0.0005 for i in range(77)]
+    lost_at = removal - 0.002  # after the removal of a bed settled 3 ms earlier
+    ts = pd.DataFrame({"time": times, "n_particles": [n0 - (t >= lost_at) for t in times]})
+    ts.to_csv(tmp_path / "raw" / "timeseries.csv", index=False)
+    with pytest.raises(SimulationFailed, match="escaped the die before matrix removal"):
+        check_escapes(tmp_path, setup)  # by the planned schedule: before removal
+    (tmp_path / "raw" / "settling.json").write_text(json.dumps({"time": 0.007, "step": 3500}))
+    check_escapes(tmp_path, setup)  # settled at 0.007 s: the matrix was gone at 0.025 s
