@@ -37,6 +37,7 @@ from comparison.backends import SETTLED_FILE, RunOptions, load_setup, run_job
 from comparison.backends import liggghts as L
 from comparison.cli import main as cli
 from comparison.contact.liggghts_backend import parse_dump
+from comparison.errors import ReadError
 from comparison.study import load_study
 
 pytestmark = pytest.mark.liggghts
@@ -518,3 +519,30 @@ def test_missing_initial_state_is_an_input_error(job):
     jobdir = job("sjkr2")
     with pytest.raises(L.InputError, match="initial_state"):
         L.run(jobdir, load_setup(jobdir), RunOptions(mode="from_settled"))
+
+
+def test_settled_step_is_checked_against_the_criterion(tmp_path):
+    """The harness re-evaluates the criterion on the thermo rows: the settled step the
+    deck printed must be the first check at rest (else the output is unusable)."""
+    setup = rest_setup()
+    pl = L.plan(setup, "full")
+    steps = list(range(0, 5001, 250))
+    # kinetic energy (trans + rot) above 1e-8 J until step 3000, below from 3500 on
+    ke = {s: (2e-8 if s <= 3000 else 5e-9) for s in steps}
+    block = pd.DataFrame({"step": steps, "atoms": 32, "upper_punch_fz": 0.0,
+                          "lower_punch_fz": 0.0, "upper_punch_z": 0.012,
+                          "ke_translational": [0.6 * ke[s] for s in steps],
+                          "ke_rotational": [0.4 * ke[s] for s in steps],
+                          "rayleigh_fraction": 0.1, "skin_fraction": 0.1})
+    log = tmp_path / "liggghts.log"
+    log.write_text(f"{L.SETTLED_MARKER} step 3500 kinetic_energy 5e-09 at_rest 1\n")
+    new, rec = L._settled([block], pl, setup, log)
+    assert (rec["step"], rec["at_rest"], rec["time"]) == (3500, True, 0.007)
+    assert rec["kinetic_energy"] == pytest.approx(5e-9)
+    assert new.stages["compaction"] == (3500, 10500) and new.last_step == 17500
+    log.write_text(f"{L.SETTLED_MARKER} step 4000 kinetic_energy 5e-09 at_rest 1\n")
+    with pytest.raises(ReadError, match="criterion holds first at step 3500"):
+        L._settled([block], pl, setup, log)
+    log.write_text("no marker\n")
+    with pytest.raises(ReadError, match="settling loop did not end"):
+        L._settled([block], pl, setup, log)
