@@ -378,7 +378,7 @@ def _check_settling(s: Study, doc: Located) -> None:
                         "time) and settling (settle until the bed is at rest)",
                         fix="e.g. `settling: {until: rest, max_time: 0.2}`")
     st = p.settling
-    if st is None:
+    if st is None or st.until == "time":  # settles exactly max_time: nothing to check
         return
     path = ("process", "settling")
     if not _whole_multiple(st.check_interval, p.save_interval):

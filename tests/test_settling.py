@@ -387,3 +387,16 @@ def test_escape_check_follows_the_recorded_settling(tmp_path):
         check_escapes(tmp_path, setup)  # by the planned schedule: before removal
     (tmp_path / "raw" / "settling.json").write_text(json.dumps({"time": 0.007, "step": 3500}))
     check_escapes(tmp_path, setup)  # settled at 0.007 s: the matrix was gone at 0.025 s
+
+
+def test_until_time_settles_exactly_max_time(broken):
+    text_path = broken("    until: rest ", "    until: time ", base=DEMO)
+    text_path.write_text(text_path.read_text().replace("    max_time: 0.2 ",
+                                                       "    max_time: 0.01 "))
+    study = load_study(text_path)  # min_time 0.02 > max_time is no error: nothing is checked
+    job = J.select(J.expand(study), setup=[17], law=["linear"], simulator=["liggghts"],
+                   seed=[1])[0]
+    derived = J.resolved_setup(job)["derived"]
+    assert derived["settling"] == {"until": "time", "check_every": 5000, "first_check": 5000,
+                                   "max_step": 5000, "kinetic_energy_threshold": None}
+    assert derived["schedule"][0]["end"] == 0.01
