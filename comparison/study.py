@@ -138,7 +138,7 @@ class Settling:
         "their diameter (the energy of lifting every particle by its own diameter). 1e-4 "
         "means an rms speed of sqrt(2e-4 |g| d) = 2 mm/s for MP. Measured on the demo's MP "
         "bed in LIGGGHTS (556 x 2.1 mm, setup 17, seed 1, checks every 5 ms from 0.02 s): "
-        "the ratio peaks at 0.5 (t = 0.02 s), the load on the lower punch is steady from "
+        "the ratio is ~0.5 at t = 0.02 s, the load on the lower punch is steady from "
         "0.06-0.08 s; 1e-3 holds first at 0.065 / 0.07 / 0.09 s (sjkr / sjkr2 / linear), "
         "1e-4 at 0.105 / 0.125 / 0.135 s, 1e-5 at 0.12 / 0.13 / 0.185 s",
         check=positive, default=REST_KINETIC_ENERGY_RATIO,
