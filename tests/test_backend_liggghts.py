@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import DEMO
+from conftest import DEMO, fixed_settling
 
 from comparison import jobs as J
 from comparison import laws, results
@@ -37,6 +37,7 @@ from comparison.backends import SETTLED_FILE, RunOptions, load_setup, run_job
 from comparison.backends import liggghts as L
 from comparison.cli import main as cli
 from comparison.contact.liggghts_backend import parse_dump
+from comparison.errors import ReadError
 from comparison.study import load_study
 
 pytestmark = pytest.mark.liggghts
@@ -69,7 +70,7 @@ TINY = [
 
 
 def tiny_study_text() -> str:
-    text = DEMO.read_text()
+    text = fixed_settling(DEMO.read_text())
     for pattern, replacement in TINY:
         text, n = re.subn(pattern, replacement, text)
         assert n >= 1, f"{pattern!r} not in {DEMO.name}"
@@ -164,6 +165,58 @@ def test_rendered_decks_match_golden(fname, law, mode, vtk, process):
     if REGEN:
         (GOLDEN / fname).write_text(deck)
     assert deck == (GOLDEN / fname).read_text(), f"{fname} differs from golden (see module doc)"
+
+
+#: The stored setup settling until rest: checks every 500 steps from step 2000, at most
+#: to step 5000 (its fixed settling's 0.01 s), threshold 1e-8 J.
+UNTIL_REST = {"until": "rest", "check_every": 500, "first_check": 2000, "max_step": 5000,
+              "kinetic_energy_threshold": 1e-8}
+REST_GOLDEN = [
+    ("compaction_sjkr2_until_rest.in", "full", None),
+    ("compaction_sjkr2_settle_until_rest.in", "settle", None),
+    ("compaction_sjkr2_from_settled_at_3500.in", "from_settled", 3500),
+]
+
+
+def rest_setup() -> dict:
+    setup = stored_setup("sjkr2")
+    process = setup["spec"]["process"]
+    process.pop("settling_time")
+    process["settling"] = {"until": "rest", "kinetic_energy_ratio": 1e-4,
+                           "check_interval": 0.001, "min_time": 0.004, "max_time": 0.01}
+    setup["derived"]["settling"] = dict(UNTIL_REST)
+    return setup
+
+
+@pytest.mark.parametrize(("fname", "mode", "settled"), REST_GOLDEN,
+                         ids=[c[0] for c in REST_GOLDEN])
+def test_until_rest_decks_match_golden(fname, mode, settled):
+    setup = rest_setup()
+    deck = L.render(setup, mode, stored_atoms(setup), settled_step=settled)[L.DECK]
+    if REGEN:
+        (GOLDEN / fname).write_text(deck)
+    assert deck == (GOLDEN / fname).read_text(), f"{fname} differs from golden (see module doc)"
+
+
+def test_until_rest_deck_loops_on_the_kinetic_energy():
+    """The settling loop: a first run to the first check, then check-interval runs; the
+    criterion is c_ke + c_erot against the threshold written exactly; compaction's run
+    lengths are those of the fixed deck (relative to the settled step)."""
+    deck = L.render(rest_setup(), "full", stored_atoms(rest_setup()))[L.DECK]
+    fixed = L.render(stored_setup(), "full", stored_atoms(stored_setup()))[L.DECK]
+    lines = deck.splitlines()
+    runs = [ln.split()[1] for ln in lines if ln.startswith("run ")]
+    fixed_runs = [ln.split()[1] for ln in fixed.splitlines() if ln.startswith("run ")]
+    assert runs[:2] == ["2000", "500"]  # to the first check, then one check interval
+    assert runs[2:] == fixed_runs[1:]  # compaction, retraction, rest: unchanged lengths
+    assert "variable        settle_rest equal (c_ke+c_erot)<=1e-08" in lines
+    assert 'if              "${settle_step} >= 5000" then "jump SELF settle_done"' in lines
+    assert lines.index("label           settle_check") < lines.index(
+        "jump            SELF settle_check") < lines.index("label           settle_done")
+    # from_settled at step 3500: the fixed deck's stages, 1500 steps earlier
+    fs = L.plan(rest_setup(), "from_settled", 3500)
+    assert fs.first_step == 3500 and fs.snapshots["max_compaction"] == 3500 + 7000
+    assert not fs.settle_loop
 
 
 def test_deck_structure_follows_the_law_mapping():
@@ -491,3 +544,30 @@ def test_missing_initial_state_is_an_input_error(job):
     jobdir = job("sjkr2")
     with pytest.raises(L.InputError, match="initial_state"):
         L.run(jobdir, load_setup(jobdir), RunOptions(mode="from_settled"))
+
+
+def test_settled_step_is_checked_against_the_criterion(tmp_path):
+    """The harness re-evaluates the criterion on the thermo rows: the settled step the
+    deck printed must be the first check at rest (else the output is unusable)."""
+    setup = rest_setup()
+    pl = L.plan(setup, "full")
+    steps = list(range(0, 5001, 250))
+    # kinetic energy (trans + rot) above 1e-8 J until step 3000, below from 3500 on
+    ke = {s: (2e-8 if s <= 3000 else 5e-9) for s in steps}
+    block = pd.DataFrame({"step": steps, "atoms": 32, "upper_punch_fz": 0.0,
+                          "lower_punch_fz": 0.0, "upper_punch_z": 0.012,
+                          "ke_translational": [0.6 * ke[s] for s in steps],
+                          "ke_rotational": [0.4 * ke[s] for s in steps],
+                          "rayleigh_fraction": 0.1, "skin_fraction": 0.1})
+    log = tmp_path / "liggghts.log"
+    log.write_text(f"{L.SETTLED_MARKER} step 3500 kinetic_energy 5e-09 at_rest 1\n")
+    new, rec = L._settled([block], pl, setup, log)
+    assert (rec["step"], rec["at_rest"], rec["time"]) == (3500, True, 0.007)
+    assert rec["kinetic_energy"] == pytest.approx(5e-9)
+    assert new.stages["compaction"] == (3500, 10500) and new.last_step == 17500
+    log.write_text(f"{L.SETTLED_MARKER} step 4000 kinetic_energy 5e-09 at_rest 1\n")
+    with pytest.raises(ReadError, match="criterion holds first at step 3500"):
+        L._settled([block], pl, setup, log)
+    log.write_text("no marker\n")
+    with pytest.raises(ReadError, match="settling loop did not end"):
+        L._settled([block], pl, setup, log)

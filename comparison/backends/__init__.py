@@ -56,7 +56,8 @@ class RunOptions:
 
     ``mode``: ``full`` settles from ``particles.txt`` then runs the process;
     ``settle`` runs only the settling stage and writes ``raw/settled.csv``;
-    ``from_settled`` starts from ``initial_state`` at t = settling_time and runs
+    ``from_settled`` starts from ``initial_state`` where its settling ended (the
+    ``settling.json`` beside it; the planned end of settling without one) and runs
     compaction, retraction, matrix removal and rest.
     """
 
@@ -91,6 +92,7 @@ def check_escapes(jobdir: Path, setup: dict[str, Any]) -> None:
     import pandas as pd
 
     ts = pd.read_csv(jobdir / results.RAW_DIR / results.RAW_TIMESERIES)
+    setup = results.settled_setup(jobdir, setup)  # matrix removal after the real settling
     n0 = setup["derived"]["n_particles"]
     before = ts[ts["time"] < setup["derived"]["matrix_removal_time"] - 1e-12]
     short = before[before["n_particles"] < n0]
@@ -265,8 +267,11 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
                                             "log": err.log})
             raise SimulationFailed(f"settling failed: {err.reason}", log=err.log) from None
         seconds = time.perf_counter() - t0
+        # how the bed's settling ended (raw/settling.json beside the state): every job
+        # compacting this bed starts from that step (the backends read it in from_settled)
+        record = results.read_settling(settle_dir)
         write_json_atomic(status_file, {"status": "ok", "simulator": simulator,
-                                        "wall_time": seconds})
+                                        "wall_time": seconds, "settling": record})
         return state, seconds
 
 
@@ -279,6 +284,10 @@ def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, A
     from comparison.aggregate import stability_of  # whether it went unstable before failing
 
     res.update(stability_of(jobdir, setup))
+    try:
+        res.update(results.settling_results(results.read_settling(jobdir)))
+    except (OSError, ValueError):
+        pass  # no usable settling record: the keys stay None
     if log:
         res["log"] = str(Path(log).relative_to(jobdir)) if Path(log).is_relative_to(jobdir) \
             else str(log)
