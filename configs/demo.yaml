@@ -1,10 +1,19 @@
 # Demo: a fast subset of the 2018 die-compaction study (configs/study_2018.yaml).
 # All values SI: metres, seconds, kilograms, pascals, J/m^3.
 # Every job = one setup x one PSD x one law x one simulator x one seed.
+#
+# What it leaves out (so that `make demo` finishes in minutes on 2 cores): setups 1-16
+# (timestep, STL tolerance and the slower punch speeds: setup 16 at 0.1 m/s simulates
+# 3x the steps of setup 17), the UD and ND size distributions, seed 3, and each code
+# settling its own bed: the bed is settled once per law and seed in LIGGGHTS (creation:
+# shared, LIGGGHTS settles ~20x faster than YADE) and both codes compact that same
+# bed, which is also the protocol under which a YADE-vs-LIGGGHTS difference is the
+# codes' and not the beds'. The full study: configs/study_2018.yaml.
 name: demo
 description: >-
-  A fast subset of the 2018 study for the main command: setups 16 and 17 on the
-  monosized PSD, every law, both simulators, two seeds.
+  A fast subset of the 2018 study for the main command: setup 17 (0.5 m/s) on the
+  monosized PSD, every law, both simulators, two seeds, one shared settled bed per
+  law and seed.
 
 materials:                      # paper Table 1
   material1: {density: 3500, young: 2.5e8, poisson: 0.25}
@@ -40,8 +49,8 @@ process:
   rest_time: 0.05
   save_interval: 0.001
   contact_times: [0.01, 0.05]   # contacts counted 0.01 s and 0.05 s after matrix removal
-  creation: per-simulator       # as the paper: each code settles its own bed (here from the
-                                # same initial packing); `shared` settles once for both
+  creation: shared              # settled once (in settle_simulator), compacted in both;
+                                # `per-simulator` settles in each code, as the paper
   settle_simulator: liggghts    # who settles the bed when creation is shared
   settling_cohesion: true       # the law acts from creation on, as in the paper
   settling:                     # settle until the bed is at rest (README, "Settling"), then
@@ -58,7 +67,6 @@ psds:                           # reconstructed from the paper: README, "Particl
     count: 556
 
 setups:                         # paper Table 2; tolerance in metres (1.0e-5 = 0.01 mm)
-  - {id: 16, timestep: {MP: 2.0e-6},   rayleigh_percent: 10, tolerance: 1.0e-5, punch_speed: 0.1}
   - {id: 17, timestep: {MP: 2.0e-6},   rayleigh_percent: 10, tolerance: 1.0e-5, punch_speed: 0.5}
 
 laws: [sjkr, sjkr2, linear]

@@ -10,10 +10,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = ROOT / "configs" / "study_2018.yaml"
 DEMO = ROOT / "configs" / "demo.yaml"
+#: The study the tiny test studies are derived from (setups 16 and 17, per-simulator
+#: creation): a fixed test file, so that the tests do not move with the demo.
+TEMPLATE = ROOT / "tests" / "data" / "study_template.yaml"
 #: The shipped configs' ``process.settling`` block (settle until rest).
 SETTLING_BLOCK = re.compile(r"^  settling:[^\n]*\n(?:    [^\n]*\n)+", re.M)
 #: The fixed-time settling line the configs had before it; the tiny test studies
-#: derived from configs/demo.yaml start from it (their own settling times replace 0.1).
+#: derived from TEMPLATE start from it (their own settling times replace 0.1).
 FIXED_SETTLING = ("  settling_time: 0.1            # creation/settling before the punch moves "
                   "(not in the paper)\n")
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import DEMO, fixed_settling
+from conftest import TEMPLATE, fixed_settling
 
 from comparison import jobs as J
 from comparison import laws, results
@@ -70,10 +70,10 @@ TINY = [
 
 
 def tiny_study_text() -> str:
-    text = fixed_settling(DEMO.read_text())
+    text = fixed_settling(TEMPLATE.read_text())
     for pattern, replacement in TINY:
         text, n = re.subn(pattern, replacement, text)
-        assert n >= 1, f"{pattern!r} not in {DEMO.name}"
+        assert n >= 1, f"{pattern!r} not in {TEMPLATE.name}"
     return text
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import DEMO, fixed_settling
+from conftest import TEMPLATE, fixed_settling
 
 from comparison import batch, formats, jobs, results
 from comparison.backends import RunOptions, run_job
@@ -56,7 +56,7 @@ TINY = [
 
 def tiny_study(path: Path, settling: float = 0.02, extra: tuple = ()) -> Path:
     """Write the tiny study to ``path`` (a .yaml file)."""
-    text = fixed_settling(DEMO.read_text())
+    text = fixed_settling(TEMPLATE.read_text())
     for old, new in [*TINY, *extra]:
         assert text.count(old) >= 1, f"{old!r} not in demo.yaml"
         text = text.replace(old, new.replace("{settling}", repr(settling)), 1)

@@ -59,7 +59,7 @@ def test_plan_table_and_filters():
 @pytest.mark.parametrize(("option", "value", "allowed"), [
     ("--law", "bogus", "allowed: sjkr, sjkr2, linear"),
     ("--psd", "UD", "allowed: MP"),
-    ("--setup", "99", "allowed: 16, 17"),
+    ("--setup", "99", "allowed: 17"),
     ("--simulator", "edem", "allowed: yade, liggghts"),
     ("--seed", "7", "allowed: 1, 2"),
 ])

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import DEMO, ROOT, STUDY
+from conftest import DEMO, ROOT, STUDY, TEMPLATE
 from test_cli import cli
 from tiny import tiny_study
 
@@ -42,17 +42,18 @@ def tiny_jobs(tmp_path_factory):
 
 
 def test_a_job_costs_steps_times_particles_times_its_rate():
-    jobs = select(expand(load_study(DEMO)), setup=[17], seed=[1])
+    jobs = select(expand(load_study(TEMPLATE)), setup=[17], seed=[1])  # per-simulator
     table = cost.rate_table(defaults={("yade", None): 1e-6, ("liggghts", None): 1e-7,
                                       ("yade", "sjkr"): 3e-6})
     items = {(it.law, it.simulator): it for it in cost.work_items(jobs, table)}
     assert len(items) == 6 and {it.kind for it in items.values()} == {"job"}
-    # setup 17: 0.1 s settling + 17 mm / 0.5 m/s + 8 mm / 0.5 m/s + 0.05 s = 0.2 s at 2e-6 s
-    assert {it.n_steps for it in items.values()} == {100_000}
+    # setup 17: at most 0.2 s settling + 17 mm / 0.5 m/s + 8 mm / 0.5 m/s + 0.05 s = 0.3 s
+    # at 2e-6 s
+    assert {it.n_steps for it in items.values()} == {150_000}
     assert {it.n_particles for it in items.values()} == {556}
-    assert items["linear", "yade"].seconds == pytest.approx(100_000 * 556 * 1e-6)  # 55.6 s
-    assert items["sjkr", "yade"].seconds == pytest.approx(100_000 * 556 * 3e-6)  # per law
-    assert items["sjkr", "liggghts"].seconds == pytest.approx(5.56)
+    assert items["linear", "yade"].seconds == pytest.approx(150_000 * 556 * 1e-6)  # 83.4 s
+    assert items["sjkr", "yade"].seconds == pytest.approx(150_000 * 556 * 3e-6)  # per law
+    assert items["sjkr", "liggghts"].seconds == pytest.approx(8.34)
 
 
 def test_shared_creation_prices_compaction_and_one_settling_run_per_bed():
@@ -65,12 +66,13 @@ def test_shared_creation_prices_compaction_and_one_settling_run_per_bed():
     # setups 16 and 17 share it, so one settling run per law
     assert len(compaction) == 12 and len(settles) == 3
     assert {it.simulator for it in settles} == {"liggghts"}
-    assert {it.n_steps for it in settles} == {50_000}  # 0.1 s at 2e-6 s
+    # at most 0.2 s at 2e-6 s (settling until rest: max_time)
+    assert {it.n_steps for it in settles} == {100_000}
     setup17 = [it for it in compaction if it.setup == 17]
-    assert {it.n_steps for it in setup17} == {50_000}  # 100 000 minus the settling
+    assert {it.n_steps for it in setup17} == {50_000}  # 150 000 minus the settling
     assert {it.settle_key for it in compaction} == {it.job_id.removeprefix("_settled/")
                                                     for it in settles}
-    assert settles[0].seconds == pytest.approx(50_000 * 556 * 1e-7)
+    assert settles[0].seconds == pytest.approx(100_000 * 556 * 1e-7)
 
 
 def test_rate_lookup_order():

@@ -54,7 +54,7 @@ def test_the_seal_does_not_change_the_job_id(pristine):
     sel, d = pristine
     setup = json.loads((d / "setup.json").read_text())
     assert d.name == sel[0].job_id == setup["job_id"] == J.spec_id(setup["spec"])
-    assert d.name == "5c9acefd10a12742"  # the id README.md's plan example shows
+    assert d.name == "a8c5986be4a0f668"  # the id README.md's plan example shows
     assert set(setup["integrity"]["files"]) == {"particles.txt", "matrix.stl",
                                                 "lower_punch.stl", "upper_punch.stl"}
 

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import DEMO, STUDY
+from conftest import DEMO, ROOT, STUDY, TEMPLATE
 
 from comparison import jobs as J
 from comparison.packing import min_gap
@@ -66,7 +66,7 @@ def test_job_id_is_a_content_hash(broken):
 
 def test_job_id_is_stable():
     """Pinned: a change here means every existing job directory is invalidated."""
-    job = J.select(J.expand(load_study(DEMO)), setup=[16], law=["sjkr2"],
+    job = J.select(J.expand(load_study(TEMPLATE)), setup=[16], law=["sjkr2"],
                    simulator=["liggghts"], seed=[1])[0]
     # d544...: since the demo settles until rest (process.settling); with the fixed
     # settling_time it was 7c8d50a6bbc7d3e9, which that protocol keeps (test_settling.py)
@@ -81,10 +81,14 @@ def hashlib_id(spec):
 
 
 def test_shared_jobs_between_studies():
-    """The demo's jobs are the study's jobs: same content, same id."""
-    demo_ids = {j.job_id for j in J.expand(load_study(DEMO))}
+    """Jobs with the same content have the same id whatever study lists them: the test
+    template's (per-simulator) are the study's, the demo's (shared beds) bulk parity's."""
+    template_ids = {j.job_id for j in J.expand(load_study(TEMPLATE))}
     study_ids = {j.job_id for j in J.expand(load_study(STUDY))}
-    assert demo_ids <= study_ids
+    assert template_ids <= study_ids
+    demo_ids = {j.job_id for j in J.expand(load_study(DEMO))}
+    parity_ids = {j.job_id for j in J.expand(load_study(ROOT / "configs" / "parity.yaml"))}
+    assert len(demo_ids) == 12 and demo_ids <= parity_ids
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import DEMO, FIXED_SETTLING, assert_located, fixed_settling
+from conftest import FIXED_SETTLING, TEMPLATE, assert_located, fixed_settling
 from tiny import tiny_study
 
 from comparison import jobs as J
@@ -108,7 +108,7 @@ def test_settled_setup_moves_matrix_removal_with_the_record(tmp_path):
 
 
 def test_threshold_is_the_ratio_times_the_weight_times_the_diameter():
-    study = load_study(DEMO)
+    study = load_study(TEMPLATE)
     job = J.select(J.expand(study), setup=[17], law=["linear"], simulator=["liggghts"],
                    seed=[1])[0]
     total = 0.0
@@ -129,7 +129,7 @@ def test_threshold_is_the_ratio_times_the_weight_times_the_diameter():
 def test_fixed_settling_keeps_the_old_job_ids(tmp_path):
     """A study with settling_time (no settling key) keeps the ids it had before the key."""
     path = tmp_path / "fixed.yaml"
-    path.write_text(fixed_settling(DEMO.read_text()))
+    path.write_text(fixed_settling(TEMPLATE.read_text()))
     job = J.select(J.expand(load_study(path)), setup=[16], law=["sjkr2"],
                    simulator=["liggghts"], seed=[1])[0]
     assert job.job_id == "7c8d50a6bbc7d3e9"  # the pinned id before process.settling
@@ -155,7 +155,7 @@ BAD = [
 
 @pytest.mark.parametrize(("old", "new", "key", "words"), BAD, ids=[b[2] + b[3] for b in BAD])
 def test_bad_settling_names_file_line_key(broken, old, new, key, words):
-    path = broken(old, new, base=DEMO)
+    path = broken(old, new, base=TEMPLATE)
     with pytest.raises(InputError) as info:
         load_study(path)
     assert_located(info.value, path, key, words)
@@ -163,7 +163,7 @@ def test_bad_settling_names_file_line_key(broken, old, new, key, words):
 
 def test_a_study_without_settling_is_refused(tmp_path):
     path = tmp_path / "none.yaml"
-    path.write_text(fixed_settling(DEMO.read_text()).replace(FIXED_SETTLING, ""))
+    path.write_text(fixed_settling(TEMPLATE.read_text()).replace(FIXED_SETTLING, ""))
     with pytest.raises(InputError, match="exactly one of settling_time") as info:
         load_study(path)
     assert info.value.key == "process"
@@ -390,7 +390,7 @@ def test_escape_check_follows_the_recorded_settling(tmp_path):
 
 
 def test_until_time_settles_exactly_max_time(broken):
-    text_path = broken("    until: rest ", "    until: time ", base=DEMO)
+    text_path = broken("    until: rest ", "    until: time ", base=TEMPLATE)
     text_path.write_text(text_path.read_text().replace("    max_time: 0.2 ",
                                                        "    max_time: 0.01 "))
     study = load_study(text_path)  # min_time 0.02 > max_time is no error: nothing is checked

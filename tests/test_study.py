@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from conftest import DEMO, STUDY, assert_located
 
@@ -34,10 +36,17 @@ def test_study_2018_matches_the_paper(study):
 
 
 def test_demo_is_a_subset_of_the_study(study):
+    """The demo is setup 17 on MP of the study, with one change of protocol: the bed is
+    settled once and compacted in both codes (creation: shared)."""
     demo = load_study(DEMO)
-    assert [s.id for s in demo.setups] == [16, 17]
+    assert [s.id for s in demo.setups] == [17]
+    full = next(s for s in study.setups if s.id == 17)
+    assert demo.setups[0] == dataclasses.replace(full, timestep={"MP": full.timestep["MP"]})
     assert set(demo.psds) == {"MP"} and len(demo.seeds) == 2
-    assert demo.materials == study.materials and demo.process == study.process
+    assert demo.laws == study.laws and demo.simulators == study.simulators
+    assert demo.process.creation == "shared" and study.process.creation == "per-simulator"
+    assert demo.materials == study.materials
+    assert dataclasses.replace(demo.process, creation=study.process.creation) == study.process
     assert demo.psds["MP"] == study.psds["MP"]
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import DEMO, fixed_settling
+from conftest import TEMPLATE, fixed_settling
 
 REPLACEMENTS = [
     ("name: demo", "name: tiny"),
@@ -32,7 +32,7 @@ REPLACEMENTS = [
 
 def tiny_study(directory: Path, extra: list[tuple[str, str]] | None = None) -> Path:
     """Write the tiny study (with optional extra text replacements) and return its path."""
-    text = fixed_settling(DEMO.read_text())
+    text = fixed_settling(TEMPLATE.read_text())
     for old, new in REPLACEMENTS + (extra or []):
         assert old in text, old
         text = text.replace(old, new, 1)

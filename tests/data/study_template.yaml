@@ -1,0 +1,76 @@
+# Test template (not a user config): the study the tests derive their tiny studies from
+# (tests/tiny.py and the backend tests shrink it by text replacements): setups 16 and 17
+# on MP, every law, both simulators, two seeds, each code settling its own bed. It was
+# configs/demo.yaml until the demo became one setup on a shared bed; it stays fixed so
+# that the tests do not move with the demo. The shipped configs are tested directly.
+# Demo: a fast subset of the 2018 die-compaction study (configs/study_2018.yaml).
+# All values SI: metres, seconds, kilograms, pascals, J/m^3.
+# Every job = one setup x one PSD x one law x one simulator x one seed.
+name: demo
+description: >-
+  A fast subset of the 2018 study for the main command: setups 16 and 17 on the
+  monosized PSD, every law, both simulators, two seeds.
+
+materials:                      # paper Table 1
+  material1: {density: 3500, young: 2.5e8, poisson: 0.25}
+  material2: {density: 3000, young: 2.5e8, poisson: 0.25}
+  wall:      {density: 8000, young: 2.0e8, poisson: 0.25}
+mixture: {material1: 0.8, material2: 0.2}   # mass fractions of the particles
+wall_material: wall
+
+interactions:                   # paper §2.2: every pair
+  friction: 0.5                 # static friction coefficient
+  restitution: 0.2
+  rolling_friction: 0.0         # ignored in the study
+  cohesion_energy_density: 3.0e6   # J/m^3, particle-particle only
+  wall_cohesion: false
+
+geometry:                       # paper Figure 1
+  die_diameter: 0.022           # matrix cavity
+  die_height: 0.030             # matrix wall above the lower punch face (not given; > 25 mm)
+  punch_diameter: 0.022
+  initial_gap: 0.025            # upper punch 25 mm above the lower punch at the start
+  axial_divisions: 1
+
+factory:                        # cylindrical factory inside the die, below the upper punch
+  diameter: 0.020               # inside the coarsest (1 mm tolerance, 8-sided) die polygon
+  bottom: 0.0
+  top: 0.025
+  clearance: 2.0e-5             # created particles keep 0.02 mm apart
+
+process:
+  gravity: [0.0, 0.0, -9.81]
+  compaction_gap: 0.008         # punch moves down to an 8 mm gap ...
+  retraction_gap: 0.016         # ... and back up to 16 mm, then the matrix is removed
+  rest_time: 0.05
+  save_interval: 0.001
+  contact_times: [0.01, 0.05]   # contacts counted 0.01 s and 0.05 s after matrix removal
+  creation: per-simulator       # as the paper: each code settles its own bed (here from the
+                                # same initial packing); `shared` settles once for both
+  settle_simulator: liggghts    # who settles the bed when creation is shared
+  settling_cohesion: true       # the law acts from creation on, as in the paper
+  settling:                     # settle until the bed is at rest (README, "Settling"), then
+    until: rest                 # the punch moves; `until: time` settles exactly max_time
+    kinetic_energy_ratio: 1.0e-4  # at rest: kinetic energy <= 1e-4 x sum(m g d) (MP: 2 mm/s rms)
+    check_interval: 0.005       # checked every 5 ms of simulated time ...
+    min_time: 0.02              # ... from 0.02 s on (the pour has started) ...
+    max_time: 0.2               # ... until 0.2 s at the latest (recorded as not at rest)
+
+psds:                           # reconstructed from the paper: README, "Particle lists"
+  MP:
+    diameters: [0.0021]
+    mass_fractions: [1.0]
+    count: 556
+
+setups:                         # paper Table 2; tolerance in metres (1.0e-5 = 0.01 mm)
+  - {id: 16, timestep: {MP: 2.0e-6},   rayleigh_percent: 10, tolerance: 1.0e-5, punch_speed: 0.1}
+  - {id: 17, timestep: {MP: 2.0e-6},   rayleigh_percent: 10, tolerance: 1.0e-5, punch_speed: 0.5}
+
+laws: [sjkr, sjkr2, linear]
+simulators: [yade, liggghts]
+seeds: [1, 2]
+
+margins:                        # equivalence margins of the report (TOST)
+  max_punch_force_percent: 5.0
+  eliminated_contacts_points: 1.0
+  porosity_points: 1.0
