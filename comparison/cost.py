@@ -39,22 +39,22 @@ from comparison.jobs import Job
 
 #: CPU seconds per particle-step, by (simulator, law); law None is the simulator's rate
 #: for any law without its own entry. Measured on this machine kind (2-core VM,
-#: Debian 12, YADE 2023.02a, LIGGGHTS 3.8.0, one thread per job, two jobs at a time
-#: beside other work) as the median over the finished jobs of the campaign
-#: /work/runs/final (configs/demo.yaml and configs/parity.yaml, setup 17, MP, 556
-#: particles, seeds 1-2, 3 jobs per (simulator, law), 9 per simulator; commit b310338).
-#: Re-measure: run a few jobs (`cohesion-study run configs/demo.yaml --out DIR --setup 17
-#: --seed 1 --jobs 2`), then `cohesion-study plan configs/demo.yaml --cost --calibrate DIR`
-#: prints the calibrated rates and how many jobs each came from; copy them here.
+#: Debian 12, YADE 2023.02a, LIGGGHTS 3.8.0, one thread per job, two jobs at a time) as
+#: the median over the finished jobs of `make demo` from a fresh clone (configs/demo.yaml:
+#: setup 17, MP, 556 particles, seeds 1-2, a shared LIGGGHTS-settled bed; 2 jobs per
+#: (simulator, law), 6 per simulator; this version's YADE callback).
+#: Re-measure: run a few jobs (`cohesion-study run configs/demo.yaml --out DIR --jobs 2`),
+#: then `cohesion-study plan configs/demo.yaml --cost --calibrate DIR` prints the
+#: calibrated rates and how many jobs each came from; copy them here.
 DEFAULT_RATES: dict[tuple[str, str | None], float] = {
-    ("liggghts", None): 4.65e-7,
-    ("liggghts", "linear"): 4.65e-7,
-    ("liggghts", "sjkr"): 3.30e-7,
-    ("liggghts", "sjkr2"): 5.76e-7,
-    ("yade", None): 2.02e-5,
-    ("yade", "linear"): 1.58e-5,
-    ("yade", "sjkr"): 2.41e-5,
-    ("yade", "sjkr2"): 2.45e-5,
+    ("liggghts", None): 3.05e-7,
+    ("liggghts", "linear"): 2.82e-7,
+    ("liggghts", "sjkr"): 3.05e-7,
+    ("liggghts", "sjkr2"): 3.21e-7,
+    ("yade", None): 6.71e-6,
+    ("yade", "linear"): 5.69e-6,
+    ("yade", "sjkr"): 6.81e-6,
+    ("yade", "sjkr2"): 6.76e-6,
 }
 #: Where the default rates come from (printed beside them).
 DEFAULT_SOURCE = "defaults (comparison/cost.py)"
