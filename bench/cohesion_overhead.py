@@ -344,7 +344,8 @@ def inner_compacted(inp: Path, out: Path) -> None:
     job.punch.velocity = -float(cfg["punch_speed"])
     states = {}
     for gap in sorted(cfg["gaps"], reverse=True):
-        path = Path(cfg["cache"]) / f"gap-{gap * 1e3:.1f}mm.yade.gz"
+        # cached per job (its id is the content hash of everything the bed depends on)
+        path = Path(cfg["cache"]) / f"gap-{Path(cfg['jobdir']).name}-{gap * 1e3:.1f}mm.yade.gz"
         if not path.exists():
             while job.punch_z() > gap:
                 O.step()
