@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from comparison import results
 from comparison.aggregate import collect
 from comparison.io import write_text_atomic
 
@@ -736,11 +737,15 @@ def _figure_after_removal(ok: pd.DataFrame, out: Path, path: Path) -> bool:
             try:
                 ts = pd.read_csv(ts_path)
                 setup = json.loads((out / row["job_id"] / "setup.json").read_text())
+                # the schedule as run: settling until rest moves the matrix removal
+                setup = results.settled_setup(out / row["job_id"], setup)
             except (OSError, ValueError):
                 continue
             if not set(AFTER_REMOVAL) <= set(ts.columns):
                 continue  # measured before these columns were recorded
-            series.append((row["model"], *after_removal(ts, setup)))
+            sel_ts, times = after_removal(ts, setup)
+            if not sel_ts.empty:
+                series.append((row["model"], sel_ts, times))
         if not series:
             continue
         fig, axes = plt.subplots(len(AFTER_REMOVAL), 1, figsize=(6.5, 8.5), sharex=True)

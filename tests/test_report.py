@@ -326,8 +326,10 @@ def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
     sel = J.select(J.expand(study), setup=[17], psd=["MP"], seed=[1], law=["linear"])
     rows = []
     for job, d, _ in J.prepare(sel, tmp_path):
-        t = np.arange(0.0, 0.2005, 0.001)
-        pd.DataFrame({"time": t, "n_contacts": 1000 + (t > 0.15), "bed_top": 0.014,
+        setup = json.loads((d / "setup.json").read_text())
+        removal = setup["derived"]["matrix_removal_time"]  # no settling record: as planned
+        t = np.arange(0.0, removal + 0.0505, 0.001)
+        pd.DataFrame({"time": t, "n_contacts": 1000 + (t > removal), "bed_top": 0.014,
                       "kinetic_energy": 1e-6 + t}).to_csv(d / "timeseries.csv", index=False)
         rows.append({"job_id": job.job_id, "setup": 17, "psd": "MP", "seed": 1,
                      "creation": None, "model": f"linear/{job.simulator}"})
