@@ -538,8 +538,10 @@ if __name__ == "__main__":
     if "--inner" in sys.argv:
         i = sys.argv.index("--inner")
         inner(Path(sys.argv[i + 1]), Path(sys.argv[i + 2]))
+        sys.exit(0)  # (yade's own end of script can fail after a long run: exit here)
     elif "--inner-compacted" in sys.argv:
         i = sys.argv.index("--inner-compacted")
         inner_compacted(Path(sys.argv[i + 1]), Path(sys.argv[i + 2]))
+        sys.exit(0)
     else:
         sys.exit(outer(sys.argv[1:]))
