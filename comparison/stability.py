@@ -55,8 +55,9 @@ force 49 % below dt/2); at 0.2 m/s dt = 3.125e-6 s from 12 mm (``eta`` 24, max f
 below dt/2). The tiny test die (24 spheres, 0.5 m/s): 1e-6 and 2e-6 s stable (sustained
 ``eta`` <= 0.05); 4e-6, 5e-6 and 6.25e-6 s flagged (sustained ``eta`` 3.2-8.3, max force
 63-74 % below dt = 1e-6 s); 1e-5 s blows apart within a row (``eta`` 6e3) and loses
-particles. YADE: the tiny die stable at 2e-6 s (``eta`` <= 0.11), flagged at 6.25e-6 s
-(``eta`` 67); the MP bed at 0.2 m/s stable at 2e-6 s (``eta`` <= 0.15), flagged from
+particles. YADE: the tiny die stable at 2e-6 s (``eta`` <= 0.11); at 6.25e-6 s at the edge
+(``eta`` 51-170: flagged or not by round-off), flagged at 6.76e-6 s (``eta`` 250);
+the MP bed at 0.2 m/s stable at 2e-6 s (``eta`` <= 0.15), flagged from
 12.4 mm at 3.125e-6 s (``eta`` 143, 71 % spin at the peak; max force 47 % below dt/2).
 """
 

@@ -174,7 +174,7 @@ def test_benchmark(tmp_path):
     """bench/cohesion_overhead.py, shrunk to seconds: its yade runs on loopback too."""
     cmd = [sys.executable, str(ROOT / "bench" / "cohesion_overhead.py"), "--psd", "MP",
            "--steps", "10", "--reps", "1", "--warmup", "10", "--settle-max-steps", "200",
-           "--out", str(tmp_path)]
+           "--settled-only", "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     with Watch(proc.pid) as watch:

@@ -216,13 +216,21 @@ def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_jobs, sim
     assert row["peak_kinetic_energy"] == pytest.approx(res["peak_kinetic_energy"], rel=1e-12)
 
 
+#: A timestep at which the tiny bed spins up in each code. LIGGGHTS: 6.25e-6 s (setup 6's
+#: MP timestep, 29 % Rayleigh). YADE sits at the edge there: whether the flag trips depends
+#: on round-off (two versions of the callback that agree to 3.5e-9 in max force at 2e-6 s
+#: gave eta 170, flagged, and eta 51, not flagged), so YADE's is 5e-4/74 s = 6.76e-6 s
+#: (31 %, eta 250, flagged); 7.8e-6 s blows the bed apart.
+COARSE_DT = {"liggghts": 6.25e-6, "yade": 5.0e-4 / 74}
+
+
 @pytest.mark.parametrize("simulator", SIMULATORS)
 def test_real_tiny_run_at_setup_6_timestep_is_flagged(tiny_jobs, simulator, tmp_path):
-    """dt = 6.25e-6 s (setup 6's MP timestep, 29 % Rayleigh): the tiny bed spins up."""
+    """A timestep near setup 6's (``COARSE_DT``): the tiny bed spins up and is flagged."""
     jobdir = tmp_path / "coarse"
     shutil.copytree(tiny_jobs[simulator], jobdir)
     setup = json.loads((jobdir / "setup.json").read_text())
-    setup["spec"]["timestep"] = 6.25e-6
+    setup["spec"]["timestep"] = COARSE_DT[simulator]
     (jobdir / "setup.json").write_text(json.dumps(setup))
     res = run_job(jobdir)
     assert res["status"] == "ok", res["failure_reason"]  # finishes: no NaN, no escape
