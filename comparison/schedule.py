@@ -15,8 +15,12 @@ i.e. 0.175 s at 0.2 m/s and 250.05 s at 0.0001 m/s.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+from comparison.formats import SETTLING_FILE
 
 
 @dataclass(frozen=True)
@@ -248,3 +252,35 @@ def settled_row_time(step: int, save_every: int, save_interval: float,
     if step == nominal_step:
         return nominal_time
     return (step // save_every) * save_interval
+
+
+def settling_of(setup: dict[str, Any]) -> SettlingPlan:
+    """The job's settling plan (setup.json's ``derived.settling``); a setup.json from
+    before it settled for the fixed length of its settling stage."""
+    derived = setup["derived"]
+    if "settling" in derived:
+        return SettlingPlan.from_dict(derived["settling"])
+    first = derived["schedule"][0]
+    n = steps(first["end"] - first["start"], float(setup["spec"]["timestep"]))
+    return SettlingPlan("time", n, n, n, None)
+
+
+def start_record(setup: dict[str, Any], initial_state: str | Path) -> dict[str, Any]:
+    """A from_settled run's settling record: the initial state's ``settling.json`` (with
+    ``source``), or, for a state without one, the planned end of settling.
+
+    Raises ValueError (naming the file) for a settling.json that is not a record.
+    """
+    path = Path(initial_state).parent / SETTLING_FILE
+    if path.is_file():
+        try:
+            record = dict(json.loads(path.read_text()))
+            int(record["step"]), float(record["time"])
+        except (ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"{path}: not a settling record: {err}") from None
+        return {**record, "source": str(path)}
+    sp = settling_of(setup)
+    first = setup["derived"]["schedule"][0]
+    return {**settling_record(sp, sp.max_step, None, None, time=float(first["end"]),
+                              simulator="unknown", dt=float(setup["spec"]["timestep"])),
+            "source": None}

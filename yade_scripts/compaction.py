@@ -136,11 +136,12 @@ from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
     TIMESERIES_COLUMNS,
 )
 from comparison.schedule import (  # noqa: E402  (the settling criterion, defined once)
-    SettlingPlan,
     settled_row_time,
     settling_end,
+    settling_of,
     settling_record,
 )
+from comparison.schedule import start_record as schedule_start_record  # noqa: E402
 
 #: Collider Verlet distance in units of the smallest radius. Measured on the demo bed
 #: (556 spheres, compaction): 0.02-0.2 cost the same, YADE's default 0.5 costs 50 % more.
@@ -225,16 +226,6 @@ def parse_options(argv: list[str]) -> argparse.Namespace:
 # ------------------------------------------------------------------ the plan
 
 
-def settling_of(setup: dict[str, Any]) -> SettlingPlan:
-    """The job's settling plan (setup.json's derived.settling); a setup.json from before
-    it settled for the fixed length of its settling stage."""
-    derived = setup["derived"]
-    if "settling" in derived:
-        return SettlingPlan.from_dict(derived["settling"])
-    n = round(derived["schedule"][0]["end"] / float(setup["spec"]["timestep"]))
-    return SettlingPlan("time", n, n, n, None)
-
-
 def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> dict[str, Any]:
     """Steps of every event: stage boundaries, saves, snapshots; pure arithmetic.
 
@@ -311,21 +302,11 @@ def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> d
 
 
 def start_record(setup: dict[str, Any], initial_state: Path) -> dict[str, Any]:
-    """A from_settled run's settling record: the initial state's settling.json (with
-    ``source``), or, for a state without one, the planned end of settling."""
-    path = Path(initial_state).parent / SETTLING_FILE
-    if path.is_file():
-        try:
-            record = dict(json.loads(path.read_text()))
-            int(record["step"]), float(record["time"])
-        except (ValueError, KeyError, TypeError) as err:
-            raise InputProblem(f"{path}: not a settling record: {err}") from None
-        return {**record, "source": str(path)}
-    sp = settling_of(setup)
-    end = float(setup["derived"]["schedule"][0]["end"])
-    rec = settling_record(sp, sp.max_step, None, None, time=end, simulator="unknown",
-                          dt=float(setup["spec"]["timestep"]))
-    return {**rec, "source": None}
+    """A from_settled run's settling record (:func:`comparison.schedule.start_record`)."""
+    try:
+        return schedule_start_record(setup, initial_state)
+    except ValueError as err:
+        raise InputProblem(str(err)) from None
 
 
 def stage_at(stages: list[dict[str, Any]], step: int) -> dict[str, Any]:

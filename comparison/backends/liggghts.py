@@ -80,7 +80,6 @@ time holds the settled bed's wall forces and all output times match a ``full`` r
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -92,14 +91,20 @@ import numpy as np
 import pandas as pd
 
 from comparison import liggghts_render as lr
-from comparison import results
+from comparison import results, schedule
 from comparison.backends import SETTLED_FILE, RunOptions
 from comparison.contact.liggghts_backend import parse_dump
 from comparison.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS, SETTLING_FILE
 from comparison.io import write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, STL_FILES
-from comparison.schedule import SettlingPlan, settled_row_time, settling_end, settling_record
+from comparison.schedule import (
+    SettlingPlan,
+    settled_row_time,
+    settling_end,
+    settling_of,
+    settling_record,
+)
 from comparison.schedule import steps as stage_steps
 from comparison.simulators import run_liggghts, version
 
@@ -198,17 +203,6 @@ class Plan:
         """Output steps: the multiples of ``every`` in [first_step, last_step]."""
         start = -(-self.first_step // self.every) * self.every
         return np.arange(start, self.last_step + 1, self.every, dtype=np.int64)
-
-
-def settling_of(setup: dict[str, Any]) -> SettlingPlan:
-    """The job's settling plan; a setup.json from before ``derived.settling`` settled
-    for the fixed length of its settling stage."""
-    derived = setup["derived"]
-    if "settling" in derived:
-        return SettlingPlan.from_dict(derived["settling"])
-    first = derived["schedule"][0]
-    n = stage_steps(first["end"] - first["start"], float(setup["spec"]["timestep"]))
-    return SettlingPlan("time", n, n, n, None)
 
 
 def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> Plan:
@@ -834,25 +828,15 @@ def _csv(frame: pd.DataFrame) -> str:
 
 
 def start_record(setup: dict[str, Any], options: RunOptions) -> dict[str, Any] | None:
-    """A from_settled run's settling record: its initial state's ``settling.json``
-    (with ``source``), or, for a state without one, the planned end of settling."""
+    """A from_settled run's settling record (:func:`comparison.schedule.start_record`)."""
     if options.mode != "from_settled":
         return None
     if options.initial_state is None:
         raise InputError("mode from_settled needs options.initial_state (a settled.csv)")
-    path = Path(options.initial_state).parent / SETTLING_FILE
-    if path.is_file():
-        try:
-            record = dict(json.loads(path.read_text()))
-            int(record["step"]), float(record["time"])
-        except (ValueError, KeyError, TypeError) as err:
-            raise ReadError(f"{path}: not a settling record: {err}") from None
-        return {**record, "source": str(path)}
-    sp = settling_of(setup)
-    first = setup["derived"]["schedule"][0]
-    return {**settling_record(sp, sp.max_step, None, None, time=float(first["end"]),
-                              simulator="unknown", dt=float(setup["spec"]["timestep"])),
-            "source": None}
+    try:
+        return schedule.start_record(setup, options.initial_state)
+    except ValueError as err:
+        raise ReadError(str(err)) from None
 
 
 def _check_energies(blocks: list[pd.DataFrame], steps: list[int]) -> dict[int, float]:
