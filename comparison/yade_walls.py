@@ -585,9 +585,7 @@ class MeshGroup:
         """The contacts of every active wall (``triangle`` indexes :attr:`topo`)."""
         s, t, wall, geom = self._candidates(x, radius)
         offsets = np.array([w.offset for w in self.walls]).reshape(-1, 3)
-        c, rows = find_contacts(
-            self.topo, self.n_surfaces, x, radius, s, t, geom, offsets[wall]
-        ) if s.size else (_empty_contacts(), np.zeros(0, np.int64))  # fmt: skip
+        c, rows = find_contacts(self.topo, self.n_surfaces, x, radius, s, t, geom, offsets[wall])
         self._wall_of_contact = wall[rows]
         return c
 
