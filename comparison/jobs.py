@@ -41,7 +41,7 @@ from comparison.particles import (
 from comparison.schedule import Schedule, SettlingPlan, punch_schedule, steps
 from comparison.schedule import settling_plan as _settling_plan
 from comparison.schema import to_plain
-from comparison.study import Setup, Study
+from comparison.study import Setup, Study, included
 
 #: Bumped whenever the meaning of a resolved setup changes (invalidates job ids).
 SCHEMA_VERSION = 1
@@ -185,7 +185,8 @@ def spec_id(spec: dict[str, Any]) -> str:
 
 
 def expand(study: Study) -> list[Job]:
-    """Every job: setups × PSDs × laws × simulators × seeds, in that nesting order."""
+    """Every job: setups × PSDs × laws × simulators × seeds, in that nesting order,
+    those the study's ``include`` rules select (no rules: all)."""
     return [
         Job(study, setup, psd, law, sim, seed)
         for setup in study.setups
@@ -193,6 +194,7 @@ def expand(study: Study) -> list[Job]:
         for law in study.laws
         for sim in study.simulators
         for seed in study.seeds
+        if included(study, setup.id, psd, law, sim, seed)
     ]
 
 

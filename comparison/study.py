@@ -255,6 +255,25 @@ class Margins:
 
 
 @dataclass(frozen=True)
+class Selection:
+    """One rule of ``include``: the jobs whose values are in every list it gives."""
+
+    setups: tuple[int, ...] | None = spec("setup ids (absent: every setup)", default=None)
+    psds: tuple[str, ...] | None = spec("PSD names (absent: every PSD)", default=None)
+    laws: tuple[LawName, ...] | None = spec("cohesion laws (absent: every law)", default=None)
+    simulators: tuple[SimulatorName, ...] | None = spec(
+        "simulators (absent: both)", default=None)
+    seeds: tuple[int, ...] | None = spec("seeds (absent: every seed)", default=None)
+    note: str = spec("why the rule is there; the report shows it", default="")
+
+    def matches(self, setup: int, psd: str, law: str, simulator: str, seed: int) -> bool:
+        """Whether a job with these values falls under this rule."""
+        return all(allowed is None or value in allowed for value, allowed in (
+            (setup, self.setups), (psd, self.psds), (law, self.laws),
+            (simulator, self.simulators), (seed, self.seeds)))
+
+
+@dataclass(frozen=True)
 class Study:
     """A whole study: every job is one setup × PSD × law × simulator × seed."""
 
@@ -284,6 +303,10 @@ class Study:
         "linear: hertz)", default_factory=FrozenDict,
     )
     margins: Margins = spec("equivalence margins", default_factory=Margins)
+    include: tuple[Selection, ...] = spec(
+        "which jobs of setups x psds x laws x simulators x seeds run: those matching any "
+        "rule (absent: every job), e.g. the slow punch speeds in LIGGGHTS only",
+        default=())
     #: The file the study was loaded from (not a key; not part of equality).
     source: str = dataclasses.field(default="", init=False, compare=False, repr=False)
 
@@ -333,6 +356,34 @@ def _cross_checks(s: Study, doc: Located) -> None:
     for name, psd in s.psds.items():
         _check_psd(name, psd, doc)
     _check_setups(s, doc)
+    _check_include(s, doc)
+
+
+def _check_include(s: Study, doc: Located) -> None:
+    known = {"setups": [x.id for x in s.setups], "psds": list(s.psds), "laws": list(s.laws),
+             "simulators": list(s.simulators), "seeds": list(s.seeds)}
+    for i, rule in enumerate(s.include):
+        for key, allowed in known.items():
+            for j, value in enumerate(getattr(rule, key) or ()):
+                if value not in allowed:
+                    raise doc.error(("include", i, key, j), f"{value!r} is not among the "
+                                    f"study's {key}", fix="use one of: "
+                                    + ", ".join(str(a) for a in allowed))
+    if s.include and not any(rule.matches(*values) for values in _matrix(s)
+                             for rule in s.include):
+        raise doc.error(("include",), "no job matches any rule",
+                        fix="widen a rule or remove `include` to run every job")
+
+
+def _matrix(s: Study) -> list[tuple[int, str, str, str, int]]:
+    return [(x.id, psd, law, sim, seed) for x in s.setups for psd in s.psds
+            for law in s.laws for sim in s.simulators for seed in s.seeds]
+
+
+def included(s: Study, setup: int, psd: str, law: str, simulator: str, seed: int) -> bool:
+    """Whether a job of the study's matrix runs (``include``; no rules: every job)."""
+    return not s.include or any(r.matches(setup, psd, law, simulator, seed)
+                                for r in s.include)
 
 
 def _check_geometry(s: Study, doc: Located) -> None:

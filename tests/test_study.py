@@ -50,6 +50,36 @@ def test_demo_is_a_subset_of_the_study(study):
     assert demo.psds["MP"] == study.psds["MP"]
 
 
+def test_include_selects_the_jobs_of_any_rule(broken):
+    from comparison.jobs import expand
+
+    path = broken("seeds: [1, 2, 3]", "seeds: [1, 2, 3]\ninclude:\n"
+                  "  - {simulators: [liggghts], setups: [16, 17], psds: [MP]}\n"
+                  "  - {simulators: [yade], setups: [17], psds: [MP, UD], seeds: [1],"
+                  " laws: [sjkr]}")
+    got = {(j.setup.id, j.psd, j.law, j.simulator, j.seed) for j in expand(load_study(path))}
+    want = {(x, "MP", law, "liggghts", seed) for x in (16, 17)
+            for law in ("sjkr", "sjkr2", "linear") for seed in (1, 2, 3)}
+    want |= {(17, psd, "sjkr", "yade", 1) for psd in ("MP", "UD")}
+    assert got == want
+
+
+def test_include_does_not_change_job_ids(study, broken):
+    from comparison.jobs import expand
+
+    path = broken("seeds: [1, 2, 3]", "seeds: [1, 2, 3]\ninclude:\n  - {setups: [17]}")
+    narrowed = {j.job_id for j in expand(load_study(path))}
+    assert narrowed == {j.job_id for j in expand(study) if j.setup.id == 17}
+
+
+def test_include_matching_no_job_is_an_error(broken):
+    path = broken("seeds: [1, 2, 3]", "seeds: [1, 2, 3]\ninclude:\n"
+                  "  - {setups: [], simulators: [yade]}")
+    with pytest.raises(InputError) as info:
+        load_study(path)
+    assert_located(info.value, path, "include", "no job matches")
+
+
 def test_objects_are_frozen(study):
     with pytest.raises(AttributeError):
         study.name = "x"
@@ -110,6 +140,12 @@ BAD = [
      "allowed"),
     ("{id: 2, ", "{id: 1, ", "setups[1].id", "repeats"),
     ("name: ramirez-aragon-2018\n", "", "name", "missing required key"),
+    ("seeds: [1, 2, 3]", "seeds: [1, 2, 3]\ninclude:\n  - {setups: [17, 18]}",
+     "include[0].setups[1]", "not among the study's setups"),
+    ("seeds: [1, 2, 3]", "seeds: [1, 2, 3]\ninclude:\n  - {simulators: [edem]}",
+     "include[0].simulators[0]", "allowed"),
+    ("seeds: [1, 2, 3]", "seeds: [1, 2, 3]\ninclude:\n  - {psds: [MP], setupz: [1]}",
+     "include[0].setupz", "unknown key"),
 ]
 
 

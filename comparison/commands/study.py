@@ -113,9 +113,12 @@ def _validate(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     check_packings(study)
     n = len(expand(study))
+    total = (len(study.setups) * len(study.psds) * len(study.laws) * len(study.simulators)
+             * len(study.seeds))
+    rules = f", {n} of them selected by `include`" if study.include else ""
     print(f"{args.study}: valid — {len(study.setups)} setups × {len(study.psds)} PSDs × "
           f"{len(study.laws)} laws × {len(study.simulators)} simulators × "
-          f"{len(study.seeds)} seeds = {n} jobs")
+          f"{len(study.seeds)} seeds = {total} jobs{rules}")
     return 0
 
 
