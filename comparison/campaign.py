@@ -43,6 +43,29 @@ class CampaignSummary:
     failed: int
 
 
+#: The study a campaign directory was last run with (``run`` writes it).
+CAMPAIGN_FILE = "campaign.json"
+
+
+def record_campaign(out: Path, study_path: Path, study: object) -> None:
+    """Write ``out/campaign.json``: the study file's path and the study as loaded."""
+    from comparison.io import write_json_atomic
+    from comparison.schema import to_plain
+
+    write_json_atomic(out / CAMPAIGN_FILE, {"study_file": str(study_path),
+                                            "study": to_plain(study)})
+
+
+def campaign_study(out: Path) -> dict[str, Any] | None:
+    """The study ``out/campaign.json`` records (plain data), or None without one."""
+    try:
+        data = json.loads((Path(out) / CAMPAIGN_FILE).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    study = data.get("study") if isinstance(data, dict) else None
+    return study if isinstance(study, dict) else None
+
+
 def job_status(jobdir: Path) -> str:
     """``ok``, ``failed`` or ``missing`` (not run yet, or killed before the end)."""
     return job_status_file(jobdir / results.RESULTS_FILE)

@@ -18,9 +18,11 @@ from conftest import STUDY
 
 from comparison import jobs as J
 from comparison.aggregate import collect
-from comparison.report import Margins, equivalence_table, ok_jobs, paper_findings, tost
 from comparison.report import write_report as report
-from comparison.study import load_study
+from comparison.report.data import ok_jobs
+from comparison.report.findings import paper_findings
+from comparison.report.stats import equivalence_table, tost
+from comparison.study import Margins, load_study
 
 
 def test_tost_verdicts():
@@ -172,15 +174,28 @@ def test_equivalence_finds_the_papers_pairs(campaign):
 
 def test_paper_findings(campaign):
     out, _ = campaign
-    found = {f.statement: f for f in paper_findings(ok_jobs(collect(out)))}
-    assert found["SJKR2 and linear cohesion max forces differ by < 150 N"].verdict == "agree"
-    assert found["SJKR max forces differ from the other laws by > 250 N"].verdict == "agree"
-    elim = found["mean eliminated contacts > 3 % for SJKR and < 1.5 % for the others"]
-    assert elim.verdict == "agree"
-    assert found["max force order MP > UD > ND; cost order MP < ND < UD"].verdict == \
-        "not testable"
-    por = found["porosities of §3.4 (setup 16; within 2 points)"]
-    assert por.verdict == "disagree" and "paper 54.5" in por.evidence
+    found = {(f.statement, f.simulator): f for f in paper_findings(ok_jobs(collect(out)))}
+    for sim in ("liggghts", "yade"):
+        assert found[("Fig. 8a: SJKR2 and linear max forces differ by < 150 N", sim)].verdict \
+            == "agree"
+        assert found[("Fig. 8a: SJKR's max force exceeds the others' by > 250 N", sim)]\
+            .verdict == "agree"
+        elim = found[("Fig. 8b: mean eliminated contacts > 3 % for SJKR, < 1.5 % for SJKR2 "
+                      "and linear", sim)]
+        assert elim.verdict == "agree" and elim.evidence.startswith("MP: sjkr ")
+        assert found[("§3.4: max force MP > UD > ND", sim)].verdict == "not testable"
+        assert "needs the MP, UD and ND" in found[("§3.4: cost MP < ND < UD", sim)].evidence
+        por = found[("§3.4: porosity 54.5 → 44.7 % (MP; setup 16), some definition within 2 "
+                     "points", sim)]
+        assert por.verdict == "disagree" and por.evidence.startswith("setup 16")
+        speed = found[("Fig. 7a: no relationship between punch speed and max force", sim)]
+        assert speed.verdict == "not testable"  # two speeds only (setups 16, 17)
+        assert found[("Fig. 5a: max force flat up to ~15 % Rayleigh, falling beyond", sim)]\
+            .verdict == "not testable"
+    pairing = [f for f in found.values() if "the paper's pairing" in f.statement]
+    assert {f.simulator for f in pairing} == {"sjkr2/liggghts vs linear/yade",
+                                              "sjkr2/yade vs linear/liggghts"}
+    assert all(f.verdict == "agree" for f in pairing)
 
 
 def test_report_folder_is_self_contained(campaign):
@@ -211,7 +226,7 @@ def _parity_frame(rows):
 
 
 def test_cross_simulator_differences_by_hand():
-    from comparison.report import cross_simulator, settling_effect
+    from comparison.report.parity import cross_simulator, settling_effect
 
     ok = _parity_frame([
         ("shared", 17, "MP", "linear", 1, "liggghts", 4000.0, -1.0, 22.0),
@@ -241,7 +256,7 @@ def test_cross_simulator_differences_by_hand():
 
 
 def test_cross_simulator_needs_both_simulators():
-    from comparison.report import cross_simulator, settling_effect
+    from comparison.report.parity import cross_simulator, settling_effect
 
     ok = _parity_frame([("shared", 17, "MP", "linear", 1, "yade", 1.0, 0.0, 20.0)])
     assert cross_simulator(ok).empty
@@ -264,7 +279,7 @@ def _porosity_jobs(nominal_final: float = 11.24) -> pd.DataFrame:
 
 
 def test_porosity_table_puts_each_definition_next_to_the_paper():
-    from comparison.report import POROSITIES, porosity_table
+    from comparison.report.porosity import POROSITIES, porosity_table
 
     t = porosity_table(_porosity_jobs()).set_index("definition")
     assert set(t.index) == set(POROSITIES) - {"porosity_compact_in_die"}  # no such column
@@ -277,7 +292,7 @@ def test_porosity_table_puts_each_definition_next_to_the_paper():
 
 
 def test_porosity_arithmetic_by_hand():
-    from comparison.report import porosity_arithmetic, porosity_table
+    from comparison.report.porosity import porosity_arithmetic, porosity_table
 
     ok = _porosity_jobs()
     (text,) = porosity_arithmetic(ok, porosity_table(ok))
@@ -307,7 +322,7 @@ def test_report_has_the_porosity_section(campaign):
 
 
 def test_after_removal_starts_at_matrix_removal():
-    from comparison.report import after_removal
+    from comparison.report.figures import after_removal
 
     ts = pd.DataFrame({"time": [0.148, 0.149, 0.15, 0.151, 0.2],
                        "n_contacts": [5, 6, 7, 8, 9]})
@@ -320,7 +335,7 @@ def test_after_removal_starts_at_matrix_removal():
 
 
 def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
-    from comparison.report import _figure_after_removal
+    from comparison.report.figures import figure_after_removal
 
     study = load_study(STUDY)
     sel = J.select(J.expand(study), setup=[17], psd=["MP"], seed=[1], law=["linear"])
@@ -334,10 +349,10 @@ def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
         rows.append({"job_id": job.job_id, "setup": 17, "psd": "MP", "seed": 1,
                      "creation": None, "model": f"linear/{job.simulator}"})
     ok = pd.DataFrame(rows)
-    assert _figure_after_removal(ok, tmp_path, tmp_path / "a.png")
+    assert figure_after_removal(ok, tmp_path, tmp_path / "a.png")
     assert (tmp_path / "a.png").stat().st_size > 1000
     # a series without the columns (measured before they were recorded): nothing drawn
     for r in rows:
         ts = pd.read_csv(tmp_path / r["job_id"] / "timeseries.csv")
         ts.drop(columns="n_contacts").to_csv(tmp_path / r["job_id"] / "timeseries.csv")
-    assert not _figure_after_removal(ok, tmp_path, tmp_path / "b.png")
+    assert not figure_after_removal(ok, tmp_path, tmp_path / "b.png")

@@ -15,8 +15,8 @@ from test_report import fake_results
 
 from comparison import jobs as J
 from comparison.aggregate import collect
-from comparison.report import ok_jobs
 from comparison.report import write_report as report
+from comparison.report.data import ok_jobs
 from comparison.study import load_study
 
 
@@ -59,7 +59,7 @@ def timestep_campaign(tmp_path_factory):
 
 
 def test_unstable_jobs_are_listed(timestep_campaign):
-    from comparison.report import flagged_unstable, unstable_sentence
+    from comparison.report.stability import flagged_unstable, unstable_sentence
 
     out, ids = timestep_campaign
     ok = ok_jobs(collect(out))
@@ -74,7 +74,7 @@ def test_unstable_jobs_are_listed(timestep_campaign):
 
 
 def test_timestep_convergence_table_and_figure5_paragraph(timestep_campaign):
-    from comparison.report import figure5_paragraph, timestep_convergence
+    from comparison.report.stability import figure5_paragraph, timestep_convergence
 
     out, _ = timestep_campaign
     tc = timestep_convergence(collect(out), out).set_index("setup")

@@ -10,7 +10,6 @@ from pathlib import Path
 from comparison.commands.study import load_jobs
 from comparison.errors import InputError
 
-CAMPAIGN_FILE = "campaign.json"
 #: Printed beside the yade-batch command of ``batch-table`` without ``--run``.
 BATCH_WARNING = ("# WARNING: run by hand, yade-batch serves an HTTP status page on ALL "
                  "interfaces (port 9080+, no authentication, a 'stop job' link) and no "
@@ -107,28 +106,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_reproduce)
 
 
-def _record_campaign(out: Path, study_path: Path, study: object) -> None:
-    from comparison.io import write_json_atomic
-    from comparison.schema import to_plain
-
-    write_json_atomic(out / CAMPAIGN_FILE, {"study_file": str(study_path),
-                                            "study": to_plain(study)})
-
-
-def _margins(out: Path) -> object:
-    from comparison.report import Margins
-
-    try:
-        data = json.loads((out / CAMPAIGN_FILE).read_text())["study"]["margins"]
-        return Margins(**data)
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return Margins()
-
-
 def _run(args: argparse.Namespace) -> int:
     from comparison.aggregate import collect
     from comparison.backends import RunOptions
-    from comparison.campaign import run_campaign
+    from comparison.campaign import record_campaign, run_campaign
     from comparison.cli import EXIT_FAILED, EXIT_OK, EXIT_UNSTABLE
     from comparison.jobs import prepare
 
@@ -145,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
     out = args.out.resolve()
     # verifies every existing job directory (TamperedJob, exit 2) before anything is written
     list(prepare(jobs, out))
-    _record_campaign(out, args.study, study)
+    record_campaign(out, args.study, study)
     summary = run_campaign(
         jobs, out, workers=args.jobs, executor=args.executor, scheduler=args.scheduler,
         options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk),
@@ -170,7 +151,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.report:
         from comparison.report import write_report
 
-        print(f"report: {write_report(out, _margins(out))}")
+        print(f"report: {write_report(out)}")
     return code
 
 
@@ -282,7 +263,7 @@ def _report(args: argparse.Namespace) -> int:
 
     _need_dir(args.dir)
     _verify_campaign(args.dir)
-    print(write_report(args.dir, _margins(args.dir)))
+    print(write_report(args.dir))
     return 0
 
 
