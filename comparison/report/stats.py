@@ -110,7 +110,8 @@ def same_law_across_simulators(eq: pd.DataFrame) -> pd.DataFrame:
     for law in law_order(sel["law_a"]):
         g = sel[sel["law_a"] == law].copy()
         if (g["simulator_a"] == "liggghts").all():  # a − b is LIGGGHTS − YADE: flip
-            g[["mean_diff", "ci_low", "ci_high"]] = -g[["mean_diff", "ci_high", "ci_low"]].values
+            flipped = 0.0 - g[["mean_diff", "ci_high", "ci_low"]].to_numpy()  # no "-0"
+            g[["mean_diff", "ci_low", "ci_high"]] = flipped
         rows.append({"law": law, **_verdicts(g)})
     return pd.DataFrame(rows)
 
