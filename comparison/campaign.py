@@ -48,21 +48,30 @@ CAMPAIGN_FILE = "campaign.json"
 
 
 def record_campaign(out: Path, study_path: Path, study: object) -> None:
-    """Write ``out/campaign.json``: the study file's path and the study as loaded."""
+    """Write ``out/campaign.json``: the study file's path, the study as loaded and the
+    command line that ran it."""
+    import shlex
+
     from comparison.io import write_json_atomic
     from comparison.schema import to_plain
 
-    write_json_atomic(out / CAMPAIGN_FILE, {"study_file": str(study_path),
-                                            "study": to_plain(study)})
+    write_json_atomic(out / CAMPAIGN_FILE, {
+        "study_file": str(study_path), "study": to_plain(study),
+        "command": shlex.join(["cohesion-study", *sys.argv[1:]])})
 
 
-def campaign_study(out: Path) -> dict[str, Any] | None:
-    """The study ``out/campaign.json`` records (plain data), or None without one."""
+def campaign_record(out: Path) -> dict[str, Any] | None:
+    """``out/campaign.json`` (study file, study, command), or None without one."""
     try:
         data = json.loads((Path(out) / CAMPAIGN_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    study = data.get("study") if isinstance(data, dict) else None
+    return data if isinstance(data, dict) else None
+
+
+def campaign_study(out: Path) -> dict[str, Any] | None:
+    """The study ``out/campaign.json`` records (plain data), or None without one."""
+    study = (campaign_record(out) or {}).get("study")
     return study if isinstance(study, dict) else None
 
 

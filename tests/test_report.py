@@ -356,3 +356,23 @@ def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
         ts = pd.read_csv(tmp_path / r["job_id"] / "timeseries.csv")
         ts.drop(columns="n_contacts").to_csv(tmp_path / r["job_id"] / "timeseries.csv")
     assert not figure_after_removal(ok, tmp_path, tmp_path / "b.png")
+
+
+def test_gallery_copies_the_report_and_writes_its_provenance(campaign, tmp_path):
+    from comparison.campaign import record_campaign
+    from comparison.report.gallery import markdown_table, write_gallery
+
+    out, _ = campaign
+    record_campaign(out, STUDY, load_study(STUDY))
+    dest = tmp_path / "gallery"
+    readme = write_gallery(out, dest, "cohesion-study report X --gallery Y").read_text()
+    assert "`cohesion-study report X --gallery Y`" in readme
+    assert "the campaign: `cohesion-study" in readme and "cores" in readme
+    assert "| git commit |" in readme and "### (a) Is each law the same in both codes?" in readme
+    for name in re.findall(r"\]\(([^)]+)\)", readme):  # every link and image is there
+        assert (dest / name).is_file(), name
+    assert (dest / "index.html").is_file() and (dest / "findings.csv").is_file()
+    assert "Fig. 8a" in (dest / "findings.csv").read_text()
+    table = markdown_table(pd.DataFrame({"a": [1.5, math.nan], "b": ["x|y", "z"]}),
+                           {"a": "{:.2f}"})
+    assert table.splitlines() == ["| a | b |", "|---|---|", "| 1.50 | x\\|y |", "| – | z |"]

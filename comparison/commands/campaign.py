@@ -93,6 +93,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="write DIR/report/index.html with its figures",
                        formatter_class=HelpFormatter)
     p.add_argument("dir", type=Path, help="campaign directory (the --out of run)")
+    p.add_argument("--gallery", type=Path, metavar="DEST",
+                   help="also copy the report into DEST with a README.md giving the commands, "
+                   "date, versions and machine that produced it (docs/gallery/ is one)")
     p.set_defaults(func=_report)
 
     p = sub.add_parser("reproduce", help="re-run a finished job and compare with its record",
@@ -263,6 +266,14 @@ def _report(args: argparse.Namespace) -> int:
 
     _need_dir(args.dir)
     _verify_campaign(args.dir)
+    if args.gallery:
+        import shlex
+
+        from comparison.report.gallery import write_gallery
+
+        command = shlex.join(["cohesion-study", *sys.argv[1:]])
+        print(write_gallery(args.dir, args.gallery, command))
+        return 0
     print(write_report(args.dir))
     return 0
 

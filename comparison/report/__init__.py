@@ -11,6 +11,7 @@ findings in :mod:`comparison.report.findings`, the figures' conventions in
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -38,7 +39,7 @@ from comparison.report.stats import (
 )
 from comparison.study import Margins
 
-__all__ = ["REPORT_DIR", "write_report"]
+__all__ = ["REPORT_DIR", "Report", "build", "render_html", "write_report"]
 
 #: The figures: file -> caption.
 FIGURE_CAPTIONS = {
@@ -67,102 +68,148 @@ def _margins(study: dict | None) -> Margins:
         return Margins()
 
 
-def write_report(out: Path, margins: Margins | None = None) -> Path:
-    """Write ``out/report/index.html`` with its figures and tables; returns the HTML path.
+@dataclass
+class Report:
+    """What the page says, built once (:func:`build`) and rendered as HTML here or as the
+    gallery's markdown (:mod:`comparison.report.gallery`)."""
 
-    ``margins`` default to the study's that ``out/campaign.json`` records."""
+    out: Path
+    title: str
+    description: str
+    provenance: pd.DataFrame
+    jobs: str
+    setups: pd.DataFrame
+    materials: str
+    answer_a: pd.DataFrame = field(default_factory=pd.DataFrame)
+    answer_b: pd.DataFrame = field(default_factory=pd.DataFrame)
+    margins: str = ""
+    caveats: list[str] = field(default_factory=list)
+    figures: list[tuple[str, str]] = field(default_factory=list)
+    findings: pd.DataFrame = field(default_factory=pd.DataFrame)
+    details: list[str] = field(default_factory=list)  # HTML sections after the findings
+    files: list[str] = field(default_factory=list)  # tables beside the page
+
+    @property
+    def folder(self) -> Path:
+        """``out/report``."""
+        return self.out / REPORT_DIR
+
+
+def build(out: Path, margins: Margins | None = None) -> Report:
+    """Collect the campaign, write the figures and CSV tables into ``out/report`` and return
+    what the page says. ``margins`` default to the study's (``out/campaign.json``)."""
     out = Path(out)
     study = campaign_study(out)
     margins = margins or _margins(study)
     df = collect(out)
-    report = out / REPORT_DIR
-    report.mkdir(parents=True, exist_ok=True)
+    folder = out / REPORT_DIR
+    folder.mkdir(parents=True, exist_ok=True)
     ok = ok_jobs(df)
-    flags = flagged_unstable(ok) if len(ok) else pd.Series(dtype=bool)
-    title = (study or {}).get("name") or out.name
-    body = [f"<h1>{escape(title)}: YADE against LIGGGHTS, law against law</h1>"]
-    if study and study.get("description"):
-        body.append(paragraph(study["description"]))
-    body.append("<h2>Provenance</h2>" + table(page.provenance(df, study)))
     counts = df["status"].value_counts().to_dict() if len(df) else {}
-    body.append(paragraph("Jobs: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
-                          + f" (of {len(df)})."))
-    if len(df):
-        body.append("<h2>Setups</h2>" + table(page.setups_table(df, study), {
-            "punch speed (m/s)": "{:g}", "tolerance (mm)": "{:g}", "% Rayleigh": "{:g}"})
-            + paragraph(page.materials_sentence(df, study)))
-    if ok.empty:
-        body.append("<p>No finished jobs.</p>")
-    else:
-        body.append(_analysis(ok, df, out, report, study, margins, flags))
+    rep = Report(
+        out=out, title=(study or {}).get("name") or out.name,
+        description=(study or {}).get("description", ""),
+        provenance=page.provenance(df, study),
+        jobs="Jobs: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        + f" (of {len(df)}).",
+        setups=page.setups_table(df, study) if len(df) else pd.DataFrame(),
+        materials=page.materials_sentence(df, study) if len(df) else "",
+    )
+    if len(ok):
+        _analyse(rep, ok, df, study, margins)
     bad = df[df["status"] != "ok"] if len(df) else df
     if len(bad):
-        body.append("<h2>Failed and missing jobs</h2><p>Listed, never dropped:</p>" + table(
-            bad[["job_id", "setup", "psd", "law", "simulator", "seed", "status",
-                 "failure_reason"]].fillna("")))
+        rep.details.append("<h2>Failed and missing jobs</h2><p>Listed, never dropped:</p>"
+                           + table(bad[["job_id", "setup", "psd", "law", "simulator", "seed",
+                                        "status", "failure_reason"]].fillna("")))
+    write_text_atomic(folder / "results.csv", df.to_csv(index=False))
+    rep.files = ["results.csv"] + [n for n in ("equivalence.csv", "parity.csv", "summary.csv",
+                                               "findings.csv") if (folder / n).exists()]
+    return rep
+
+
+def write_report(out: Path, margins: Margins | None = None) -> Path:
+    """Write ``out/report/index.html`` with its figures and tables; returns the HTML path."""
+    return render_html(build(out, margins))
+
+
+def render_html(rep: Report) -> Path:
+    """Write ``index.html`` of a built report; returns its path."""
+    body = [f"<h1>{escape(rep.title)}: YADE against LIGGGHTS, law against law</h1>"]
+    if rep.description:
+        body.append(paragraph(rep.description))
+    body.append("<h2>Provenance</h2>" + table(rep.provenance) + paragraph(rep.jobs))
+    if len(rep.setups):
+        body.append("<h2>Setups</h2>" + table(rep.setups, SETUP_FORMATS)
+                    + paragraph(rep.materials))
+    if rep.findings.empty:
+        body.append("<p>No finished jobs.</p>")
+    else:
+        body.append(page.answers(rep.answer_a, rep.answer_b) + paragraph(rep.margins, "note"))
+        body.append(page.caveat_list(rep.caveats))
+        body.append("<h2>Figures</h2>" + "".join(figure(n, c) for n, c in rep.figures))
+        body.append("<h2>The paper's findings, tested per simulator</h2>"
+                    + paragraph(FINDINGS_NOTE, "note") + table(rep.findings))
+    body += rep.details
     body.append(page.glossary())
-    write_text_atomic(report / "results.csv", df.to_csv(index=False))
-    links = ["results.csv"] + [n for n in ("equivalence.csv", "parity.csv", "summary.csv")
-                               if (report / n).exists()]
-    body.append("<p>Data: " + ", ".join(f'<a href="{n}">{n}</a>' for n in links)
+    body.append("<p>Data: " + ", ".join(f'<a href="{n}">{n}</a>' for n in rep.files)
                 + " (results.csv: one row per job).</p>")
-    path = report / "index.html"
-    write_text_atomic(path, html_page(title, "".join(body)))
+    path = rep.folder / "index.html"
+    write_text_atomic(path, html_page(rep.title, "".join(body)))
     return path
 
 
-def _analysis(ok: pd.DataFrame, df: pd.DataFrame, out: Path, report: Path,
-              study: dict | None, margins: Margins, flags: pd.Series) -> str:
+SETUP_FORMATS = {"punch speed (m/s)": "{:g}", "tolerance (mm)": "{:g}", "% Rayleigh": "{:g}"}
+FINDINGS_NOTE = ("agree / disagree / not testable (and why), with the numbers: means over "
+                 "seeds per factor level; 'no relationship': least-squares slope p > 0.05; "
+                 "'falls': Spearman ρ ≤ −0.8.")
+
+
+def _analyse(rep: Report, ok: pd.DataFrame, df: pd.DataFrame, study: dict | None,
+             margins: Margins) -> None:
+    folder = rep.folder
+    flags = flagged_unstable(ok)
     eq = equivalence_table(ok, margins)
-    write_text_atomic(report / "equivalence.csv", eq.to_csv(index=False))
+    write_text_atomic(folder / "equivalence.csv", eq.to_csv(index=False))
     cross = cross_simulator(ok)
     if len(cross):
-        write_text_atomic(report / "parity.csv", cross.to_csv(index=False))
+        write_text_atomic(folder / "parity.csv", cross.to_csv(index=False))
     summary = page.summary(ok, flags)
-    write_text_atomic(report / "summary.csv", summary.to_csv(index=False))
-    parts = [page.answers(same_law_across_simulators(eq), laws_within_simulator(eq),
-                          parity_by_law(cross), page.unstable_counts(ok, flags))]
-    parts.append(paragraph(
-        f"Margins: max force ±{margins.max_punch_force_percent:g} % of the pair's mean, "
-        f"eliminated contacts ±{margins.eliminated_contacts_points:g} points, porosity "
-        f"±{margins.porosity_points:g} points. Every pair of models and metric: "
-        "equivalence.csv.", "note"))
+    write_text_atomic(folder / "summary.csv", summary.to_csv(index=False))
+    rep.answer_a = page.answer_a(same_law_across_simulators(eq), parity_by_law(cross),
+                                 page.unstable_counts(ok, flags))
+    rep.answer_b = page.answer_b(laws_within_simulator(eq))
+    rep.margins = (f"Margins: max force ±{margins.max_punch_force_percent:g} % of the pair's "
+                   f"mean, eliminated contacts ±{margins.eliminated_contacts_points:g} points, "
+                   f"porosity ±{margins.porosity_points:g} points. Every pair of models and "
+                   "metric: equivalence.csv.")
     only = {f: single_simulator_levels(ok, f) for f in FACTORS}
-    parts.append(page.caveat_list(page.caveats(ok, study, unstable_sentence(ok), only)))
-    drawn = []
+    rep.caveats = page.caveats(ok, study, unstable_sentence(ok), only)
     for factor in FACTORS:
         name = f"effect_{factor}.png"
-        if figures.figure_factor(ok, factor, report / name):
-            drawn.append(name)
-    if figures.figure_models(ok, report / "models_by_psd.png"):
-        drawn.append("models_by_psd.png")
-    if figures.figure_force_gap(ok, out, report / "force_gap.png"):
-        drawn.append("force_gap.png")
-    if figures.figure_after_removal(ok, out, report / "after_removal.png"):
-        drawn.append("after_removal.png")
-    parts.append("<h2>Figures</h2>" + "".join(
-        figure(n, FIGURE_CAPTIONS[n] + ("." if n == "models_by_psd.png" else "." + _CONVENTION))
-        for n in drawn))
-    findings = paper_findings(ok)
-    parts.append("<h2>The paper's findings, tested per simulator</h2>"
-                 + paragraph("agree / disagree / not testable (and why), with the numbers: "
-                             "means over seeds per factor level; 'no relationship': "
-                             "least-squares slope p > 0.05; 'falls': Spearman ρ ≤ −0.8.",
-                             "note")
-                 + table(pd.DataFrame([{"finding": f.statement, "simulator": f.simulator,
-                                        "verdict": f.verdict, "evidence": f.evidence}
-                                       for f in findings])))
-    parts.append(parity_section(cross))
-    parts.append(porosity_section(ok))
-    tc = timestep_convergence(df, out)
-    parts.append(
+        if figures.figure_factor(ok, factor, folder / name):
+            rep.figures.append((name, FIGURE_CAPTIONS[name] + "." + _CONVENTION))
+    if figures.figure_models(ok, folder / "models_by_psd.png"):
+        rep.figures.append(("models_by_psd.png", FIGURE_CAPTIONS["models_by_psd.png"] + "."))
+    for name, draw in (("force_gap.png", figures.figure_force_gap),
+                       ("after_removal.png", figures.figure_after_removal)):
+        if draw(ok, rep.out, folder / name):
+            rep.figures.append((name, FIGURE_CAPTIONS[name] + "." + _CONVENTION))
+    rep.findings = pd.DataFrame([{"finding": f.statement, "simulator": f.simulator,
+                                  "verdict": f.verdict, "evidence": f.evidence}
+                                 for f in paper_findings(ok)])
+    write_text_atomic(folder / "findings.csv", rep.findings.to_csv(index=False))
+    rep.details.append(parity_section(cross))
+    rep.details.append(porosity_section(ok))
+    tc = timestep_convergence(df, rep.out)
+    rep.details.append(
         "<h2>Stability and timestep convergence (setups 1–6)</h2>"
         + (table(tc, {"rayleigh_percent": "{:.1f}", "max_punch_force": "{:.0f}",
                       "force change at dt/2": "{:+.2%}"}) if len(tc) else
            "<p>No finished job of the timestep setups 1–6: dt convergence not measured; "
            "run them, then <code>cohesion-study converge DIR/&lt;job_id&gt;</code>.</p>")
         + paragraph(figure5_paragraph(tc)))
-    parts.append("<h2>Results per setup, PSD, law and simulator</h2>" + paragraph(
-        "Mean and standard deviation over seeds (summary.csv).", "note")
+    rep.details.append(
+        "<h2>Results per setup, PSD, law and simulator</h2>"
+        + paragraph("Mean and standard deviation over seeds (summary.csv).", "note")
         + table(summary, {c: "{:.4g}" for c in summary.columns if c.endswith((" mean", " sd"))}))
-    return "".join(parts)

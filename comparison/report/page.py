@@ -156,32 +156,49 @@ def caveats(ok: pd.DataFrame, study: dict[str, Any] | None, unstable: str,
     return out
 
 
-def answers(a: pd.DataFrame, b: pd.DataFrame, parity: dict[str, str],
-            unstable_by: dict[tuple[str, str], int]) -> str:
-    """The two questions and their tables."""
-    text = ["<h2>The answers</h2>"]
-    names = {m: f"{METRICS[m][0]}" for m in METRICS}
+#: Column names (with units) of the answers' metric columns.
+ANSWER_COLUMNS = {m: METRICS[m][0] for m in METRICS}
+
+
+def answer_a(a: pd.DataFrame, parity: dict[str, str],
+             unstable_by: dict[tuple[str, str], int]) -> pd.DataFrame:
+    """Question (a), one row per law: YADE − LIGGGHTS verdicts, bulk parity, stability."""
     if a.empty:
-        text.append("<h3>(a) Is each law the same in both codes?</h3><p>Not testable: no law "
-                    "finished in both simulators.</p>")
-    else:
-        a = a.copy()
-        a["bulk parity (job by job)"] = [parity.get(law, "–") for law in a["law"]]
-        a["unstable jobs (LIGGGHTS, YADE)"] = [
-            f"{unstable_by.get((law, 'liggghts'), 0)}, {unstable_by.get((law, 'yade'), 0)}"
-            for law in a["law"]]
-        text.append("<h3>(a) Is each law the same in both codes?</h3><p>YADE − LIGGGHTS over "
-                    "matched jobs (same setup, PSD and seed), TOST at the study's margins "
-                    "(force in N; eliminated contacts and porosity in points; 90 % CI in "
-                    "brackets).</p>" + table(a.rename(columns=names)))
+        return a
+    a = a.copy()
+    a["bulk parity (job by job)"] = [parity.get(law, "–") for law in a["law"]]
+    a["unstable jobs (LIGGGHTS, YADE)"] = [
+        f"{unstable_by.get((law, 'liggghts'), 0)}, {unstable_by.get((law, 'yade'), 0)}"
+        for law in a["law"]]
+    return a.rename(columns=ANSWER_COLUMNS)
+
+
+def answer_b(b: pd.DataFrame) -> pd.DataFrame:
+    """Question (b), one row per simulator and pair of laws."""
     if b.empty:
-        text.append("<h3>(b) Which laws are equivalent within each code?</h3><p>Not testable: "
-                    "fewer than two laws in a simulator.</p>")
-    else:
-        b = b.assign(simulator=[SIMULATOR_NAMES.get(s, s) for s in b["simulator"]])
-        text.append("<h3>(b) Which laws are equivalent within each code?</h3><p>The paper's "
-                    "question (SJKR2 ≈ linear?), asked in each code: first law − second law "
-                    "over matched jobs.</p>" + table(b.rename(columns=names)))
+        return b
+    return b.assign(simulator=[SIMULATOR_NAMES.get(s, s) for s in b["simulator"]]).rename(
+        columns=ANSWER_COLUMNS)
+
+
+#: What the two answers' tables hold (HTML page and gallery).
+ANSWER_A_NOTE = ("YADE − LIGGGHTS over matched jobs (same setup, PSD and seed), TOST at the "
+                 "study's margins (force in N; eliminated contacts and porosity in points; "
+                 "90 % CI in brackets).")
+ANSWER_B_NOTE = ("The paper's question (SJKR2 ≈ linear?), asked in each code: first law − "
+                 "second law over matched jobs.")
+QUESTION_A = "(a) Is each law the same in both codes?"
+QUESTION_B = "(b) Which laws are equivalent within each code?"
+
+
+def answers(a: pd.DataFrame, b: pd.DataFrame) -> str:
+    """The two questions and their tables (HTML)."""
+    text = ["<h2>The answers</h2>", f"<h3>{QUESTION_A}</h3>"]
+    text.append(f"<p>{ANSWER_A_NOTE}</p>" + table(a) if len(a) else
+                "<p>Not testable: no law finished in both simulators.</p>")
+    text.append(f"<h3>{QUESTION_B}</h3>")
+    text.append(f"<p>{ANSWER_B_NOTE}</p>" + table(b) if len(b) else
+                "<p>Not testable: fewer than two laws in a simulator.</p>")
     return "".join(text)
 
 

@@ -1,0 +1,101 @@
+"""A campaign's report as a gallery to commit: its folder plus a README.md with provenance.
+
+``cohesion-study report DIR --gallery DEST`` writes the report as usual, copies
+its page, figures and tables into DEST and writes ``DEST/README.md``: the
+commands that produced it, the date, the package and simulator versions and
+the machine, then the two answers, the caveats, the figures and the findings
+in markdown, so that the gallery reads on a repository host without opening
+the HTML.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import shutil
+from pathlib import Path
+
+import pandas as pd
+
+from comparison.campaign import campaign_record
+from comparison.io import write_text_atomic
+from comparison.report import Report, build, render_html
+from comparison.report.page import ANSWER_A_NOTE, ANSWER_B_NOTE, QUESTION_A, QUESTION_B
+
+#: Files of the report folder a gallery takes.
+GALLERY_SUFFIXES = (".png", ".csv", ".html")
+
+
+def markdown_table(df: pd.DataFrame, formats: dict[str, str] | None = None) -> str:
+    """``df`` as a GitHub markdown table (NaN as "–", "|" escaped)."""
+    formats = formats or {}
+
+    def cell(c: str, v: object) -> str:
+        if isinstance(v, float) and v != v:
+            return "–"
+        text = formats[c].format(v) if isinstance(v, float) and c in formats else str(v)
+        return text.replace("|", "\\|").replace("\n", " ")
+
+    head = "| " + " | ".join(str(c) for c in df.columns) + " |"
+    rule = "|" + "|".join("---" for _ in df.columns) + "|"
+    rows = ["| " + " | ".join(cell(str(c), r[c]) for c in df.columns) + " |"
+            for _, r in df.iterrows()]
+    return "\n".join([head, rule, *rows])
+
+
+def machine() -> str:
+    """This machine, in one line: OS, Python, cores, memory."""
+    try:
+        mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+        memory = f", {mem:.0f} GiB"
+    except (ValueError, OSError, AttributeError):
+        memory = ""
+    return (f"{platform.node()}: {platform.platform()}, Python {platform.python_version()}, "
+            f"{os.cpu_count()} cores{memory}")
+
+
+def write_gallery(out: Path, dest: Path, command: str) -> Path:
+    """Build the report of ``out``, copy it into ``dest`` and write ``dest/README.md``."""
+    rep = build(out)
+    render_html(rep)
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in sorted(rep.folder.iterdir()):
+        if f.suffix in GALLERY_SUFFIXES:
+            shutil.copy2(f, dest / f.name)
+    path = dest / "README.md"
+    write_text_atomic(path, gallery_markdown(rep, command))
+    return path
+
+
+def gallery_markdown(rep: Report, command: str) -> str:
+    """The gallery's README.md."""
+    record = campaign_record(rep.out) or {}
+    run = record.get("command") or (f"cohesion-study run {record.get('study_file', '?')} "
+                                    "--out DIR (its campaign.json predates the recorded "
+                                    "command line)")
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [f"# {rep.title}: YADE against LIGGGHTS, law against law", ""]
+    if rep.description:
+        lines += [rep.description, ""]
+    lines += ["Produced by", "",
+              f"- the campaign: `{run}` (resumable; `plan --cost` models its cost)",
+              f"- this gallery: `{command}` on {now}",
+              f"- machine: {machine()}", "",
+              "The full report is [index.html](index.html) (open it from disk); every table "
+              "is a CSV file here.", "", "## Provenance", "", markdown_table(rep.provenance),
+              "", rep.jobs, ""]
+    if len(rep.setups):
+        lines += ["## Setups", "", markdown_table(rep.setups), "", rep.materials, ""]
+    lines += ["## The answers", "", f"### {QUESTION_A}", "", ANSWER_A_NOTE, "",
+              markdown_table(rep.answer_a) if len(rep.answer_a) else "Not testable.", "",
+              f"### {QUESTION_B}", "", ANSWER_B_NOTE, "",
+              markdown_table(rep.answer_b) if len(rep.answer_b) else "Not testable.", "",
+              rep.margins, "", "## Read with", ""]
+    lines += [f"- {c}" for c in rep.caveats] + ["", "## Figures", ""]
+    for name, caption in rep.figures:
+        lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
+    lines += ["## The paper's findings, tested per simulator", ""]
+    lines += [markdown_table(rep.findings) if len(rep.findings) else "No finished jobs.", ""]
+    lines += ["Tables: " + ", ".join(f"[{n}]({n})" for n in rep.files), ""]
+    return "\n".join(lines)
