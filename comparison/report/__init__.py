@@ -159,6 +159,9 @@ def render_html(rep: Report) -> Path:
     return path
 
 
+#: Display names with units of the stability table's columns.
+STABILITY_COLUMNS = {"rayleigh_percent": "timestep (% Rayleigh)",
+                     "max_punch_force": "max punch force (N)"}
 SETUP_FORMATS = {"punch speed (m/s)": "{:g}", "tolerance (mm)": "{:g}", "% Rayleigh": "{:g}"}
 FINDINGS_NOTE = ("agree / disagree / not testable (and why), with the numbers: means over "
                  "seeds per factor level; 'no relationship': least-squares slope p > 0.05; "
@@ -204,8 +207,9 @@ def _analyse(rep: Report, ok: pd.DataFrame, df: pd.DataFrame, study: dict | None
     tc = timestep_convergence(df, rep.out)
     rep.details.append(
         "<h2>Stability and timestep convergence (setups 1–6)</h2>"
-        + (table(tc, {"rayleigh_percent": "{:.1f}", "max_punch_force": "{:.0f}",
-                      "force change at dt/2": "{:+.2%}"}) if len(tc) else
+        + (table(tc.rename(columns=STABILITY_COLUMNS), {
+            "timestep (% Rayleigh)": "{:.1f}", "max punch force (N)": "{:.0f}",
+            "force change at dt/2": "{:+.2%}"}) if len(tc) else
            "<p>No finished job of the timestep setups 1–6: dt convergence not measured; "
            "run them, then <code>cohesion-study converge DIR/&lt;job_id&gt;</code>.</p>")
         + paragraph(figure5_paragraph(tc)))
