@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from comparison.commands.study import load_jobs
+from comparison.commands.common import DEFAULT_TIMEOUT, STUDY_HELP, add_filters, load_jobs
 from comparison.errors import InputError
 
 #: Printed beside the yade-batch command of ``batch-table`` without ``--run``.
@@ -17,13 +17,11 @@ BATCH_WARNING = ("# WARNING: run by hand, yade-batch serves an HTTP status page 
                  "binds it to 127.0.0.1, or firewall port 9080+. (The jobs' own YADE "
                  "servers stay on 127.0.0.1: see --executable.)")
 #: Wall-time limit per job [s] (6 h).
-DEFAULT_TIMEOUT = 6 * 3600.0
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register the campaign subcommands."""
     from comparison.cli import HelpFormatter
-    from comparison.commands.study import STUDY_HELP, _filters
 
     p = sub.add_parser(
         "run", help="run a study's jobs (skips finished ones), then collect",
@@ -54,7 +52,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="afterwards reproduce N sampled finished jobs (exit 1 on a mismatch)")
     p.add_argument("--report", action="store_true", help="write the report afterwards")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _filters(p)
+    add_filters(p)
     p.set_defaults(func=_run)
 
     p = sub.add_parser("run-job", help="run one prepared job directory in its simulator",
@@ -82,7 +80,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="also run the table with yade-batch (status page on loopback only) "
                    "and write each job's results.json")
     p.add_argument("--jobs", type=int, default=1, help="with --run: jobs at once")
-    _filters(p)
+    add_filters(p)
     p.set_defaults(func=_batch_table)
 
     p = sub.add_parser("collect", help="write DIR/results.csv, one row per job",

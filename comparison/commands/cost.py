@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 from comparison import cost
+from comparison.commands.common import DEFAULT_TIMEOUT, print_table
 from comparison.errors import InputError
 
 #: Columns of the job table: (header, the cell of an item).
@@ -30,9 +31,6 @@ def _hours(seconds: float) -> str:
 
 def plan_cost(args: argparse.Namespace, jobs: list[Any]) -> int:
     """Print the cost of ``jobs`` (a table, or JSON with ``--json``); returns 0."""
-    from comparison.commands.campaign import DEFAULT_TIMEOUT
-    from comparison.commands.study import print_table
-
     workers = 1 if args.jobs is None else args.jobs
     if workers < 1:
         raise InputError(f"--jobs must be >= 1 (got {workers})")

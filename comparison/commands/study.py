@@ -6,8 +6,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
+from comparison.commands.common import STUDY_HELP, add_filters, load_jobs, print_table
 from comparison.errors import InputError
 
 PLAN_COLUMNS = [
@@ -16,19 +16,6 @@ PLAN_COLUMNS = [
     ("tolerance", "{:.0e}"), ("n_facets", "{}"), ("punch_speed", "{:g}"),
     ("n_particles", "{}"), ("simulated_time", "{:.4g}"), ("n_steps", "{}"),
 ]
-
-
-#: Help of every STUDY positional.
-STUDY_HELP = "study YAML file (keys: docs/study-file.md), e.g. configs/demo.yaml"
-#: Filter options: (option, Job attribute, type, what it selects).
-FILTERS = (("setup", int, "setup id"), ("psd", str, "PSD name"), ("law", str, "cohesion law"),
-           ("simulator", str, "simulator"), ("seed", int, "seed"))
-
-
-def _filters(p: argparse.ArgumentParser) -> None:
-    for name, kind, what in FILTERS:
-        p.add_argument(f"--{name}", type=kind, action="append", metavar=name.upper(),
-                       help=f"only this {what} (repeatable; default: every {what} of the study)")
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -58,7 +45,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    "(default: the measured table in comparison/cost.py)")
     p.add_argument("--jobs", type=int, metavar="N",
                    help="with --cost: workers of the wall-time estimate (default: 1)")
-    _filters(p)
+    add_filters(p)
     p.set_defaults(func=_plan)
 
     p = sub.add_parser("prepare", help="write each job's inputs into DIR/<job_id>/",
@@ -66,44 +53,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("study", type=Path, help=STUDY_HELP)
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="output directory (one sub-directory per job)")
-    _filters(p)
+    add_filters(p)
     p.set_defaults(func=_prepare)
-
-
-def _check_filters(study: Any, args: argparse.Namespace) -> None:
-    """Every filter value must exist in the study; InputError naming the allowed ones."""
-    allowed = {"setup": [s.id for s in study.setups], "psd": list(study.psds),
-               "law": list(study.laws), "simulator": list(study.simulators),
-               "seed": list(study.seeds)}
-    for name, _kind, _what in FILTERS:
-        for value in getattr(args, name, None) or []:
-            if value not in allowed[name]:
-                raise InputError(
-                    f"{name} {value!r} is not in the study; allowed: "
-                    + ", ".join(str(v) for v in allowed[name]),
-                    file=str(args.study), fix=f"pick --{name} from that list")
-
-
-def load_jobs(args: argparse.Namespace) -> tuple[Any, list[Any]]:
-    """The study and its jobs selected by the filter options.
-
-    Commands that write (``--out``) pack every bed first, so a study whose
-    particles do not fit fails before anything is written. A filter value the
-    study does not have is an InputError naming the allowed values.
-    """
-    from comparison.jobs import expand, select
-    from comparison.study import check_packings, load_study
-
-    study = load_study(args.study)
-    _check_filters(study, args)
-    if getattr(args, "out", None) is not None:
-        check_packings(study)
-    jobs = select(expand(study), setup=args.setup, psd=args.psd, law=args.law,
-                  simulator=args.simulator, seed=args.seed)
-    if not jobs:
-        raise InputError("the filters select no job", file=str(args.study),
-                         fix="check --setup/--psd/--law/--simulator/--seed against the study")
-    return study, jobs
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -120,14 +71,6 @@ def _validate(args: argparse.Namespace) -> int:
           f"{len(study.laws)} laws × {len(study.simulators)} simulators × "
           f"{len(study.seeds)} seeds = {total} jobs{rules}")
     return 0
-
-
-def print_table(header: list[str], table: list[list[str]]) -> None:
-    """Columns padded to their widest cell, two spaces apart (``plan``'s format)."""
-    widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(header)]
-    print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
-    for t in table:
-        print("  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)))
 
 
 def _plan(args: argparse.Namespace) -> int:
