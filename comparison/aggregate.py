@@ -17,6 +17,7 @@ import pandas as pd
 
 from comparison import results, stability
 from comparison.io import write_text_atomic
+from comparison.layout import SETUP_FILE
 
 TABLE_FILE = "results.csv"
 #: Columns taken from setup.json (definition and derived numbers).
@@ -42,7 +43,7 @@ MEASURED = ["status", "failure_reason", "max_punch_force", "max_punch_force_time
 def job_row(jobdir: Path) -> dict[str, Any] | None:
     """One row for a job directory, or None when it is not a job directory."""
     try:
-        setup = json.loads((jobdir / "setup.json").read_text())
+        setup = json.loads((jobdir / SETUP_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         return None
     if "spec" not in setup or "derived" not in setup:

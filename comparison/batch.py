@@ -75,6 +75,7 @@ from typing import Any
 from comparison.errors import InputError
 from comparison.formats import MODES
 from comparison.io import write_text_atomic
+from comparison.layout import RAW_DIR, SETTLED_FILE, SETUP_FILE
 from comparison.simulators import YADE_SCRIPTS, executable
 
 TABLE_FILE = "yade-batch.table"
@@ -113,7 +114,7 @@ def _checked_path(path: Path, what: str) -> str:
 
 def _setup(jobdir: Path) -> dict[str, Any]:
     try:
-        return json.loads((jobdir / "setup.json").read_text())
+        return json.loads((jobdir / SETUP_FILE).read_text())
     except FileNotFoundError:
         raise InputError(
             "not a prepared job directory (no setup.json)",
@@ -150,11 +151,11 @@ def table_text(
         if sim != "yade":
             raise InputError(
                 f"job {setup['job_id']} is a {sim} job, not a yade job",
-                file=str(d / "setup.json"),
+                file=str(d / SETUP_FILE),
                 key="spec.simulator",
             )
         if mode == "from_settled":
-            state = Path(state).resolve() if state is not None else d / "raw" / "settled.csv"
+            state = Path(state).resolve() if state is not None else d / RAW_DIR / SETTLED_FILE
             state_expr = repr(_checked_path(state, "initial state"))
         elif state is not None:
             raise InputError("initial states are only used with mode from_settled")

@@ -28,13 +28,8 @@ from typing import Any
 
 from comparison.errors import InputError
 from comparison.io import canonical_json, write_json_atomic
+from comparison.layout import INPUT_FILES, OUTPUT_FILES, RESULTS_FILE, SETUP_FILE
 
-SETUP_FILE = "setup.json"
-RESULTS_FILE = "results.json"
-#: Input files whose hashes setup.json records.
-INPUT_FILES = ("particles.txt", "matrix.stl", "lower_punch.stl", "upper_punch.stl")
-#: Output files whose hashes results.json records (when present).
-OUTPUT_FILES = ("timeseries.csv",)
 INTEGRITY_KEY = "integrity"
 RECORD_KEY = "record_sha256"
 OUTPUTS_KEY = "outputs_sha256"

@@ -30,6 +30,7 @@ import numpy as np
 from comparison import geometry, laws
 from comparison.errors import InputError
 from comparison.io import canonical_json, write_text_atomic
+from comparison.layout import PARTICLE_FILE, RESULTS_FILE, SETUP_FILE, STL_FILES
 from comparison.packing import Cylinder, PackingError, pack_cylinder, solid_fraction
 from comparison.particles import (
     ParticleList,
@@ -45,11 +46,6 @@ from comparison.study import Setup, Study, included
 
 #: Bumped whenever the meaning of a resolved setup changes (invalidates job ids).
 SCHEMA_VERSION = 1
-#: Files of a prepared job directory; setup.json is written last.
-PARTICLE_FILE = "particles.txt"
-SETUP_FILE = "setup.json"
-STL_FILES = {"matrix": "matrix.stl", "lower_punch": "lower_punch.stl",
-             "upper_punch": "upper_punch.stl"}
 
 
 @dataclass(frozen=True)
@@ -385,7 +381,7 @@ def _existing(job: Job, directory: Path) -> bool:
                                   file=str(path), fix="delete the job directory and "
                                   "prepare it again")
         write_text_atomic(directory / SETUP_FILE, files[SETUP_FILE])
-    if (directory / "results.json").exists():
+    if (directory / RESULTS_FILE).exists():
         verify_results(directory)
     return True
 

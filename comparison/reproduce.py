@@ -29,11 +29,12 @@ import pandas as pd
 from comparison import results
 from comparison.backends import RunOptions, run_job
 from comparison.errors import InputError
+from comparison.layout import INPUT_FILES, SETUP_FILE
 
 COMPARED = ("max_punch_force", "eliminated_contacts_percent", "contacts_t1", "contacts_t2",
             "porosity_initial", "porosity_final", "particles_lost", "kinetic_energy_final",
             "n_steps")
-INPUTS = ("setup.json", "particles.txt", "matrix.stl", "lower_punch.stl", "upper_punch.stl")
+INPUTS = (SETUP_FILE, *INPUT_FILES)
 
 
 @dataclass

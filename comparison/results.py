@@ -74,14 +74,16 @@ from comparison.formats import (
     TIMESERIES_OPTIONAL,
 )
 from comparison.io import write_text_atomic
+from comparison.layout import (  # noqa: F401  (results.RESULTS_FILE etc. are the same names)
+    RAW_DIR,
+    RAW_TIMESERIES,
+    RESULTS_FILE,
+    TIMESERIES_FILE,
+)
 from comparison.schedule import shift_stages
 
 __all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
 
-RAW_DIR = "raw"
-RAW_TIMESERIES = "timeseries.csv"
-RESULTS_FILE = "results.json"
-TIMESERIES_FILE = "timeseries.csv"
 
 #: Keys every results.json has, whatever the status.
 RESULT_KEYS = (

@@ -39,11 +39,9 @@ from typing import Any, Literal
 from comparison import results
 from comparison.errors import InputError, ReadError, SimulationFailed
 from comparison.io import canonical_json, write_json_atomic
+from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
 
 Mode = Literal["full", "settle", "from_settled"]
-#: The settled state a "settle" run leaves (columns: id radius density material
-#: x y z vx vy vz wx wy wz) and a "from_settled" run starts from.
-SETTLED_FILE = "settled.csv"
 #: Where a campaign keeps its shared settling runs: ``<jobs dir>/_settled/<settle_key>/``.
 SHARED_SETTLE_DIR = "_settled"
 #: A settling run's outcome in its directory: status (ok/failed), simulator, wall_time [s].
@@ -77,7 +75,7 @@ def backend(simulator: str) -> Any:
 
 def load_setup(jobdir: Path) -> dict[str, Any]:
     """A prepared job's setup.json; InputError when the directory is not a job."""
-    path = Path(jobdir) / "setup.json"
+    path = Path(jobdir) / SETUP_FILE
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
@@ -249,9 +247,9 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
                                        log=status.get("log"))
         spec = settle_spec(setup, simulator)
         settle_setup = {**setup, "spec": {**setup["spec"], **spec}}
-        for name in ("particles.txt", "matrix.stl", "lower_punch.stl", "upper_punch.stl"):
+        for name in INPUT_FILES:
             shutil.copyfile(jobdir / name, settle_dir / name)
-        write_json_atomic(settle_dir / "setup.json", settle_setup)
+        write_json_atomic(settle_dir / SETUP_FILE, settle_setup)
         raw = settle_dir / results.RAW_DIR
         if raw.exists():
             shutil.rmtree(raw)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from comparison.commands.common import DEFAULT_TIMEOUT, STUDY_HELP, add_filters, load_jobs
 from comparison.errors import InputError
+from comparison.layout import RESULTS_FILE, SETUP_FILE
 
 #: Printed beside the yade-batch command of ``batch-table`` without ``--run``.
 BATCH_WARNING = ("# WARNING: run by hand, yade-batch serves an HTTP status page on ALL "
@@ -163,7 +164,7 @@ def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
     failed, unstable = [], []
     for job_id in job_ids:
         jobdir = out / job_id
-        if not (jobdir / "results.json").exists():
+        if not (jobdir / RESULTS_FILE).exists():
             failed.append(f"job {job_id} left no results.json")
             continue
         res = verify_results(jobdir)
@@ -290,7 +291,7 @@ def _verify_campaign(out: Path) -> None:
     from comparison.integrity import verify_jobdir
 
     for d in sorted(Path(out).iterdir()):
-        if d.is_dir() and not d.name.startswith("_") and (d / "setup.json").exists():
+        if d.is_dir() and not d.name.startswith("_") and (d / SETUP_FILE).exists():
             verify_jobdir(d)
 
 

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from comparison import results
+from comparison.layout import SETUP_FILE
 from comparison.report.data import (
     FACTORS,
     METRICS,
@@ -170,7 +171,7 @@ def figure_models(ok: pd.DataFrame, path: Path) -> bool:
 def _series(out: Path, job_id: str) -> tuple[pd.DataFrame, dict[str, Any]] | None:
     try:
         ts = pd.read_csv(out / job_id / results.TIMESERIES_FILE)
-        setup = json.loads((out / job_id / "setup.json").read_text())
+        setup = json.loads((out / job_id / SETUP_FILE).read_text())
         # the schedule as run: settling until rest moves the later stages
         return ts, results.settled_setup(out / job_id, setup)
     except (OSError, ValueError):

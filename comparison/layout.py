@@ -1,0 +1,27 @@
+"""The files of a job directory, named once (standard library only: YADE imports it).
+
+A prepared job holds :data:`INPUT_FILES` and :data:`SETUP_FILE` (written last, with
+the inputs' hashes); a finished one adds :data:`RESULTS_FILE` (written last, with
+the outputs' hashes), :data:`TIMESERIES_FILE` and the simulator's raw output under
+:data:`RAW_DIR`.
+"""
+
+from __future__ import annotations
+
+SETUP_FILE = "setup.json"
+PARTICLE_FILE = "particles.txt"
+#: The die's STL meshes, by mesh name.
+STL_FILES = {"matrix": "matrix.stl", "lower_punch": "lower_punch.stl",
+             "upper_punch": "upper_punch.stl"}
+#: Input files whose hashes setup.json records.
+INPUT_FILES = (PARTICLE_FILE, *STL_FILES.values())
+RESULTS_FILE = "results.json"
+TIMESERIES_FILE = "timeseries.csv"
+#: Output files whose hashes results.json records (when present).
+OUTPUT_FILES = (TIMESERIES_FILE,)
+#: The simulator's own output: snapshots and the raw timeseries.
+RAW_DIR = "raw"
+RAW_TIMESERIES = "timeseries.csv"
+#: The settled state a "settle" run leaves under RAW_DIR (columns: id radius density
+#: material x y z vx vy vz wx wy wz) and a "from_settled" run starts from.
+SETTLED_FILE = "settled.csv"
