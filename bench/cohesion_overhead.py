@@ -36,7 +36,6 @@ law and both caps.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import statistics
 import sys
@@ -149,7 +148,9 @@ def outer(argv: list[str]) -> int:
         doc.update(
             settle_max_steps=args.settle_max_steps, settle_unbalanced=0.01, settle_dt=DT_SETTLE
         )
-        key = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+        from comparison.io import content_id
+
+        key = content_id(doc)
         doc.update(
             steps=args.steps,
             reps=args.reps,

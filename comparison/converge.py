@@ -36,8 +36,8 @@ from typing import Any
 from comparison import results
 from comparison.backends import RunOptions, load_setup, run_job
 from comparison.errors import InputError
-from comparison.io import write_json_atomic, write_text_atomic
-from comparison.jobs import PARTICLE_FILE, SETUP_FILE, STL_FILES, spec_id
+from comparison.io import content_id, write_json_atomic, write_text_atomic
+from comparison.jobs import PARTICLE_FILE, SETUP_FILE, STL_FILES
 from comparison.schedule import steps
 
 CONVERGE_DIR = "_converge"
@@ -72,7 +72,7 @@ def refined_setup(setup: dict[str, Any], factor: int) -> dict[str, Any]:
     spec = {**setup["spec"], "timestep": setup["spec"]["timestep"] / factor}
     derived = dict(setup["derived"])
     dt = spec["timestep"]
-    job_id = spec_id(spec)
+    job_id = content_id(spec)
     derived.update(job_id=job_id, timestep=dt,
                    n_steps=steps(derived["simulated_time"], dt))
     if derived.get("rayleigh_time"):

@@ -1,7 +1,7 @@
 """Job directories whose content is checked against their record before it is trusted.
 
 A job directory is named by its id, the first 16 hex digits of the SHA-256 of
-the canonical JSON of ``setup.json``'s ``spec`` (:func:`comparison.jobs.spec_id`).
+the canonical JSON of ``setup.json``'s ``spec`` (:func:`comparison.io.content_id`).
 On top of that:
 
 * ``prepare`` records in ``setup.json`` under ``integrity`` the SHA-256 of each
@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from comparison.errors import InputError
-from comparison.io import canonical_json, write_json_atomic
+from comparison.io import canonical_json, content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, OUTPUT_FILES, RESULTS_FILE, SETUP_FILE
 
 INTEGRITY_KEY = "integrity"
@@ -100,8 +100,6 @@ def verify_inputs(jobdir: Path, *, legacy_ok: bool = False) -> dict[str, Any]:
     by an older version; ``prepare`` then checks the files against a fresh
     render and records the hashes).
     """
-    from comparison.jobs import spec_id
-
     jobdir = Path(jobdir)
     path = jobdir / SETUP_FILE
     if not path.exists():
@@ -109,7 +107,7 @@ def verify_inputs(jobdir: Path, *, legacy_ok: bool = False) -> dict[str, Any]:
                          fix="run `cohesion-study prepare STUDY --out DIR` first")
     setup = _read_json(path)
     spec = setup.get("spec")
-    again = spec_id(spec) if isinstance(spec, dict) else None
+    again = content_id(spec) if isinstance(spec, dict) else None
     fix = "delete the directory and prepare the job again (`cohesion-study prepare`)"
     if again != jobdir.name or setup.get("job_id") != jobdir.name:
         raise TamperedJob(f"the spec hashes to {again}, the record says "

@@ -42,6 +42,14 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
 
 
+def content_id(obj: Any) -> str:
+    """The first 16 hex digits of the SHA-256 of ``obj``'s :func:`canonical_json`: the id
+    of a job (its resolved setup), of a shared settling run, of a cached bench state."""
+    import hashlib
+
+    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:16]
+
+
 def write_json_atomic(path: str | Path, obj: Any) -> None:
     """Pretty, sorted JSON written atomically, newline-terminated."""
     write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")

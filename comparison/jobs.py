@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import json
 import math
 from collections.abc import Iterable, Iterator
@@ -29,7 +28,7 @@ import numpy as np
 
 from comparison import geometry, laws
 from comparison.errors import InputError
-from comparison.io import canonical_json, write_text_atomic
+from comparison.io import content_id, write_text_atomic
 from comparison.layout import PARTICLE_FILE, RESULTS_FILE, SETUP_FILE, STL_FILES
 from comparison.packing import Cylinder, PackingError, pack_cylinder, solid_fraction
 from comparison.particles import (
@@ -97,7 +96,7 @@ class Job:
     @functools.cached_property
     def job_id(self) -> str:
         """Content hash of :attr:`spec` (16 hex digits)."""
-        return spec_id(self.spec)
+        return content_id(self.spec)
 
     @property
     def setup_particles(self) -> int:
@@ -173,11 +172,6 @@ def settling_plan(job: Job) -> SettlingPlan:
                           check_interval=st.check_interval, min_time=st.min_time,
                           kinetic_energy_ratio=st.kinetic_energy_ratio,
                           weight_times_diameter=weight_times_diameter)
-
-
-def spec_id(spec: dict[str, Any]) -> str:
-    """The job id of a resolved setup: first 16 hex digits of its canonical JSON's SHA-256."""
-    return hashlib.sha256(canonical_json(spec).encode()).hexdigest()[:16]
 
 
 def expand(study: Study) -> list[Job]:

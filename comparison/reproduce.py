@@ -29,6 +29,7 @@ import pandas as pd
 from comparison import results
 from comparison.backends import RunOptions, run_job
 from comparison.errors import InputError
+from comparison.io import content_id
 from comparison.layout import INPUT_FILES, SETUP_FILE
 
 COMPARED = ("max_punch_force", "eliminated_contacts_percent", "contacts_t1", "contacts_t2",
@@ -56,7 +57,6 @@ class Verdict:
 def _load(jobdir: Path) -> dict[str, Any]:
     """The verified record of a finished job (TamperedJob when it does not match)."""
     from comparison.integrity import TamperedJob, verify_inputs, verify_results
-    from comparison.jobs import spec_id
 
     setup = verify_inputs(jobdir)
     if not (jobdir / results.RESULTS_FILE).exists():
@@ -64,9 +64,9 @@ def _load(jobdir: Path) -> dict[str, Any]:
                          fix="run it first (cohesion-study run-job JOBDIR)")
     stored = verify_results(jobdir)
     recorded = stored.get("setup_hash")
-    if recorded is not None and recorded != spec_id(setup["spec"]):
+    if recorded is not None and recorded != content_id(setup["spec"]):
         raise TamperedJob(f"results.json was produced by setup {recorded}, not by this "
-                          f"directory's setup {spec_id(setup['spec'])}",
+                          f"directory's setup {content_id(setup['spec'])}",
                           file=str(jobdir / results.RESULTS_FILE), key="setup_hash",
                           fix="delete results.json to run the job again")
     return stored

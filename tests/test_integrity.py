@@ -19,6 +19,7 @@ from comparison.integrity import (
     verify_results,
     write_results,
 )
+from comparison.io import content_id
 from comparison.study import load_study
 
 #: setup 17, MP, linear, LIGGGHTS, seed 1 of the demo (its id is in README.md's plan table)
@@ -53,7 +54,7 @@ def jobdir(pristine, tmp_path):
 def test_the_seal_does_not_change_the_job_id(pristine):
     sel, d = pristine
     setup = json.loads((d / "setup.json").read_text())
-    assert d.name == sel[0].job_id == setup["job_id"] == J.spec_id(setup["spec"])
+    assert d.name == sel[0].job_id == setup["job_id"] == content_id(setup["spec"])
     assert d.name == "a8c5986be4a0f668"  # the id README.md's plan example shows
     assert set(setup["integrity"]["files"]) == {"particles.txt", "matrix.stl",
                                                 "lower_punch.stl", "upper_punch.stl"}

@@ -24,7 +24,6 @@ import dataclasses
 import datetime
 import fcntl
 import functools
-import hashlib
 import importlib
 import json
 import math
@@ -38,7 +37,7 @@ from typing import Any, Literal
 
 from comparison import results
 from comparison.errors import InputError, ReadError, SimulationFailed
-from comparison.io import canonical_json, write_json_atomic
+from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
 
 Mode = Literal["full", "settle", "from_settled"]
@@ -153,10 +152,9 @@ def provenance(setup: dict[str, Any], options: RunOptions, started: float,
                finished: float) -> dict[str, Any]:
     """Where, when and with what a job ran."""
     from comparison import __version__
-    from comparison.jobs import spec_id as _spec_id
 
     return {
-        "setup_hash": _spec_id(setup["spec"]),  # re-hashed, not copied from job_id
+        "setup_hash": content_id(setup["spec"]),  # re-hashed, not copied from job_id
         "package_version": __version__,
         "git_commit": git_commit(),
         "host": socket.gethostname(),
@@ -227,7 +225,7 @@ def settle_key(setup: dict[str, Any]) -> str:
     """Content hash of the shared settling run."""
     process = setup["spec"]["process"]
     spec = settle_spec(setup, process.get("settle_simulator", "liggghts"))
-    return hashlib.sha256(canonical_json(spec).encode()).hexdigest()[:16]
+    return content_id(spec)
 
 
 def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator: str,
