@@ -29,12 +29,12 @@ import numpy as np
 from comparison import geometry, laws
 from comparison.errors import InputError
 from comparison.io import content_id, write_text_atomic
+from comparison.laws import rayleigh_time_strict
 from comparison.layout import PARTICLE_FILE, RESULTS_FILE, SETUP_FILE, STL_FILES
 from comparison.packing import Cylinder, PackingError, pack_cylinder, solid_fraction
 from comparison.particles import (
     ParticleList,
     make_particles,
-    rayleigh_time_strict,
     rayleigh_time_study,
     reference_particles,
 )
@@ -172,6 +172,13 @@ def settling_plan(job: Job) -> SettlingPlan:
                           check_interval=st.check_interval, min_time=st.min_time,
                           kinetic_energy_ratio=st.kinetic_energy_ratio,
                           weight_times_diameter=weight_times_diameter)
+
+
+def check_packings(study: Study) -> None:
+    """Pack every PSD for every seed once; InputError naming the factory when one fails."""
+    for psd in study.psds:
+        for seed in study.seeds:
+            packing(study, psd, seed)
 
 
 def expand(study: Study) -> list[Job]:

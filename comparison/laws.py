@@ -46,6 +46,7 @@ Friction-cap semantics (:data:`CAP_NAMES`):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
@@ -341,3 +342,26 @@ def _like(a: Any) -> Any:
     """Return a Python float for 0-d results, the array otherwise."""
     arr = np.asarray(a)
     return float(arr) if arr.ndim == 0 else arr
+
+
+# ---------------------------------------------------------------- timestep bound
+
+
+def rayleigh_time(radius: float, density: float, shear_modulus: float, poisson: float) -> float:
+    """Rayleigh time of paper Eq. (1): π R / (0.163 ν + 0.8766) · sqrt(ρ / G)."""
+    return math.pi * radius / (0.163 * poisson + 0.8766) * math.sqrt(density / shear_modulus)
+
+
+def rayleigh_time_strict(radii: Any, material_names: Iterable[str],
+                         materials: Mapping[str, Any]) -> float:
+    """The smallest Rayleigh time over every class radius and mixture material.
+
+    This is the bound LIGGGHTS's ``fix check/timestep/gran`` applies; a timestep
+    above it is rejected. ``materials``: name -> an object with ``density``,
+    ``shear_modulus`` and ``poisson`` (:class:`comparison.study.Material`).
+    """
+    r = float(min(radii))
+    return min(
+        rayleigh_time(r, materials[n].density, materials[n].shear_modulus, materials[n].poisson)
+        for n in material_names
+    )

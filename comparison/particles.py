@@ -13,7 +13,8 @@ fractions (80/20 by mass in the study) hold as closely as whole particles
 allow; the assignment depends on nothing random. The seed only moves particles
 (see :mod:`comparison.packing`).
 
-Also the Rayleigh time of the paper's Eq. (1).
+Also the Rayleigh time of a PSD as the paper reports it (Eq. 1 is in
+:mod:`comparison.laws`).
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from comparison.laws import rayleigh_time
+
 if TYPE_CHECKING:
-    from comparison.study import PSD, Material, Study
+    from comparison.study import PSD, Study
 
 
 def largest_remainder(weights: np.ndarray, total: int) -> np.ndarray:
@@ -119,30 +122,10 @@ def make_particles(study: Study, psd_name: str) -> ParticleList:
 # ---------------------------------------------------------------- Rayleigh time
 
 
-def rayleigh_time(radius: float, density: float, shear_modulus: float, poisson: float) -> float:
-    """Rayleigh time of paper Eq. (1): π R / (0.163 ν + 0.8766) · sqrt(ρ / G)."""
-    return math.pi * radius / (0.163 * poisson + 0.8766) * math.sqrt(density / shear_modulus)
-
-
 def reference_particles(study: Study, psd_name: str) -> tuple[np.ndarray, list[str]]:
     """Class radii of a PSD and the mixture's material names (for Rayleigh bounds)."""
     psd = study.psds[psd_name]
     return np.asarray(psd.diameters, dtype=float) / 2.0, list(study.mixture)
-
-
-def rayleigh_time_strict(
-    radii: np.ndarray, material_names: list[str], materials: dict[str, Material]
-) -> float:
-    """The smallest Rayleigh time over every class radius and mixture material.
-
-    This is the bound LIGGGHTS's ``fix check/timestep/gran`` applies; a timestep
-    above it is rejected.
-    """
-    r = float(np.min(radii))
-    return min(
-        rayleigh_time(r, materials[n].density, materials[n].shear_modulus, materials[n].poisson)
-        for n in material_names
-    )
 
 
 def rayleigh_time_study(study: Study, psd_name: str) -> float:
@@ -151,7 +134,7 @@ def rayleigh_time_study(study: Study, psd_name: str) -> float:
     Eq. (1) with the smallest particle radius of the PSD and the mixture's main
     material (largest mass fraction, Material 1): 2.13e-5 s for MP and 1.22e-5 s
     for UD/ND. Material 2 (lighter) gives a smaller time; see
-    :func:`rayleigh_time_strict`.
+    :func:`comparison.laws.rayleigh_time_strict`.
     """
     radii, _ = reference_particles(study, psd_name)
     main = max(study.mixture, key=lambda n: (study.mixture[n], n))

@@ -319,15 +319,6 @@ def load_study(path: str | Path) -> Study:
     return study
 
 
-def check_packings(study: Study) -> None:
-    """Pack every PSD for every seed once; InputError naming the factory when one fails."""
-    from comparison import jobs
-
-    for psd in study.psds:
-        for seed in study.seeds:
-            jobs.packing(study, psd, seed)
-
-
 def schema_reference() -> str:
     """The study file's key reference (used in README and ``validate --schema``)."""
     return describe(Study)
@@ -488,8 +479,6 @@ def _check_factory_in_polygon(s: Study, setup: Setup, path: tuple, doc: Located)
 
 
 def _check_setups(s: Study, doc: Located) -> None:
-    from comparison.particles import rayleigh_time_strict, reference_particles
-
     seen: dict[int, int] = {}
     dia_max = max(max(p.diameters) for p in s.psds.values())
     if dia_max >= s.geometry.die_diameter:
@@ -509,8 +498,8 @@ def _check_setups(s: Study, doc: Located) -> None:
             if psd_name not in s.psds:
                 raise doc.error(tpath, f"unknown PSD {psd_name!r}; allowed: "
                                 + ", ".join(s.psds))
-            radii, densities = reference_particles(s, psd_name)
-            t_r = rayleigh_time_strict(radii, densities, s.materials)
+            radii = [d / 2.0 for d in s.psds[psd_name].diameters]
+            t_r = laws.rayleigh_time_strict(radii, s.mixture, s.materials)
             if dt > t_r:
                 raise doc.error(tpath, f"timestep {dt:g} s is above the Rayleigh time "
                                 f"{t_r:.4g} s of PSD {psd_name!r}", fix="use a timestep "

@@ -7,12 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from comparison.laws import rayleigh_time, rayleigh_time_strict
 from comparison.particles import (
     class_counts,
     largest_remainder,
     make_particles,
-    rayleigh_time,
-    rayleigh_time_strict,
     rayleigh_time_study,
     reference_particles,
 )

@@ -45,8 +45,8 @@ def load_jobs(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     particles do not fit fails before anything is written. A filter value the
     study does not have is an InputError naming the allowed values.
     """
-    from comparison.jobs import expand, select
-    from comparison.study import check_packings, load_study
+    from comparison.jobs import check_packings, expand, select
+    from comparison.study import load_study
 
     study = load_study(args.study)
     check_filters(study, args)

@@ -58,8 +58,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from comparison.jobs import expand
-    from comparison.study import check_packings, load_study
+    from comparison.jobs import check_packings, expand
+    from comparison.study import load_study
 
     study = load_study(args.study)
     check_packings(study)

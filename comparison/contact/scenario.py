@@ -98,9 +98,9 @@ def load_scenario(path: str | Path) -> Scenario:
 def rayleigh_time(s: Scenario) -> tuple[float, int]:
     """The smallest Rayleigh time of the scenario's spheres [s], and which body has it.
 
-    Paper Eq. (1), :func:`comparison.particles.rayleigh_time`, with G = E / (2 (1 + ν)).
+    Paper Eq. (1), :func:`comparison.laws.rayleigh_time`, with G = E / (2 (1 + ν)).
     """
-    from comparison.particles import rayleigh_time as eq1
+    from comparison.laws import rayleigh_time as eq1
 
     times = []
     for i, b in enumerate(s.bodies):
