@@ -39,6 +39,7 @@ from comparison.errors import InputError
 from comparison.io import write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, SETUP_FILE, STL_FILES, spec_id
 from comparison.schedule import steps
+from comparison.stepplan import with_step_plan
 
 CONVERGE_DIR = "_converge"
 CONVERGE_JSON = "converge.json"
@@ -68,7 +69,8 @@ def default_dir(jobdir: Path) -> Path:
 
 
 def refined_setup(setup: dict[str, Any], factor: int) -> dict[str, Any]:
-    """setup.json of the job at timestep dt / ``factor`` (a new job id)."""
+    """setup.json of the job at timestep dt / ``factor`` (a new job id, its step plan in
+    the finer steps)."""
     spec = {**setup["spec"], "timestep": setup["spec"]["timestep"] / factor}
     derived = dict(setup["derived"])
     dt = spec["timestep"]
@@ -82,8 +84,8 @@ def refined_setup(setup: dict[str, Any], factor: int) -> dict[str, Any]:
             k: int(derived["settling"][k]) * factor
             for k in ("check_every", "first_check", "max_step")}}
     parent = setup.get("converge", {}).get("parent", setup["job_id"])
-    return {**setup, "job_id": job_id, "spec": spec, "derived": derived,
-            "converge": {"parent": parent, "factor": factor}}
+    return with_step_plan({**setup, "job_id": job_id, "spec": spec, "derived": derived,
+                           "converge": {"parent": parent, "factor": factor}})
 
 
 def prepare_level(jobdir: Path, out: Path, factor: int) -> Path:

@@ -41,6 +41,7 @@ from comparison.particles import (
 from comparison.schedule import Schedule, SettlingPlan, punch_schedule, steps
 from comparison.schedule import settling_plan as _settling_plan
 from comparison.schema import to_plain
+from comparison.stepplan import StepPlanError, with_step_plan
 from comparison.study import Setup, Study, included
 
 #: Bumped whenever the meaning of a resolved setup changes (invalidates job ids).
@@ -318,10 +319,11 @@ def particle_text(job: Job) -> str:
 
 
 def resolved_setup(job: Job) -> dict[str, Any]:
-    """``setup.json``: the job's spec, id and derived numbers."""
+    """``setup.json``: the job's spec, id and derived numbers, its step plan included
+    (``derived.step_plan``, :func:`comparison.stepplan.step_plan`)."""
     sched = job.schedule
     plist = particles(job.study, job.psd)
-    return {
+    setup = {
         "job_id": job.job_id,
         "study": job.study.name,
         "spec": job.spec,
@@ -338,6 +340,10 @@ def resolved_setup(job: Job) -> dict[str, Any]:
             "files": {"particles": PARTICLE_FILE, **STL_FILES},
         },
     }
+    try:
+        return with_step_plan(setup)
+    except StepPlanError as err:
+        raise InputError(str(err), key=err.key) from None
 
 
 def render_job(job: Job) -> dict[str, str]:

@@ -21,6 +21,20 @@ FIXED_SETTLING = ("  settling_time: 0.1            # creation/settling before th
                   "(not in the paper)\n")
 
 
+def retimed(setup: dict, dt: float) -> dict:
+    """``setup`` (a setup.json) at timestep ``dt``, as a prepare at ``dt`` derives it:
+    ``derived.settling``'s steps scaled and the step plan (``derived.step_plan``)
+    recomputed, so that both backends accept it."""
+    from comparison.stepplan import with_step_plan
+
+    ratio = setup["spec"]["timestep"] / dt
+    settling = dict(setup["derived"]["settling"])
+    for key in ("check_every", "first_check", "max_step"):
+        settling[key] = max(1, round(settling[key] * ratio))
+    return with_step_plan({**setup, "spec": {**setup["spec"], "timestep": dt},
+                           "derived": {**setup["derived"], "settling": settling}})
+
+
 def fixed_settling(text: str) -> str:
     """A study text whose settling-until-rest block is the fixed 0.1 s settling line."""
     new, n = SETTLING_BLOCK.subn(FIXED_SETTLING, text)

@@ -38,6 +38,8 @@ from comparison.backends import liggghts as L
 from comparison.cli import main as cli
 from comparison.contact.liggghts_backend import parse_dump
 from comparison.errors import ReadError
+from comparison.schedule import settling_plan
+from comparison.stepplan import with_step_plan
 from comparison.study import load_study
 
 pytestmark = pytest.mark.liggghts
@@ -532,8 +534,11 @@ def test_exploding_timestep_fails_and_does_not_raise(job):
     jobdir = job("none")
     path = jobdir / "setup.json"
     setup = json.loads(path.read_text())
-    setup["spec"]["timestep"] = 2.5e-4  # ~12 Rayleigh times: the bed blows apart
-    path.write_text(json.dumps(setup))
+    dt = setup["spec"]["timestep"] = 2.5e-4  # ~12 Rayleigh times: the bed blows apart
+    assert setup["derived"]["settling"]["until"] == "time"
+    settling_time = setup["derived"]["schedule"][0]["end"]
+    setup["derived"]["settling"] = settling_plan(dt=dt, settling_time=settling_time).as_dict()
+    path.write_text(json.dumps(with_step_plan(setup)))
     res = run_job(jobdir)
     assert res["status"] == "failed"
     assert res["failure_reason"]

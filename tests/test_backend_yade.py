@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import TEMPLATE, fixed_settling
+from conftest import TEMPLATE, fixed_settling, retimed
 
 from comparison import batch, formats, jobs, results
 from comparison.backends import RunOptions, run_job
@@ -329,10 +329,9 @@ def spare_job(tmp_path):
     return prepare_tiny(tmp_path / "jobs", laws=("none",))["none"]
 
 
-def _edit_setup(d: Path, **spec) -> None:
-    s = setup_of(d)
-    s["spec"].update(spec)
-    (d / "setup.json").write_text(json.dumps(s))
+def _retime(d: Path, dt: float) -> None:
+    """The job in ``d`` at timestep ``dt`` (settling and step plan re-derived)."""
+    (d / "setup.json").write_text(json.dumps(retimed(setup_of(d), dt)))
 
 
 def test_nan_fails_with_reason(spare_job):
@@ -349,7 +348,7 @@ def test_nan_fails_with_reason(spare_job):
 
 
 def test_huge_timestep_fails_with_reason(spare_job):
-    _edit_setup(spare_job, timestep=2.5e-4)  # 12x the Rayleigh time
+    _retime(spare_job, 2.5e-4)  # 12x the Rayleigh time
     res = run_job(spare_job, RunOptions(timeout=600))
     assert res["status"] == "failed"
     assert "escaped" in res["failure_reason"] or "NaN" in res["failure_reason"]

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import retimed
 from tiny import tiny_study
 
 from comparison import jobs, results, stability
@@ -229,8 +230,7 @@ def test_real_tiny_run_at_setup_6_timestep_is_flagged(tiny_jobs, simulator, tmp_
     """A timestep near setup 6's (``COARSE_DT``): the tiny bed spins up and is flagged."""
     jobdir = tmp_path / "coarse"
     shutil.copytree(tiny_jobs[simulator], jobdir)
-    setup = json.loads((jobdir / "setup.json").read_text())
-    setup["spec"]["timestep"] = COARSE_DT[simulator]
+    setup = retimed(json.loads((jobdir / "setup.json").read_text()), COARSE_DT[simulator])
     (jobdir / "setup.json").write_text(json.dumps(setup))
     res = run_job(jobdir)
     assert res["status"] == "ok", res["failure_reason"]  # finishes: no NaN, no escape
@@ -247,8 +247,7 @@ def test_failed_run_keeps_its_stability(tiny_jobs, tmp_path):
     results.json still records the instability."""
     jobdir = tmp_path / "blown"
     shutil.copytree(tiny_jobs["liggghts"], jobdir)
-    setup = json.loads((jobdir / "setup.json").read_text())
-    setup["spec"]["timestep"] = 1e-5
+    setup = retimed(json.loads((jobdir / "setup.json").read_text()), 1e-5)
     (jobdir / "setup.json").write_text(json.dumps(setup))
     res = run_job(jobdir)
     assert res["status"] == "failed" and "escaped" in res["failure_reason"]

@@ -36,8 +36,9 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
   of a punch's fan triangles);
 * the stages of ``derived.schedule``: settling (punch at rest), compaction (upper
   punch at -v), retraction (+v), rest (the matrix facets are erased at its start).
-  Stage boundaries are steps ``round(t/dt)``; t = step * dt from the start of
-  settling, also in mode from_settled (which starts at the step where settling ended
+  Stage boundaries are the steps of the job's step plan (``derived.step_plan``,
+  :mod:`comparison.stepplan`, the steps LIGGGHTS's deck runs); t = step * dt from the
+  start of settling, also in mode from_settled (which starts at the step where settling ended
   and first runs one step with a vanishing dt so that its first row
   holds the settled bed's contact forces), so times match the full schedule. The
   steps are run with ``O.step()`` in a loop: ``O.run(n, True)`` polls for its end
@@ -138,10 +139,10 @@ from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
 from comparison.schedule import (  # noqa: E402  (the settling criterion, defined once)
     settled_row_time,
     settling_end,
-    settling_of,
     settling_record,
 )
 from comparison.schedule import start_record as schedule_start_record  # noqa: E402
+from comparison.stepplan import StepPlanError, step_plan_of  # noqa: E402  (the step plan)
 
 #: Collider Verlet distance in units of the smallest radius. Measured on the demo bed
 #: (556 spheres, compaction): 0.02-0.2 cost the same, YADE's default 0.5 costs 50 % more.
@@ -229,51 +230,28 @@ def parse_options(argv: list[str]) -> argparse.Namespace:
 def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> dict[str, Any]:
     """Steps of every event: stage boundaries, saves, snapshots; pure arithmetic.
 
+    Every step number is the job's step plan (``derived.step_plan``,
+    :func:`comparison.stepplan.step_plan_of`), the one LIGGGHTS's deck runs too.
     ``settled_step``: where settling ended (a from_settled run's start, or what a run
     that settles until rest found); every later stage moves with it. None: the
     planned end of settling (``settling.max_step``).
     """
-    spec, derived = setup["spec"], setup["derived"]
-    dt = float(spec["timestep"])
-    proc = spec["process"]
-    ratio = proc["save_interval"] / dt
-    save_every = round(ratio)
-    if save_every < 1 or abs(ratio - save_every) > 1e-6 * ratio:
-        raise InputProblem(
-            f"save_interval {proc['save_interval']!r} s is not a whole number of timesteps {dt!r} s"
-        )
+    try:
+        sp = step_plan_of(setup)
+        start, end = sp.span(mode, settled_step)
+    except StepPlanError as err:
+        raise InputProblem(str(err)) from None
+    bounds = sp.stage_steps(settled_step)
     stages = [
-        dict(s, first=round(s["start"] / dt), last=round(s["end"] / dt))
-        for s in derived["schedule"]
+        dict(name=s["name"], punch_velocity=s["punch_velocity"],
+             first=bounds[s["name"]][0], last=bounds[s["name"]][1])
+        for s in setup["derived"]["schedule"]
     ]
-    if settled_step is not None:  # the settling stage ends there, the others follow
-        shift = int(settled_step) - stages[0]["last"]
-        stages = [dict(stages[0], last=int(settled_step), end=settled_step * dt)] + [
-            dict(s, first=s["first"] + shift, last=s["last"] + shift,
-                 start=(s["first"] + shift) * dt, end=(s["last"] + shift) * dt)
-            for s in stages[1:]
-        ]
-    settling = settling_of(setup)
-    by = {s["name"]: s for s in stages}
-    removal = by["rest"]["first"]
-    c1, c2 = proc["contact_times"]
-    snapshots = {
-        "compaction_start": by["compaction"]["first"],
-        "max_compaction": by["compaction"]["last"],
-        "removal_t1": removal + round(c1 / dt),
-        "removal_t2": removal + round(c2 / dt),
-        "final": stages[-1]["last"],
-    }
-    end = stages[-1]["last"]
-    if max(snapshots.values()) > end:
-        raise InputProblem("contact_times reach beyond the end of the rest stage")
-    start = by["compaction"]["first"] if mode == "from_settled" else 0
-    if mode == "settle":
-        end = by["settling"]["last"]
-    assert tuple(snapshots) == SNAPSHOTS, "snapshot names out of step with comparison.formats"
-    snapshots = {k: v for k, v in snapshots.items() if start <= v <= end}
-    first_save = -(-start // save_every) * save_every
-    saves = list(range(first_save, end + 1, save_every))
+    assert tuple(sp.snapshot_steps()) == SNAPSHOTS, (
+        "snapshot names out of step with comparison.formats"
+    )
+    snapshots = sp.run_snapshots(mode, settled_step)
+    saves = sp.save_steps(start, end)
     events = sorted(
         {
             start,
@@ -284,19 +262,19 @@ def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> d
         }
     )
     return {
-        "dt": dt,
-        "save_interval": float(proc["save_interval"]),
+        "dt": sp.dt,
+        "save_interval": sp.save_interval,
         "start": start,
         "end": end,
-        "save_every": save_every,
+        "save_every": sp.save_every,
         "saves": set(saves),
         "snapshots": snapshots,
         "stages": stages,
-        "removal": removal,
+        "removal": bounds["rest"][0],
         "events": events,
-        "settling": settling,
+        "settling": sp.settling,
         # settle until rest first (Compaction.settle_until_rest), then replan
-        "settle_loop": settling.until == "rest" and mode != "from_settled"
+        "settle_loop": sp.settling.until == "rest" and mode != "from_settled"
         and settled_step is None,
     }
 

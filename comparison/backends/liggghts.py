@@ -35,8 +35,8 @@ is positive pushing the punch up: the sign of ``punch_force``). The lower punch'
 particle–particle pair, overlap ≥ 0, on both particles; walls are not atoms) and
 ``bed_top`` the largest ``z + radius``.
 
-Stages run as separate ``run`` commands of ``round(duration/dt)`` steps (setup
-derived schedule): settling with the upper punch at rest; compaction with
+Stages run as separate ``run`` commands of the job's step plan (``derived.step_plan``,
+:mod:`comparison.stepplan`): settling with the upper punch at rest; compaction with
 ``fix move/mesh ... linear 0 0 -v``; retraction with ``+v`` (a new fix: the
 mover is incremental, the mesh keeps its place and ``unfix`` zeroes the mesh
 velocity); at the start of rest the matrix is removed (unfix the
@@ -98,15 +98,9 @@ from comparison.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS, SETTLING_FILE
 from comparison.io import write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, STL_FILES
-from comparison.schedule import (
-    SettlingPlan,
-    settled_row_time,
-    settling_end,
-    settling_of,
-    settling_record,
-)
-from comparison.schedule import steps as stage_steps
+from comparison.schedule import SettlingPlan, settled_row_time, settling_end, settling_record
 from comparison.simulators import run_liggghts, version
+from comparison.stepplan import StepPlanError, step_plan_of
 
 DECK = "in.compaction"
 DATA_FILE = "data.compaction"
@@ -206,57 +200,34 @@ class Plan:
 
 
 def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> Plan:
-    """The step plan of ``setup`` in ``mode`` (full, settle, from_settled).
+    """The plan of ``setup`` in ``mode`` (full, settle, from_settled): the job's step plan
+    (``derived.step_plan``, :func:`comparison.stepplan.step_plan_of`), which the YADE
+    script executes too.
 
     ``settled_step``: the step at which settling ended (a from_settled run's start,
     or what a run that settled until rest found); None: the planned end of settling
-    (``settling.max_step``).
+    (``settling.max_step``). A setup whose times make no step plan raises
+    :class:`InputError` naming the key.
     """
     if mode not in MODES:
         raise InputError(f"unknown run mode {mode!r}; allowed: {', '.join(MODES)}")
-    spec, derived = setup["spec"], setup["derived"]
-    dt = float(spec["timestep"])
-    process = spec["process"]
-    every = stage_steps(process["save_interval"], dt)
-    if every < 1:
-        raise InputError(
-            f"save_interval {process['save_interval']!r} s is shorter than the timestep {dt!r} s",
-            key="process.save_interval",
-        )
-    settling = settling_of(setup)
-    stages: dict[str, tuple[int, int]] = {}
-    step = 0
-    for stage in derived["schedule"]:
-        n = stage_steps(stage["end"] - stage["start"], dt)
-        if stage["name"] == "settling" and settled_step is not None:
-            n = int(settled_step)
-        stages[stage["name"]] = (step, step + n)
-        step += n
-    names = [s["name"] for s in derived["schedule"]]
-    if names != ["settling", "compaction", "retraction", "rest"]:
-        raise InputError(f"unexpected schedule stages {names}", key="derived.schedule")
-    rest0, rest1 = stages["rest"]
-    t1, t2 = process["contact_times"]
-    snaps = {
-        "compaction_start": stages["compaction"][0],
-        "max_compaction": stages["compaction"][1],
-        "removal_t1": rest0 + stage_steps(t1, dt),
-        "removal_t2": rest0 + stage_steps(t2, dt),
-        "final": rest1,
-    }
-    if not snaps["removal_t1"] <= snaps["removal_t2"] <= rest1:
-        raise InputError(
-            "contact_times must lie within the rest stage", key="process.contact_times"
-        )
-    first, last = 0, rest1
-    if mode == "settle":
-        last = stages["settling"][1]
-        snaps = {"compaction_start": last}
-    elif mode == "from_settled":
-        first = stages["settling"][1]
-    loop = settling.until == "rest" and mode != "from_settled"
-    return Plan(mode, dt, every, float(process["save_interval"]), stages, snaps, first, last,
-                settling, loop)
+    try:
+        sp = step_plan_of(setup)
+        first, last = sp.span(mode, settled_step)
+    except StepPlanError as err:
+        raise InputError(str(err), key=err.key) from None
+    return Plan(
+        mode,
+        sp.dt,
+        sp.save_every,
+        sp.save_interval,
+        sp.stage_steps(settled_step),
+        sp.run_snapshots(mode, settled_step),
+        first,
+        last,
+        sp.settling,
+        sp.settling.until == "rest" and mode != "from_settled",
+    )
 
 
 # ------------------------------------------------------------------ inputs
