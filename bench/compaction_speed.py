@@ -39,9 +39,10 @@ sys.path.insert(0, str(ROOT))
 
 from comparison import jobs, results, simulators  # noqa: E402
 from comparison.backends import RunOptions, run_job  # noqa: E402
-from comparison.backends import liggghts as liggghts_backend  # noqa: E402
 from comparison.backends import yade as yade_backend  # noqa: E402
 from comparison.errors import ReadError, SimulationFailed  # noqa: E402
+from comparison.liggghts import io as liggghts_io  # noqa: E402
+from comparison.stepplan import step_plan_of  # noqa: E402
 from comparison.study import load_study  # noqa: E402
 
 STUDY = ROOT / "configs" / "study_2018.yaml"
@@ -53,24 +54,24 @@ _PART = re.compile(r"^(Pair|Neigh|Comm|Outpt|Modify|Other)\s+time \(%\) = (\S+)"
 
 
 def stage_of_step(setup: dict[str, Any], step: int) -> str:
-    """The schedule stage (settling, compaction, retraction, rest) a step starts in."""
-    dt = setup["derived"]["timestep"]
-    for stage in setup["derived"]["schedule"]:
-        if step < round(stage["end"] / dt):
-            return str(stage["name"])
-    return str(setup["derived"]["schedule"][-1]["name"])
+    """The stage (settling, compaction, retraction, rest) a step starts in: the job's
+    step plan (``derived.step_plan``) with settling ending as planned."""
+    stages = step_plan_of(setup).stage_steps()
+    for name, (_, last) in stages.items():
+        if step < last:
+            return name
+    return list(stages)[-1]
 
 
 def liggghts_breakdown(jobdir: Path) -> dict[str, Any]:
     """LIGGGHTS's own timing table of every ``run`` (Pair, Neigh, Comm, Outpt, Other),
     summed, and the wall time and steps of each stage."""
     setup = json.loads((jobdir / "setup.json").read_text())
-    text = (jobdir / liggghts_backend.LOG).read_text()
-    dt = setup["derived"]["timestep"]
+    text = (jobdir / liggghts_io.LOG).read_text()
     res = json.loads((jobdir / results.RESULTS_FILE).read_text())
     # a job that starts from a settled bed (creation shared) starts after the settling
     settled = "settle_dir" in res
-    step = round(setup["spec"]["process"]["settling_time"] / dt) if settled else 0
+    step = step_plan_of(setup).settled_step() if settled else 0
     parts: dict[str, float] = {}
     stages: dict[str, dict[str, float]] = {}
     loops = list(_LOOP.finditer(text))

@@ -70,14 +70,15 @@ import numpy as np
 import pandas as pd
 
 from comparison import laws, results, simulators
-from comparison import liggghts_render as lr
-from comparison.backends import liggghts as L
 from comparison.backends import load_setup
-from comparison.contact.liggghts_backend import parse_dump
 from comparison.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS, SNAPSHOT_COLUMNS
 from comparison.io import write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, STL_FILES
+from comparison.liggghts import deck as lr
+from comparison.liggghts import io as lio
+from comparison.liggghts.plan import plan
+from comparison.liggghts.render import DECK, Block, mapping, render
 
 FROZEN_JSON = "frozen.json"
 PARTICLES_CSV = "frozen_particles.csv"
@@ -374,7 +375,7 @@ def liggghts_files(
     """The job's compaction deck, frozen: punch at ``gap``, no integration, ``steps`` steps."""
     spec = setup["spec"]
     initial = float(spec["geometry"]["initial_gap"])
-    model = L.mapping(setup)
+    model = mapping(setup)
     wall_cohesion = bool(spec["interactions"]["wall_cohesion"])
     cols = " ".join(LIGGGHTS_DUMP_COLUMNS)
     fmt = " ".join("%d" if c == "id" else "%.17g" for c in LIGGGHTS_DUMP_COLUMNS)
@@ -405,7 +406,7 @@ def liggghts_files(
             f"no integration (nothing moves) and {steps} step(s) of the timestep; forces dumped",
         ]
         ctx["blocks"] = [
-            L.Block(
+            Block(
                 0,
                 "0",
                 "frozen state: nothing moves",
@@ -418,7 +419,7 @@ def liggghts_files(
             )
         ]
 
-    return L.render(setup, "from_settled", atoms, edit=edit)
+    return render(setup, plan(setup, "from_settled"), atoms, model=model, edit=edit)
 
 
 def run_liggghts_frozen(
@@ -429,16 +430,16 @@ def run_liggghts_frozen(
     workdir.mkdir(parents=True, exist_ok=True)
     for name in STL_FILES.values():
         shutil.copyfile(Path(jobdir) / name, workdir / name)
-    atoms = L.atoms_from_settled(state_file, setup)
+    atoms = lio.atoms_from_settled(state_file, setup)
     lr.write_files(liggghts_files(setup, atoms, options.gap, options.steps, die=die), workdir)
-    for name in (LIGGGHTS_FORCE_DUMP, L.THERMO_FILE):
+    for name in (LIGGGHTS_FORCE_DUMP, lio.THERMO_FILE):
         (workdir / name).unlink(missing_ok=True)
-    log = workdir / L.LOG
-    outcome = simulators.run_liggghts(workdir / L.DECK, workdir, log=log, timeout=options.timeout)
-    lr.check_run(outcome.returncode, log)
+    log = workdir / lio.LOG
+    outcome = simulators.run_liggghts(workdir / DECK, workdir, log=log, timeout=options.timeout)
+    lio.check_run(outcome.returncode, log)
     try:
-        dump = parse_dump(workdir / LIGGGHTS_FORCE_DUMP)
-        thermo = pd.concat(L.parse_thermo(workdir / L.THERMO_FILE), ignore_index=True)
+        dump = lio.parse_dump(workdir / LIGGGHTS_FORCE_DUMP)
+        thermo = pd.concat(lio.parse_thermo(workdir / lio.THERMO_FILE), ignore_index=True)
     except ReadError as err:
         raise SimulationFailed(f"unusable LIGGGHTS output: {err}", log=str(log)) from None
     last = thermo[thermo["step"] == options.steps]

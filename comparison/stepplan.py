@@ -3,7 +3,7 @@
 Both simulators execute the same plan: :func:`step_plan` computes it once from a
 job's ``setup.json`` (``spec`` and ``derived``), :mod:`comparison.jobs` writes it
 into ``setup.json`` as ``derived.step_plan`` (sealed with the rest of the file), and
-the LIGGGHTS deck (:mod:`comparison.backends.liggghts`) and
+the LIGGGHTS deck (:mod:`comparison.liggghts`) and
 ``yade_scripts/compaction.py`` read it back with :func:`step_plan_of`, which refuses a
 stored plan the setup does not give. This module imports nothing outside the
 standard library and :mod:`comparison.schedule`, so it loads inside YADE.

@@ -34,10 +34,15 @@ from conftest import TEMPLATE, fixed_settling
 from comparison import jobs as J
 from comparison import laws, results
 from comparison.backends import SETTLED_FILE, RunOptions, load_setup, run_job
-from comparison.backends import liggghts as L
 from comparison.cli import main as cli
-from comparison.contact.liggghts_backend import parse_dump
-from comparison.errors import ReadError
+from comparison.errors import InputError, ReadError
+from comparison.formats import SETTLED_COLUMNS
+from comparison.liggghts import compaction as C
+from comparison.liggghts import deck as lr
+from comparison.liggghts import io as LIO
+from comparison.liggghts import plan as P
+from comparison.liggghts import render as R
+from comparison.liggghts.io import parse_dump
 from comparison.schedule import settling_plan
 from comparison.stepplan import with_step_plan
 from comparison.study import load_study
@@ -104,6 +109,12 @@ def job(prepared, tmp_path):
     return make
 
 
+def render(setup: dict, mode: str, atoms: list, *, settled_step: int | None = None,
+           vtk: bool = False) -> dict[str, str]:
+    """The deck files of ``setup`` in ``mode``: its plan, then :func:`R.render`."""
+    return R.render(setup, P.plan(setup, mode, settled_step), atoms, vtk=vtk)
+
+
 def stored_setup(law: str = "sjkr2", **process: object) -> dict:
     """The stored setup with another law (its default cap) or process values."""
     setup = json.loads((DATA / "setup.json").read_text())
@@ -115,10 +126,10 @@ def stored_setup(law: str = "sjkr2", **process: object) -> dict:
 
 def stored_atoms(setup: dict, *, moving: bool = False) -> list:
     """Atoms of the stored settled dump (with velocities and spins if ``moving``)."""
-    frame = L.settled_frame(parse_dump(DATA / "settled.dump"), setup)
+    frame = LIO.settled_frame(parse_dump(DATA / "settled.dump"), setup)
     types = {name: i + 1 for i, name in enumerate(setup["spec"]["mixture"])}
     return [
-        L.lr.Atom(
+        lr.Atom(
             int(r.id),
             types[r.material],
             float(r.radius),
@@ -161,9 +172,9 @@ GOLDEN_CASES = [
 )
 def test_rendered_decks_match_golden(fname, law, mode, vtk, process):
     setup = stored_setup(law, **process)
-    files = L.render(setup, mode, stored_atoms(setup), vtk=vtk)
-    assert set(files) == {L.DECK, L.DATA_FILE}
-    deck = files[L.DECK]
+    files = render(setup, mode, stored_atoms(setup), vtk=vtk)
+    assert set(files) == {R.DECK, R.DATA_FILE}
+    deck = files[R.DECK]
     if REGEN:
         (GOLDEN / fname).write_text(deck)
     assert deck == (GOLDEN / fname).read_text(), f"{fname} differs from golden (see module doc)"
@@ -194,7 +205,7 @@ def rest_setup() -> dict:
                          ids=[c[0] for c in REST_GOLDEN])
 def test_until_rest_decks_match_golden(fname, mode, settled):
     setup = rest_setup()
-    deck = L.render(setup, mode, stored_atoms(setup), settled_step=settled)[L.DECK]
+    deck = render(setup, mode, stored_atoms(setup), settled_step=settled)[R.DECK]
     if REGEN:
         (GOLDEN / fname).write_text(deck)
     assert deck == (GOLDEN / fname).read_text(), f"{fname} differs from golden (see module doc)"
@@ -204,8 +215,8 @@ def test_until_rest_deck_loops_on_the_kinetic_energy():
     """The settling loop: a first run to the first check, then check-interval runs; the
     criterion is c_ke + c_erot against the threshold written exactly; compaction's run
     lengths are those of the fixed deck (relative to the settled step)."""
-    deck = L.render(rest_setup(), "full", stored_atoms(rest_setup()))[L.DECK]
-    fixed = L.render(stored_setup(), "full", stored_atoms(stored_setup()))[L.DECK]
+    deck = render(rest_setup(), "full", stored_atoms(rest_setup()))[R.DECK]
+    fixed = render(stored_setup(), "full", stored_atoms(stored_setup()))[R.DECK]
     lines = deck.splitlines()
     runs = [ln.split()[1] for ln in lines if ln.startswith("run ")]
     fixed_runs = [ln.split()[1] for ln in fixed.splitlines() if ln.startswith("run ")]
@@ -216,7 +227,7 @@ def test_until_rest_deck_loops_on_the_kinetic_energy():
     assert lines.index("label           settle_check") < lines.index(
         "jump            SELF settle_check") < lines.index("label           settle_done")
     # from_settled at step 3500: the fixed deck's stages, 1500 steps earlier
-    fs = L.plan(rest_setup(), "from_settled", 3500)
+    fs = P.plan(rest_setup(), "from_settled", 3500)
     assert fs.first_step == 3500 and fs.snapshots["max_compaction"] == 3500 + 7000
     assert not fs.settle_loop
 
@@ -224,7 +235,7 @@ def test_until_rest_deck_loops_on_the_kinetic_energy():
 def test_deck_structure_follows_the_law_mapping():
     for law in laws.LAW_NAMES:
         setup = stored_setup(law)
-        deck = L.render(setup, "full", stored_atoms(setup))[L.DECK]
+        deck = render(setup, "full", stored_atoms(setup))[R.DECK]
         m = laws.liggghts_cohesion(law, setup["spec"]["friction_cap"], 3.0e6)
         pair = next(line for line in deck.splitlines() if line.startswith("pair_style"))
         assert pair.split()[1:6] == ["gran", "model", "hertz", "tangential", "history"]
@@ -246,14 +257,14 @@ def test_deck_structure_follows_the_law_mapping():
             k = m.energy_density
             assert values == [k, k, 0.0, k, k, 0.0, 0.0, 0.0, 0.0]
     # sjkr2_paper writes half of k into sjkr2
-    deck = L.render(stored_setup("sjkr2_paper"), "full", stored_atoms(stored_setup()))[L.DECK]
+    deck = render(stored_setup("sjkr2_paper"), "full", stored_atoms(stored_setup()))[R.DECK]
     assert "peratomtypepair 3 1500000.0 1500000.0 0.0" in deck
 
 
 def test_wall_cohesion_switches_on_the_wall_entries():
     setup = stored_setup("sjkr")
     setup["spec"]["interactions"]["wall_cohesion"] = True
-    deck = L.render(setup, "full", stored_atoms(setup))[L.DECK]
+    deck = render(setup, "full", stored_atoms(setup))[R.DECK]
     walls = [line for line in deck.splitlines() if "wall/gran" in line]
     assert all("cohesion sjkr" in w and w.endswith("tangential_reduce on") for w in walls)
     assert "cohesionEnergyDensity peratomtypepair 3 " + " ".join(["3000000.0"] * 9) in deck
@@ -261,7 +272,7 @@ def test_wall_cohesion_switches_on_the_wall_entries():
 
 def test_plan_follows_the_schedule():
     setup = stored_setup()
-    pl = L.plan(setup, "full")
+    pl = P.plan(setup, "full")
     assert pl.dt == 2e-6 and pl.every == 250
     assert pl.stages == {
         "settling": (0, 5000),
@@ -277,15 +288,15 @@ def test_plan_follows_the_schedule():
         "final": 19000,
     }
     assert (pl.first_step, pl.last_step, pl.n_steps) == (0, 19000, 19000)
-    assert L.plan(setup, "settle").snapshots == {"compaction_start": 5000}
-    fs = L.plan(setup, "from_settled")
+    assert P.plan(setup, "settle").snapshots == {"compaction_start": 5000}
+    fs = P.plan(setup, "from_settled")
     assert (fs.first_step, fs.start_step, fs.n_steps, fs.grid[0]) == (5000, 4999, 14000, 5000)
 
 
 def test_data_file_writes_diameters_and_spins():
     setup = stored_setup()
-    frame = L.settled_frame(parse_dump(DATA / "settled.dump"), setup)
-    data = L.render(setup, "from_settled", stored_atoms(setup, moving=True))[L.DATA_FILE]
+    frame = LIO.settled_frame(parse_dump(DATA / "settled.dump"), setup)
+    data = render(setup, "from_settled", stored_atoms(setup, moving=True))[R.DATA_FILE]
     lines = data.splitlines()
     assert "32 atoms" in lines and "3 atom types" in lines
     first = lines[lines.index("Atoms") + 2].split()
@@ -299,10 +310,10 @@ def test_data_file_writes_diameters_and_spins():
 
 
 def test_parse_thermo_file():
-    blocks = L.parse_thermo(DATA / "from_settled_thermo.txt")
+    blocks = LIO.parse_thermo(DATA / "from_settled_thermo.txt")
     assert len(blocks) == 5  # zero-length step, compaction, retraction, rest (2 runs)
     for b in blocks:
-        assert list(b.columns) == list(L.THERMO_COLUMNS.values())
+        assert list(b.columns) == list(LIO.THERMO_COLUMNS.values())
         assert b["step"].dtype == np.int64 and b["atoms"].dtype == np.int64
     assert list(blocks[0]["step"]) == [4999, 5000]
     first = blocks[1].iloc[0]
@@ -315,8 +326,8 @@ def test_parse_thermo_file():
 
 
 def test_parse_thermo_screen_log_gives_the_same_blocks():
-    from_log = L.parse_thermo(DATA / "from_settled_screen.log")
-    from_file = L.parse_thermo(DATA / "from_settled_thermo.txt")
+    from_log = LIO.parse_thermo(DATA / "from_settled_screen.log")
+    from_file = LIO.parse_thermo(DATA / "from_settled_thermo.txt")
     assert len(from_log) == len(from_file)
     for a, b in zip(from_log, from_file, strict=True):
         pd.testing.assert_frame_equal(a, b)
@@ -324,17 +335,17 @@ def test_parse_thermo_screen_log_gives_the_same_blocks():
 
 def test_parse_thermo_refuses_files_without_a_block(tmp_path):
     (tmp_path / "empty.txt").write_text("LIGGGHTS (Version ...)\nERROR: nothing\n")
-    with pytest.raises(L.ReadError):
-        L.parse_thermo(tmp_path / "empty.txt")
-    with pytest.raises(L.ReadError):
-        L.parse_thermo(tmp_path / "missing.txt")
+    with pytest.raises(ReadError):
+        LIO.parse_thermo(tmp_path / "empty.txt")
+    with pytest.raises(ReadError):
+        LIO.parse_thermo(tmp_path / "missing.txt")
 
 
 def test_timeseries_keeps_the_first_row_of_each_step():
     setup = stored_setup()
-    pl = L.plan(setup, "from_settled")
-    blocks = L.parse_thermo(DATA / "from_settled_thermo.txt")
-    ts = L.timeseries_frame(blocks, pl)
+    pl = P.plan(setup, "from_settled")
+    blocks = LIO.parse_thermo(DATA / "from_settled_thermo.txt")
+    ts = LIO.timeseries_frame(blocks, pl)
     assert list(ts.columns) == results.TIMESERIES_COLUMNS
     assert len(ts) == (19000 - 5000) // 250 + 1
     assert np.allclose(ts["time"], 0.01 + 0.0005 * np.arange(len(ts)), rtol=0, atol=1e-15)
@@ -349,22 +360,22 @@ def test_timeseries_keeps_the_first_row_of_each_step():
     assert first["kinetic_energy_rotational"] == 1.4556196160618716e-07  # c_erot
     assert ts["n_particles"].tolist() == [32] * len(ts)
     # contacts (half of contact/atom's sum) and bed top at max compaction are the snapshot's
-    snap = L.snapshot_frame(parse_dump(DATA / "snapshot_max_compaction.dump"))
+    snap = LIO.snapshot_frame(parse_dump(DATA / "snapshot_max_compaction.dump"))
     assert row["n_contacts"] == results.count_contacts(snap) > 0
     assert row["bed_top"] == pytest.approx(results.bed_top(snap), rel=1e-12)
     assert ts["n_contacts"].dtype == np.int64
     short = [b[b["step"] < 15000] for b in blocks]
-    with pytest.raises(L.ReadError, match="stops before step 15000"):
-        L.timeseries_frame(short, pl)
+    with pytest.raises(ReadError, match="stops before step 15000"):
+        LIO.timeseries_frame(short, pl)
 
 
 def test_snapshot_and_settled_frames():
-    snap = L.snapshot_frame(parse_dump(DATA / "snapshot_max_compaction.dump"))
+    snap = LIO.snapshot_frame(parse_dump(DATA / "snapshot_max_compaction.dump"))
     assert list(snap.columns) == results.SNAPSHOT_COLUMNS
     assert len(snap) == 32 and snap["id"].tolist() == list(range(1, 33))
     assert (snap["radius"] == 0.00105).all()
-    settled = L.settled_frame(parse_dump(DATA / "settled.dump"), stored_setup())
-    assert list(settled.columns) == L.SETTLED_COLUMNS
+    settled = LIO.settled_frame(parse_dump(DATA / "settled.dump"), stored_setup())
+    assert list(settled.columns) == SETTLED_COLUMNS
     assert set(settled["material"]) == {"material1", "material2"}
     assert sorted(settled["density"].unique()) == [3000.0, 3500.0]
 
@@ -444,10 +455,10 @@ def test_settle_then_from_settled_gives_the_same_schema(job, tmp_path):
     settle_dir = job("sjkr2")
     setup = load_setup(settle_dir)
     (settle_dir / "raw").mkdir()
-    info = L.run(settle_dir, setup, RunOptions(mode="settle"))
+    info = C.run(settle_dir, setup, RunOptions(mode="settle"))
     assert info["n_steps"] == 5000 and info["mode"] == "settle"
     settled = pd.read_csv(settle_dir / "raw" / SETTLED_FILE)
-    assert list(settled.columns) == L.SETTLED_COLUMNS and len(settled) == 32
+    assert list(settled.columns) == SETTLED_COLUMNS and len(settled) == 32
     particles = pd.read_csv(
         settle_dir / "particles.txt",
         sep=" ",
@@ -493,14 +504,14 @@ def test_settling_without_cohesion_runs_settle_then_from_settled(job):
     setup = json.loads(path.read_text())
     setup["spec"]["process"]["settling_cohesion"] = False
     path.write_text(json.dumps(setup))
-    with pytest.raises(L.InputError, match="settling_cohesion"):
-        L.render(setup, "full", stored_atoms(setup))
+    with pytest.raises(InputError, match="settling_cohesion"):
+        render(setup, "full", stored_atoms(setup))
     res = run_job(jobdir)  # settles in jobdir/settle with law none, then compacts
     assert res["status"] == "ok", res["failure_reason"]
     assert res["n_steps"] == 14000
-    deck = (jobdir / L.DECK).read_text()
+    deck = (jobdir / R.DECK).read_text()
     assert "mode from_settled" in deck and "cohesion sjkr2" in deck
-    settle_deck = (jobdir / "settle" / L.DECK).read_text()
+    settle_deck = (jobdir / "settle" / R.DECK).read_text()
     assert "mode settle" in settle_deck and "cohesion" not in settle_deck.split("pair_style")[1]
     ts = pd.read_csv(jobdir / "raw" / "timeseries.csv")
     assert ts["time"].iloc[0] == pytest.approx(0.01, abs=1e-15)
@@ -547,15 +558,15 @@ def test_exploding_timestep_fails_and_does_not_raise(job):
 
 def test_missing_initial_state_is_an_input_error(job):
     jobdir = job("sjkr2")
-    with pytest.raises(L.InputError, match="initial_state"):
-        L.run(jobdir, load_setup(jobdir), RunOptions(mode="from_settled"))
+    with pytest.raises(InputError, match="initial_state"):
+        C.run(jobdir, load_setup(jobdir), RunOptions(mode="from_settled"))
 
 
 def test_settled_step_is_checked_against_the_criterion(tmp_path):
     """The harness re-evaluates the criterion on the thermo rows: the settled step the
     deck printed must be the first check at rest (else the output is unusable)."""
     setup = rest_setup()
-    pl = L.plan(setup, "full")
+    pl = P.plan(setup, "full")
     steps = list(range(0, 5001, 250))
     # kinetic energy (trans + rot) above 1e-8 J until step 3000, below from 3500 on
     ke = {s: (2e-8 if s <= 3000 else 5e-9) for s in steps}
@@ -565,14 +576,14 @@ def test_settled_step_is_checked_against_the_criterion(tmp_path):
                           "ke_rotational": [0.4 * ke[s] for s in steps],
                           "rayleigh_fraction": 0.1, "skin_fraction": 0.1})
     log = tmp_path / "liggghts.log"
-    log.write_text(f"{L.SETTLED_MARKER} step 3500 kinetic_energy 5e-09 at_rest 1\n")
-    new, rec = L._settled([block], pl, setup, log)
+    log.write_text(f"{LIO.SETTLED_MARKER} step 3500 kinetic_energy 5e-09 at_rest 1\n")
+    new, rec = C._settled([block], pl, setup, log)
     assert (rec["step"], rec["at_rest"], rec["time"]) == (3500, True, 0.007)
     assert rec["kinetic_energy"] == pytest.approx(5e-9)
     assert new.stages["compaction"] == (3500, 10500) and new.last_step == 17500
-    log.write_text(f"{L.SETTLED_MARKER} step 4000 kinetic_energy 5e-09 at_rest 1\n")
+    log.write_text(f"{LIO.SETTLED_MARKER} step 4000 kinetic_energy 5e-09 at_rest 1\n")
     with pytest.raises(ReadError, match="criterion holds first at step 3500"):
-        L._settled([block], pl, setup, log)
+        C._settled([block], pl, setup, log)
     log.write_text("no marker\n")
     with pytest.raises(ReadError, match="settling loop did not end"):
-        L._settled([block], pl, setup, log)
+        C._settled([block], pl, setup, log)

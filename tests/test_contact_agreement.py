@@ -86,9 +86,10 @@ import pytest
 import yaml
 
 from comparison import laws
-from comparison.contact import liggghts_backend, yade_backend
+from comparison.contact import yade_backend
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import Scenario, SphereBody, load_scenario
+from comparison.liggghts import contact as liggghts_contact
 from comparison.simulators import run_yade
 
 pytestmark = [pytest.mark.yade, pytest.mark.liggghts]
@@ -633,7 +634,7 @@ def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     hook's cap, tan(phi)·|F_n| of YADE's (clipped) normal force, is LIGGGHTS's."""
     path = ROOT / "configs" / "contact" / f"{stem}.yaml"
     s = dataclasses.replace(load_scenario(path), clip_normal_force=True)
-    lig = liggghts_backend.simulate(s, tmp_path / "liggghts").frame
+    lig = liggghts_contact.simulate(s, tmp_path / "liggghts").frame
     own = yade_backend.simulate(s, tmp_path / "yade").frame
     secant = _yade_private(s, tmp_path / "secant", liggghts_shear_history=True)
     peak = float(lig["normal_force"].max())

@@ -28,8 +28,6 @@ import pandas as pd
 import pytest
 
 from comparison import laws
-from comparison import liggghts_render as lr
-from comparison.contact import liggghts_backend as lb
 from comparison.contact.layout import wall_square
 from comparison.contact.runner import COLUMNS, expected_columns, run_contact
 from comparison.contact.scenario import (
@@ -40,6 +38,9 @@ from comparison.contact.scenario import (
     load_scenario,
 )
 from comparison.errors import ReadError, SimulationFailed
+from comparison.liggghts import contact as lb
+from comparison.liggghts import deck as lr
+from comparison.liggghts import io as LIO
 
 pytestmark = pytest.mark.liggghts
 
@@ -264,7 +265,7 @@ def test_golden_small_dump_is_parsed(tmp_path):
     path = GOLDEN / "dump.small"
     if REGEN:
         _regen_small_dump(path, tmp_path)
-    frame = lb.parse_dump(path)
+    frame = LIO.parse_dump(path)
     assert list(frame.columns) == ["step", *lb.DUMP_COLUMNS]
     assert frame["step"].tolist() == [0, 0, 3, 3, 6, 6]
     assert frame["id"].tolist() == [1, 2] * 3
@@ -283,20 +284,20 @@ def test_parser_rejects_malformed(tmp_path):
     bad = tmp_path / "bad"
     bad.write_text("\n".join(good[:-1]) + "\n")  # last snapshot truncated
     with pytest.raises(ReadError, match="truncated"):
-        lb.parse_dump(bad)
+        LIO.parse_dump(bad)
     bad.write_text("\n".join([*good[:9], "1 2 3", *good[10:]]) + "\n")
     with pytest.raises(ReadError, match="expected"):
-        lb.parse_dump(bad)
+        LIO.parse_dump(bad)
     bad.write_text("")
     with pytest.raises(ReadError, match="no snapshot"):
-        lb.parse_dump(bad)
+        LIO.parse_dump(bad)
     with pytest.raises(ReadError, match="cannot read"):
-        lb.parse_dump(tmp_path / "missing")
+        LIO.parse_dump(tmp_path / "missing")
 
 
 def test_contact_frame_needs_every_snapshot():
     s = head_on_pair(duration=6e-7, output_interval=3e-7)
-    frame = lb.parse_dump(GOLDEN / "dump.small")
+    frame = LIO.parse_dump(GOLDEN / "dump.small")
     out = lb.contact_frame(frame, s)
     assert list(out.columns) == COLUMNS
     assert out["time"].tolist() == [0.0, 3e-7, 6e-7]

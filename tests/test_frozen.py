@@ -134,18 +134,20 @@ def test_frozen_state_zeroes_velocities_only_without_the_flag():
 
 
 def test_liggghts_deck_is_the_compaction_deck_frozen(prepared):
-    from comparison.backends import liggghts as L
+    from comparison.liggghts import io as LIO
+    from comparison.liggghts import render as R
+    from comparison.liggghts.plan import plan
 
     setup = load_setup(prepared["sjkr2"])
-    atoms = L.atoms_from_particles(prepared["sjkr2"] / J.PARTICLE_FILE, setup)
-    deck = F.liggghts_files(setup, atoms, GAP, 7, die=True)[L.DECK]
-    full = L.render(setup, "from_settled", atoms)[L.DECK]
-    assert L.mapping(setup).pair_style() in deck and L.mapping(setup).pair_style() in full
+    atoms = LIO.atoms_from_particles(prepared["sjkr2"] / J.PARTICLE_FILE, setup)
+    deck = F.liggghts_files(setup, atoms, GAP, 7, die=True)[R.DECK]
+    full = R.render(setup, plan(setup, "from_settled"), atoms)[R.DECK]
+    assert R.mapping(setup).pair_style() in deck and R.mapping(setup).pair_style() in full
     assert "fix             gravity" in full and "gravity" not in deck.split("timestep")[1]
     assert "unfix           integrate\nrun             7\n" in deck
     assert "move 0.0 0.0 -0.0068000000000000005 stress on reference_point 0.0 0.0 0.0032" in deck
     assert "meshes matrix lower_punch upper_punch" in deck
-    nodie = F.liggghts_files(setup, atoms, GAP, 1, die=False)[L.DECK]
+    nodie = F.liggghts_files(setup, atoms, GAP, 1, die=False)[R.DECK]
     assert "meshes lower_punch upper_punch" in nodie and "meshes matrix" not in nodie
 
 

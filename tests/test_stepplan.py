@@ -16,9 +16,10 @@ import pytest
 
 from comparison import formats, stepplan
 from comparison import jobs as J
-from comparison.backends.liggghts import plan as liggghts_plan
+from comparison.backends import BACKENDS, Backend, backend
 from comparison.converge import refined_setup
 from comparison.errors import InputError
+from comparison.liggghts.plan import plan as liggghts_plan
 from comparison.study import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -193,3 +194,12 @@ def test_bad_times_are_refused_by_both_sides(process, key):
         liggghts_plan(setup, "full")
     with pytest.raises(InputProblem):
         YADE["plan"](setup, "full")
+
+
+def test_both_backends_satisfy_the_contract():
+    for simulator, name in BACKENDS.items():
+        module = backend(simulator)
+        assert module.__name__ == name
+        assert isinstance(module, Backend)
+    with pytest.raises(InputError, match="unknown simulator"):
+        backend("lammps")

@@ -19,8 +19,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from comparison import geometry, laws, liggghts_render, simulators
+from comparison import geometry, laws, simulators
 from comparison import yade_walls as yw
+from comparison.liggghts import deck as liggghts_deck
 
 R = 1.05e-3
 DIE = 0.022
@@ -157,17 +158,17 @@ def test_contact_counts_per_sphere():
 def liggghts_forces(tmp_path, stl, x, v, w):
     """Forces and torques LIGGGHTS's ``run 0`` computes on spheres at ``x`` against ``stl``."""
     atoms = [
-        liggghts_render.Atom(i + 1, 1, R, PARTICLE["density"], tuple(p), tuple(vv), tuple(ww))
+        liggghts_deck.Atom(i + 1, 1, R, PARTICLE["density"], tuple(p), tuple(vv), tuple(ww))
         for i, (p, vv, ww) in enumerate(zip(x.tolist(), v.tolist(), w.tolist(), strict=True))
     ]
-    box = liggghts_render.Box((-0.02, -0.02, -0.01), (0.02, 0.02, 0.06))
-    (tmp_path / "data.txt").write_text(liggghts_render.data_file(atoms, 2, box, "wall test"))
-    model = liggghts_render.granular_model("none", None, 0.0)
+    box = liggghts_deck.Box((-0.02, -0.02, -0.01), (0.02, 0.02, 0.06))
+    (tmp_path / "data.txt").write_text(liggghts_deck.data_file(atoms, 2, box, "wall test"))
+    model = liggghts_deck.granular_model("none", None, 0.0)
     lines = [
         "atom_style granular", "atom_modify map array", "boundary f f f", "newton off",
         "communicate single vel yes", "units si", "read_data data.txt",
         "neighbor 0.0005 bin", "neigh_modify delay 0",
-        *liggghts_render.material_lines(
+        *liggghts_deck.material_lines(
             [PARTICLE["young"], WALL["young"]], [PARTICLE["poisson"], WALL["poisson"]],
             restitution=E_REST, friction=MU,
         ),

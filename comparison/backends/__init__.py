@@ -1,10 +1,12 @@
 """Simulator backends for die-compaction jobs, and the one way to run a job.
 
-A backend is a module ``comparison.backends.<simulator>`` with one function::
+A backend is a module (:data:`BACKENDS`: ``comparison.liggghts.compaction``,
+``comparison.backends.yade``) satisfying :class:`Backend`, one function::
 
     run(jobdir: Path, setup: dict, options: RunOptions) -> dict
 
-It runs its simulator inside ``jobdir`` from the prepared inputs
+It executes the job's step plan (``setup.json``'s ``derived.step_plan``,
+:mod:`comparison.stepplan`) and runs its simulator inside ``jobdir`` from the prepared inputs
 (``particles.txt`` or ``options.initial_state``, the STL files, ``setup.json``
 already loaded as ``setup``), leaves the raw output described in
 :mod:`comparison.results` under ``jobdir/raw/`` and a log under
@@ -34,7 +36,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol, runtime_checkable
 
 from comparison import results
 from comparison.errors import InputError, ReadError, SimulationFailed
@@ -68,11 +70,27 @@ class RunOptions:
     initial_state: Path | None = None
 
 
-def backend(simulator: str) -> Any:
+@runtime_checkable
+class Backend(Protocol):
+    """The backend contract (module doc): what :func:`run_job` calls on a simulator."""
+
+    def run(self, jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, Any]:
+        """Run the prepared job in ``jobdir``; leave raw/ output; return the run info."""
+        ...
+
+
+#: The backend module of each simulator.
+BACKENDS = {"liggghts": "comparison.liggghts.compaction", "yade": "comparison.backends.yade"}
+
+
+def backend(simulator: str) -> Backend:
     """The backend module of ``simulator``."""
-    if simulator not in ("yade", "liggghts"):
-        raise InputError(f"unknown simulator {simulator!r}; allowed: yade, liggghts")
-    return importlib.import_module(f"comparison.backends.{simulator}")
+    if simulator not in BACKENDS:
+        raise InputError(f"unknown simulator {simulator!r}; allowed: {', '.join(BACKENDS)}")
+    module = importlib.import_module(BACKENDS[simulator])
+    if not isinstance(module, Backend):
+        raise TypeError(f"{module.__name__} does not satisfy the Backend contract")
+    return module
 
 
 def load_setup(jobdir: Path) -> dict[str, Any]:

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comparison import liggghts_render as lr
 from comparison.contact.scenario import Scenario, SphereBody, WallBody
+from comparison.liggghts import deck as lr
 
 #: Half side of the wall square in sphere radii (at least).
 WALL_HALF_SIZE_RADII = 10.0

@@ -1,6 +1,7 @@
 """Run a contact scenario in one simulator and write ``contact.csv`` + ``meta.json``.
 
-A backend module (``yade_backend``, ``liggghts_backend``) provides
+A backend module (:data:`BACKENDS`: ``comparison.contact.yade_backend``,
+``comparison.liggghts.contact``) provides
 ``simulate(scenario, workdir) -> ContactRun``: it runs the simulator in
 ``workdir`` and returns the history as a DataFrame with :data:`COLUMNS` and the
 metadata. This module validates the frame and writes both files atomically.
@@ -16,9 +17,11 @@ from typing import Any
 import pandas as pd
 
 from comparison.contact.scenario import Scenario, load_scenario
-from comparison.errors import SimulationFailed
+from comparison.errors import InputError, SimulationFailed
 from comparison.io import write_json_atomic, write_text_atomic
 
+#: The contact-scenario backend module of each simulator.
+BACKENDS = {"liggghts": "comparison.liggghts.contact", "yade": "comparison.contact.yade_backend"}
 BASE_COLUMNS = ["time", "overlap", "normal_force", "tangential_force"]
 BODY_COLUMNS = ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"]
 #: Column order of contact.csv: the contact, then sphere 1, then sphere 2
@@ -49,7 +52,9 @@ def run_contact(scenario_path: Path, simulator: str, out_dir: Path) -> Path:
     out_dir = Path(out_dir).resolve()
     work = out_dir / f"work-{simulator}"
     work.mkdir(parents=True, exist_ok=True)
-    backend = importlib.import_module(f"comparison.contact.{simulator}_backend")
+    if simulator not in BACKENDS:
+        raise InputError(f"unknown simulator {simulator!r}; allowed: {', '.join(BACKENDS)}")
+    backend = importlib.import_module(BACKENDS[simulator])
     run: ContactRun = backend.simulate(scenario, work, wall_cohesion=scenario.wall_cohesion)
     cols = expected_columns(scenario)
     missing = [c for c in cols if c not in run.frame.columns]

@@ -52,12 +52,12 @@ import numpy as np
 import pandas as pd
 
 from comparison import laws
-from comparison import liggghts_render as lr
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
 from comparison.errors import ReadError, SimulationFailed
 from comparison.io import write_text_atomic
+from comparison.liggghts import deck as lr
 from comparison.schema import to_plain
 from comparison.simulators import YADE_SCRIPTS, run_yade, version
 

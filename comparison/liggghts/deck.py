@@ -1,4 +1,4 @@
-"""Shared helpers for rendering LIGGGHTS 3.8.0 input decks with jinja2.
+"""Deck primitives shared by the LIGGGHTS 3.8.0 decks (compaction, contact) and jinja2.
 
 A deck is rendered in memory as ``{filename: contents}`` (the deck itself, its
 ``read_data`` file, its STL meshes) and written by :func:`write_files`. Every
@@ -9,7 +9,7 @@ logic beyond loops over lists of lines prepared here; they are rendered with
 :class:`jinja2.StrictUndefined`, so a missing value is an error, never an empty
 string.
 
-What lives here, used by the contact deck and later by the die-compaction deck:
+What lives here, used by the contact deck and the die-compaction deck:
 
 * :func:`granular_model` — the ``pair_style gran`` / ``fix wall/gran`` model
   arguments of a law, from :func:`comparison.laws.liggghts_cohesion` (the one
@@ -23,12 +23,13 @@ What lives here, used by the contact deck and later by the die-compaction deck:
   angular velocities (granular ``Atoms`` lines ``id type diameter density x y z``);
 * :func:`square_mesh_stl` — a flat square wall as a two-triangle ASCII STL;
 * :func:`render_template` and :func:`write_files`.
+
+What a run leaves (logs, thermo output, dumps) is read by :mod:`comparison.liggghts.io`.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +42,7 @@ from comparison import laws
 from comparison.geometry import stl_text
 from comparison.io import write_text_atomic
 
-TEMPLATES_DIR = Path(__file__).resolve().parent / "templates"
+TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "templates"
 
 #: LIGGGHTS 3.8.0's sanity range for Young's modulus in SI units
 #: (``global_properties.cpp``); outside it the deck needs ``soft_particles yes`` or
@@ -406,31 +407,3 @@ def square_mesh_stl(centre: Vector, normal: Vector, half_size: float, name: str 
     vertices, faces = square_mesh_vertices(centre, normal, half_size)
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
     return stl_text(mesh, name)
-
-
-_ERROR_LINE = re.compile(r"^(ERROR.*)$", re.MULTILINE)
-
-
-def log_error(log: Path) -> str | None:
-    """The first ``ERROR ...`` line of a LIGGGHTS log, or None."""
-    try:
-        text = log.read_text(errors="replace")
-    except OSError:
-        return None
-    m = _ERROR_LINE.search(text)
-    return m.group(1).strip() if m else None
-
-
-def check_run(returncode: int, log: Path) -> None:
-    """Raise :class:`~comparison.errors.SimulationFailed` for a failed LIGGGHTS run.
-
-    The log's ``ERROR`` line is the reason when there is one (LIGGGHTS can exit
-    0 after an error), else a non-zero exit code.
-    """
-    from comparison.errors import SimulationFailed
-
-    error = log_error(log)
-    if error:
-        raise SimulationFailed(f"LIGGGHTS reported: {error}", log=str(log))
-    if returncode != 0:
-        raise SimulationFailed(f"LIGGGHTS exited with code {returncode}", log=str(log))

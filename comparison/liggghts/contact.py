@@ -7,8 +7,8 @@ Three stateless steps:
   angular velocities) and, for a wall, ``wall.stl`` (a two-triangle square of
   the wall plane), as ``{filename: contents}``;
 * :func:`comparison.simulators.run_liggghts` in the work directory;
-* :func:`parse_dump` (dump file -> DataFrame) and :func:`contact_frame` (dump
-  frame -> the ``contact.csv`` history), both pure.
+* :func:`comparison.liggghts.io.parse_dump` (dump file -> DataFrame) and
+  :func:`contact_frame` (dump frame -> the ``contact.csv`` history), both pure.
 
 Output timing (checked in LIGGGHTS 3.8.0's ``Verlet::run`` and by
 ``tests/test_contact_liggghts.py``). One step ``n`` runs: ``initial_integrate``
@@ -39,11 +39,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from comparison import liggghts_render as lr
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
 from comparison.errors import ReadError, SimulationFailed
+from comparison.liggghts import deck as lr
+from comparison.liggghts.io import check_run, parse_dump
 from comparison.simulators import run_liggghts, version
 
 DECK = "in.contact"
@@ -197,68 +198,6 @@ def render(scenario: Scenario, *, wall_cohesion: bool = False) -> dict[str, str]
 # ------------------------------------------------------------------ parsing
 
 
-def parse_dump(path: str | Path) -> pd.DataFrame:
-    """Read a LAMMPS/LIGGGHTS text ``dump custom`` file into one long frame.
-
-    Returns one row per atom and snapshot with a ``step`` column followed by the
-    dump's own columns (as named in its ``ITEM: ATOMS`` line); ``id``, ``type``
-    and ``step`` are integers, the rest floats (``nan``/``inf`` as written).
-    Raises :class:`ReadError` if the file is missing, empty or malformed.
-    """
-    path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as err:
-        raise ReadError(f"{path}: cannot read dump file: {err}") from None
-    columns: list[str] | None = None
-    rows: list[list[str]] = []
-    steps: list[int] = []
-    i = 0
-    try:
-        while i < len(lines):
-            line = lines[i]
-            if line.startswith("ITEM: TIMESTEP"):
-                step = int(lines[i + 1])
-                i += 2
-            elif line.startswith("ITEM: NUMBER OF ATOMS"):
-                natoms = int(lines[i + 1])
-                i += 2
-            elif line.startswith("ITEM: BOX BOUNDS"):
-                i += 4
-            elif line.startswith("ITEM: ATOMS"):
-                cols = line.split()[2:]
-                if columns is None:
-                    columns = cols
-                elif cols != columns:
-                    raise ReadError(f"{path}:{i + 1}: columns change between snapshots")
-                block = lines[i + 1 : i + 1 + natoms]
-                if len(block) != natoms:
-                    raise ReadError(f"{path}: snapshot at step {step} is truncated")
-                for j, row in enumerate(block):
-                    fields = row.split()
-                    if len(fields) != len(columns):
-                        raise ReadError(
-                            f"{path}:{i + 2 + j}: expected {len(columns)} "
-                            f"values, found {len(fields)}"
-                        )
-                    rows.append(fields)
-                    steps.append(step)
-                i += 1 + natoms
-            elif not line.strip():
-                i += 1
-            else:
-                raise ReadError(f"{path}:{i + 1}: unexpected line {line[:60]!r}")
-    except (IndexError, ValueError, UnboundLocalError, NameError):
-        raise ReadError(f"{path}:{i + 1}: malformed dump header") from None
-    if columns is None:
-        raise ReadError(f"{path}: no snapshot in dump file")
-    frame = pd.DataFrame(rows, columns=columns)
-    for c in columns:
-        frame[c] = frame[c].astype(int if c in ("id", "type") else float)
-    frame.insert(0, "step", np.asarray(steps, dtype=np.int64))
-    return frame
-
-
 def contact_frame(dump: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     """The ``contact.csv`` history from a parsed dump (see the module doc).
 
@@ -341,7 +280,7 @@ def simulate(
     dump_path = workdir / DUMP
     dump_path.unlink(missing_ok=True)
     outcome = run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
-    lr.check_run(outcome.returncode, log)
+    check_run(outcome.returncode, log)
     try:
         dump = parse_dump(dump_path)
         frame = contact_frame(dump, scenario)

@@ -1,0 +1,196 @@
+"""The LIGGGHTS die-compaction backend: :func:`run`, the contract of
+:class:`comparison.backends.Backend`.
+
+One pass per run: the plan (:func:`comparison.liggghts.plan.plan`, from the job's
+``derived.step_plan``) and the contact model (:func:`comparison.liggghts.render.mapping`)
+once; the deck rendered from both (:func:`comparison.liggghts.render.render`) and run
+with :func:`comparison.simulators.run_liggghts` inside the job directory (the deck reads
+``matrix.stl``, ``lower_punch.stl``, ``upper_punch.stl`` there); the output parsed
+(:mod:`comparison.liggghts.io`) and, settling until rest, the settled step checked and
+the plan taken from there on. The deck and its timing: :mod:`comparison.liggghts`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from comparison import results, schedule
+from comparison.backends import SETTLED_FILE, RunOptions
+from comparison.errors import InputError, ReadError, SimulationFailed
+from comparison.formats import SETTLING_FILE
+from comparison.io import write_json_atomic, write_text_atomic
+from comparison.liggghts import deck as lr
+from comparison.liggghts.io import (
+    LOG,
+    SETTLED_DUMP,
+    THERMO_FILE,
+    check_run,
+    csv_text,
+    initial_atoms,
+    parse_dump,
+    parse_thermo,
+    settled_frame,
+    settled_step_of_log,
+    snapshot_dump,
+    snapshot_frame,
+    timeseries_frame,
+)
+from comparison.liggghts.plan import Plan, plan
+from comparison.liggghts.render import DECK, VTK_DIR, mapping, render
+from comparison.schedule import settled_row_time, settling_end, settling_record
+from comparison.simulators import run_liggghts, version
+
+# ------------------------------------------------------------------ settling
+
+
+def start_record(setup: dict[str, Any], options: RunOptions) -> dict[str, Any] | None:
+    """A from_settled run's settling record (:func:`comparison.schedule.start_record`)."""
+    if options.mode != "from_settled":
+        return None
+    if options.initial_state is None:
+        raise InputError("mode from_settled needs options.initial_state (a settled.csv)")
+    try:
+        return schedule.start_record(setup, options.initial_state)
+    except ValueError as err:
+        raise ReadError(str(err)) from None
+
+
+def _check_energies(blocks: list[pd.DataFrame], steps: list[int]) -> dict[int, float]:
+    """Kinetic energy (translational + rotational) of the bed at ``steps``, from thermo."""
+    thermo = pd.concat(blocks, ignore_index=True).drop_duplicates("step", keep="first")
+    thermo = thermo.set_index("step")
+    have = [s for s in steps if s in thermo.index]
+    ke = (thermo.loc[have, "ke_translational"] + thermo.loc[have, "ke_rotational"])
+    return {int(s): float(v) for s, v in ke.items()}
+
+
+def _settled(
+    blocks: list[pd.DataFrame], pl: Plan, setup: dict[str, Any], log: Path
+) -> tuple[Plan, dict[str, Any]]:
+    """Where the deck's settling loop ended: its marker, checked against the criterion
+    evaluated here on the thermo rows of the check steps; the plan from there on."""
+    step = settled_step_of_log(log)
+    sp = pl.settling
+    checks = [s for s in sp.check_steps() if s <= step]
+    ke = _check_energies(blocks, checks)
+    try:
+        expected, at_rest = settling_end(sp, ke)
+    except KeyError as err:
+        raise ReadError(f"thermo output lacks the check step {err}") from None
+    if expected != step:
+        raise ReadError(
+            f"LIGGGHTS ended settling at step {step}, the criterion holds first at step "
+            f"{expected}"
+        )
+    new = plan(setup, pl.mode, step)
+    time = settled_row_time(step, new.every, new.save_interval, sp.max_step,
+                            float(setup["derived"]["schedule"][0]["end"]))
+    return new, settling_record(sp, step, at_rest, ke[step], time=time,
+                                simulator="liggghts", dt=pl.dt)
+
+
+def _fixed_settling_record(
+    blocks: list[pd.DataFrame], pl: Plan, setup: dict[str, Any]
+) -> dict[str, Any]:
+    """The settling record of a run that settled for the fixed time."""
+    step = pl.stages["settling"][1]
+    ke = _check_energies(blocks, [step]).get(step)
+    return settling_record(pl.settling, step, None, ke,
+                           time=float(setup["derived"]["schedule"][0]["end"]),
+                           simulator="liggghts", dt=pl.dt)
+
+
+# ------------------------------------------------------------------ running
+
+
+def _outputs(pl: Plan) -> list[str]:
+    names = [THERMO_FILE, *(snapshot_dump(n) for n in pl.snapshots)]
+    return [*names, SETTLED_DUMP] if pl.mode == "settle" else names
+
+
+def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, Any]:
+    """Run a prepared job in LIGGGHTS; leave raw/ output; return the run info.
+
+    Raises :class:`SimulationFailed` (reason and log) when LIGGGHTS exits non-zero,
+    writes ``ERROR``, times out, or leaves missing, incomplete or non-finite output.
+    """
+    jobdir = Path(jobdir)
+    start = start_record(setup, options)
+    settled_step = None if start is None else int(start["step"])
+    pl = plan(setup, options.mode, settled_step)
+    model = mapping(setup)
+    files = render(setup, pl, initial_atoms(jobdir, setup, options), model=model,
+                   vtk=options.vtk)
+    for name in _outputs(pl):
+        (jobdir / name).unlink(missing_ok=True)
+    lr.write_files(files, jobdir)
+    if options.vtk:
+        (jobdir / VTK_DIR).mkdir(exist_ok=True)
+    log = jobdir / LOG
+    info: dict[str, Any] = {
+        "simulator_version": version("liggghts"),
+        "wall_time": math.nan,
+        "n_steps": pl.n_steps,
+        "log": LOG,
+        "deck": DECK,
+        "mode": options.mode,
+        "threads": 1,
+        "liggghts_mapping": model.meta(
+            wall_cohesion=setup["spec"]["interactions"]["wall_cohesion"]
+        ),
+    }
+    started = time.perf_counter()
+    outcome = run_liggghts(jobdir / DECK, jobdir, log=log, timeout=options.timeout)
+    info["wall_time"] = time.perf_counter() - started
+    check_run(outcome.returncode, log)
+    missing = [n for n in _outputs(pl) if not (jobdir / n).exists()]
+    if missing:
+        raise SimulationFailed(f"LIGGGHTS left no {', '.join(missing)}", log=str(log))
+    raw = jobdir / results.RAW_DIR
+    try:
+        blocks = parse_thermo(jobdir / THERMO_FILE)
+        record = start
+        if pl.settle_loop:
+            pl, record = _settled(blocks, pl, setup, log)
+        elif start is None:  # settled for the fixed time
+            record = _fixed_settling_record(blocks, pl, setup)
+        info["n_steps"] = pl.n_steps
+        ts = timeseries_frame(blocks, pl)
+        snaps = {n: snapshot_frame(parse_dump(jobdir / snapshot_dump(n))) for n in pl.snapshots}
+        settled = (
+            settled_frame(parse_dump(jobdir / SETTLED_DUMP), setup) if pl.mode == "settle" else None
+        )
+    except ReadError as err:
+        raise SimulationFailed(f"unusable LIGGGHTS output: {err}", log=str(log)) from None
+    values = ts[results.TIMESERIES_COLUMNS].to_numpy(float)
+    if not np.isfinite(values).all():
+        bad = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
+        raise SimulationFailed(
+            f"non-finite value in the LIGGGHTS output from t = "
+            f"{ts['time'].iloc[bad]!r} s (timestep too large?)",
+            log=str(log),
+        )
+    for name, frame in snaps.items():
+        if not np.isfinite(frame.drop(columns="id").to_numpy(float)).all():
+            raise SimulationFailed(f"non-finite value in snapshot {name}", log=str(log))
+    write_text_atomic(raw / results.RAW_TIMESERIES, csv_text(ts))
+    write_json_atomic(raw / SETTLING_FILE, record)
+    info["settling"] = record
+    for name, frame in snaps.items():
+        write_text_atomic(results.snapshot_path(jobdir, name), csv_text(frame))
+    if settled is not None:
+        write_text_atomic(raw / SETTLED_FILE, csv_text(settled))
+    full = pd.concat(blocks, ignore_index=True)
+    for key, col in (
+        ("rayleigh_fraction_max", "rayleigh_fraction"),
+        ("skin_fraction_max", "skin_fraction"),
+    ):
+        vals = full[col].to_numpy(float)
+        info[key] = float(np.nanmax(vals)) if np.isfinite(vals).any() else None
+    return info
