@@ -326,7 +326,8 @@ def inner_compacted(inp: Path, out: Path) -> None:
     from yade import O
 
     import comparison
-    from comparison import yade_cohesion as yc
+    from comparison.yade import engines as yc
+    from comparison.yade.model import ContactModel
 
     # (inside yade, __file__ is yade's own: find the scripts from the package)
     sys.path.insert(0, str(Path(comparison.__file__).resolve().parent.parent / "yade_scripts"))
@@ -351,14 +352,14 @@ def inner_compacted(inp: Path, out: Path) -> None:
                 O.step()
             O.save(str(path))
         states[gap] = path
-    plain = yc.ContactModel("none", 0.0, mu, e)
+    plain = ContactModel("none", 0.0, mu, e)
 
-    def model(law: str, cap: str | None, **kw: bool) -> yc.ContactModel:
+    def model(law: str, cap: str | None, **kw: bool) -> ContactModel:
         base = {"unclip_normal": default_model.unclip_normal,
                 "secant_shear": default_model.secant_shear}  # fmt: skip
-        return yc.ContactModel(law, k, mu, e, friction_cap=cap, **{**base, **kw})
+        return ContactModel(law, k, mu, e, friction_cap=cap, **{**base, **kw})
 
-    variants: dict[str, tuple[yc.ContactModel, str]] = {
+    variants: dict[str, tuple[ContactModel, str]] = {
         "plain (YADE facets, no callback)": (plain, "stl"),
         "none + mesh walls": (plain, "mesh"),
     }
@@ -404,11 +405,12 @@ def inner(inp: Path, out: Path) -> None:
     from yade import O, PyRunner, utils
 
     import __main__
-    from comparison import yade_cohesion as yc
+    from comparison.yade import engines as yc
+    from comparison.yade.model import ContactModel
 
     cfg = json.loads(inp.read_text())
     mu, e, k = cfg["friction"], cfg["restitution"], cfg["cohesion_energy_density"]
-    plain = yc.ContactModel("none", 0.0, mu, e)
+    plain = ContactModel("none", 0.0, mu, e)
     mats = {}
     for name, m in cfg["materials"].items():
         wall = name == cfg["wall_material"]
@@ -469,19 +471,19 @@ def inner(inp: Path, out: Path) -> None:
     def wall_mats() -> list:
         return [m for m in O.materials if m.label.startswith("wall-")]
 
-    variants: dict[str, yc.ContactModel | None] = {"plain": plain, "plain+PyRunner": None}
+    variants: dict[str, ContactModel | None] = {"plain": plain, "plain+PyRunner": None}
     for law in LAWS:
         for cap in CAPS:
-            variants[f"{law} / {cap}"] = yc.ContactModel(law, k, mu, e, friction_cap=cap)
+            variants[f"{law} / {cap}"] = ContactModel(law, k, mu, e, friction_cap=cap)
     # LIGGGHTS's unclipped normal force (optional): alone, and with a law and each cap
-    variants["none + unclip"] = yc.ContactModel("none", 0.0, mu, e, unclip_normal=True)
+    variants["none + unclip"] = ContactModel("none", 0.0, mu, e, unclip_normal=True)
     for cap in CAPS:
-        variants[f"sjkr2 / {cap} + unclip"] = yc.ContactModel(
+        variants[f"sjkr2 / {cap} + unclip"] = ContactModel(
             "sjkr2", k, mu, e, friction_cap=cap, unclip_normal=True
         )
     # LIGGGHTS's shear history (yade_secant_shear), on top of the unclipped default
     for law, cap in (("linear", "hertz"), ("sjkr2", "hertz_minus_cohesion")):
-        variants[f"{law} / {cap} + unclip + secant"] = yc.ContactModel(
+        variants[f"{law} / {cap} + unclip + secant"] = ContactModel(
             law, k, mu, e, friction_cap=cap, unclip_normal=True, secant_shear=True
         )
     __main__._bench_noop = lambda: None

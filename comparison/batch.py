@@ -6,7 +6,7 @@ reads its line with ``readParamsFromTable`` and leaves the same raw output as
 :mod:`comparison.backends.yade` (``JOBDIR/raw/...``). Run it with Debian's
 ``yade-batch`` (2023.02a)::
 
-    yade-batch --executable='/usr/bin/yade -L comparison.yade_loopback' \\
+    yade-batch --executable='/usr/bin/yade -L comparison.yade.loopback' \\
         --job-threads=1 -j 2 --disable-pynotify --plot-update=0 \\
         --log '@/yade.log' OUT/yade-batch.table yade_scripts/compaction.py
 
@@ -48,7 +48,7 @@ Found in Debian's yade-batch 2023.02a (``/usr/bin/yade-batch``):
   ``handle``) and an XML-RPC info server (21000+), both on all interfaces, for
   the second or so until the script starts (seen by ``tests/test_loopback.py``).
   :func:`batch_command` therefore passes ``--executable='yade -L
-  comparison.yade_loopback'`` (yade-batch runs ``EXECUTABLE --threads=N
+  comparison.yade.loopback'`` (yade-batch runs ``EXECUTABLE --threads=N
   --nice=10 -x SCRIPT`` through the shell), which binds both to 127.0.0.1, and
   ``compaction.py`` closes them as its first action. yade-batch then finds no
   job info ("no info" on the status page); ``--plot-update=0`` keeps its

@@ -48,7 +48,7 @@ MPI_LOOPBACK_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "sel
 #: ``COHESION_STUDY_MPI=system`` keeps the caller's (Open MPI's default) MPI settings.
 MPI_MODE_VARIABLE = "COHESION_STUDY_MPI"
 #: ``yade`` arguments that bind its Python prompt and info servers to 127.0.0.1.
-YADE_LOOPBACK_ARGS = ("-L", "comparison.yade_loopback")
+YADE_LOOPBACK_ARGS = ("-L", "comparison.yade.loopback")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The LIGGGHTS mesh contacts of ``comparison.yade_walls``: topology, geometry, forces.
+"""The LIGGGHTS mesh contacts of ``comparison.yade.mesh`` and ``comparison.yade.walls``.
 
 Pure parts (topology of the die meshes, closest points) are checked against
 answers known without the code; the forces against LIGGGHTS itself: spheres
@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from comparison import geometry, laws, liggghts_render, simulators
-from comparison import yade_walls as yw
+from comparison.yade import mesh as ym
+from comparison.yade import walls as yw
 
 R = 1.05e-3
 DIE = 0.022
@@ -44,7 +45,7 @@ def meshes(tolerance: float, tmp_path=None) -> dict[str, np.ndarray]:
 def test_die_tube_topology(tolerance):
     tri = meshes(tolerance)["matrix"]
     n = len(tri) // 2
-    topo = yw.topology(tri)
+    topo = ym.topology(tri)
     assert topo.surface.max() + 1 == n  # one coplanar surface per side
     assert np.array_equal(topo.surface, np.repeat(np.arange(n), 2))
     # triangle 2k = (bottom k, top k, bottom k+1), 2k+1 = (bottom k+1, top k, top k+1):
@@ -64,7 +65,7 @@ def test_die_tube_topology(tolerance):
 @pytest.mark.parametrize("tolerance", TOLERANCES)
 def test_punch_fan_topology(tolerance):
     tri = meshes(tolerance)["lower_punch"]
-    topo = yw.topology(tri)
+    topo = ym.topology(tri)
     assert topo.surface.max() == 0  # one flat face
     # (centre, rim k, rim k+1): spokes 0 and 2 inactive, the rim edge 1 active
     assert not topo.edge_active[:, [0, 2]].any() and topo.edge_active[:, 1].all()
@@ -78,7 +79,7 @@ def test_closest_points_against_sampling():
     k = 400
     a, b, c = (rng.normal(size=(k, 3)) for _ in range(3))
     p = 2.0 * rng.normal(size=(k, 3))
-    q, feat = yw.closest_points(p, a, b, c)
+    q, feat = ym.closest_points(p, a, b, c)
     u, v = np.meshgrid(np.linspace(0, 1, 301), np.linspace(0, 1, 301))
     keep = u + v <= 1.0
     u, v = u[keep], v[keep]
@@ -89,11 +90,11 @@ def test_closest_points_against_sampling():
         assert got <= best + 1e-12 and best - got < 2e-2
     assert set(np.unique(feat)) <= set(range(7))
     # a point straight above the face projects onto it
-    q, feat = yw.closest_points(
+    q, feat = ym.closest_points(
         np.array([[0.2, 0.2, 1.0]]), np.zeros((1, 3)), np.array([[1.0, 0, 0]]),
         np.array([[0, 1.0, 0]]),
     )  # fmt: skip
-    assert feat[0] == yw.FACE and np.allclose(q, [[0.2, 0.2, 0.0]])
+    assert feat[0] == ym.FACE and np.allclose(q, [[0.2, 0.2, 0.0]])
 
 
 def wall_spheres(tolerance: float) -> np.ndarray:
@@ -126,7 +127,7 @@ def wall_spheres(tolerance: float) -> np.ndarray:
 
 def model_forces(tri, x, v, w, clip=False):
     mat = yw.WallMaterial(WALL["young"], WALL["poisson"], MU, E_REST, clip=clip)
-    wall = yw.MeshWall("matrix", yw.topology(tri), mat, skin=0.25 * R)
+    wall = yw.MeshWall("matrix", ym.topology(tri), mat, skin=0.25 * R)
     k = len(x)
     radius = np.full(k, R)
     mass = np.full(k, PARTICLE["density"] * 4 / 3 * math.pi * R**3)
@@ -209,8 +210,8 @@ def test_die_wall_forces_match_liggghts(tolerance, tmp_path):
     # the corner spheres do get a second (edge) contact where LIGGGHTS gives one
     assert (count == 2).any()
     # without the edge rule (every edge active, as YADE's facets) the forces would differ
-    topo = yw.topology(tri)
-    loose = yw.Topology(topo.triangles, topo.normals, np.ones_like(topo.edge_active),
+    topo = ym.topology(tri)
+    loose = ym.Topology(topo.triangles, topo.normals, np.ones_like(topo.edge_active),
                         topo.corner_active, topo.surface)  # fmt: skip
     wall = yw.MeshWall("m", loose, yw.WallMaterial(WALL["young"], WALL["poisson"], MU, E_REST),
                        skin=0.25 * R)  # fmt: skip
@@ -258,7 +259,7 @@ def test_a_group_of_walls_is_the_walls_one_by_one():
     mat = yw.WallMaterial(WALL["young"], WALL["poisson"], MU, E_REST)
 
     def walls() -> list:
-        return [yw.MeshWall(n, yw.topology(t), mat, skin=0.25 * R) for n, t in tri.items()]
+        return [yw.MeshWall(n, ym.topology(t), mat, skin=0.25 * R) for n, t in tri.items()]
 
     alone, grouped = walls(), walls()
     group = yw.MeshGroup(grouped)

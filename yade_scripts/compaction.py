@@ -16,7 +16,7 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
   mass and inertia from each particle's density, one ``FrictMat`` per material;
 * facets of ``matrix.stl``, ``lower_punch.stl``, ``upper_punch.stl`` through
   ``ymport.stl(fixed=True)`` with the wall material (see "Punch faces" below);
-* engines from :func:`comparison.yade_cohesion.install`::
+* engines from :func:`comparison.yade.engines.install`::
 
       ForceResetter
       InsertionSortCollider([Bo1_Sphere_Aabb, Bo1_Facet_Aabb], verletDist=0.2 r_min,
@@ -54,7 +54,7 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
 
 Walls (``--surfaces``). ``mesh`` (default): the matrix and both punches meet the
 particles as LIGGGHTS's meshes do, computed by the cohesion callback from the same STL
-files (:mod:`comparison.yade_walls`: one contact per coplanar surface, edge and corner
+files (:mod:`comparison.yade.walls`: one contact per coplanar surface, edge and corner
 contacts only where LIGGGHTS's mesh topology makes them active, LIGGGHTS's Hertz +
 shear-history force); their YADE facets stay in the scene without interacting (they
 move with the punch and go to the VTK files). ``stl``: YADE's own facet contacts on the
@@ -117,7 +117,7 @@ def _close_remote_servers() -> list[str]:
 
 _CLOSED_SERVERS = _close_remote_servers()
 
-# the package (comparison.laws, comparison.yade_cohesion) lives next to yade_scripts/
+# the package (comparison.laws, comparison.yade) lives next to yade_scripts/
 _REPO = Path(sys.argv[0]).resolve().parent.parent if sys.argv and sys.argv[0] else None
 if _REPO is not None and (_REPO / "comparison").is_dir() and str(_REPO) not in sys.path:
     sys.path.insert(0, str(_REPO))
@@ -126,7 +126,6 @@ import numpy as np  # noqa: E402
 from yade import O, utils, ymport  # noqa: E402
 from yade.wrapper import TranslationEngine  # noqa: E402
 
-from comparison import yade_cohesion, yade_walls  # noqa: E402
 from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
     MODES,
     SETTLED_COLUMNS,
@@ -142,6 +141,10 @@ from comparison.schedule import (  # noqa: E402  (the settling criterion, define
     settling_record,
 )
 from comparison.schedule import start_record as schedule_start_record  # noqa: E402
+from comparison.yade import engines as yade_engines  # noqa: E402
+from comparison.yade import mesh as yade_mesh  # noqa: E402
+from comparison.yade import model as yade_model  # noqa: E402
+from comparison.yade import walls as yade_walls  # noqa: E402
 
 #: Collider Verlet distance in units of the smallest radius. Measured on the demo bed
 #: (556 spheres, compaction): 0.02-0.2 cost the same, YADE's default 0.5 costs 50 % more.
@@ -431,7 +434,7 @@ class Compaction:
         self.raw = self.jobdir / "raw"
         self.raw.mkdir(exist_ok=True)
         inter = spec["interactions"]
-        self.model = yade_cohesion.ContactModel(
+        self.model = yade_model.ContactModel(
             law=spec["law"],
             cohesion_energy_density=inter["cohesion_energy_density"],
             friction=inter["friction"],
@@ -472,13 +475,13 @@ class Compaction:
                 )
             m = mats[name]
             self.materials[name] = O.materials.append(
-                yade_cohesion.frict_mat(
+                yade_engines.frict_mat(
                     self.model, m["young"], m["poisson"], m["density"], wall=False, label=name
                 )
             )
         w = mats[spec["wall_material"]]
         wall = O.materials.append(
-            yade_cohesion.frict_mat(
+            yade_engines.frict_mat(
                 self.model, w["young"], w["poisson"], w["density"], wall=True, label="wall"
             )
         )
@@ -545,12 +548,12 @@ class Compaction:
         mesh_walls = []
         if self.opts.surfaces == "mesh":  # LIGGGHTS's mesh contacts, computed by the callback
             material = self.model.wall_material(young, poisson)
-            skin = yade_cohesion.DEFAULT_SKIN_RADII * float(self.radius.min())
+            skin = yade_model.DEFAULT_SKIN_RADII * float(self.radius.min())
             for name, ids in self.stl.items():
                 for i in ids:
                     O.bodies[i].mask = DISABLED_MASK
-                tri = yade_walls.read_ascii_stl(self.jobdir / files[name])
-                wall = yade_walls.MeshWall(name, yade_walls.topology(tri), material, skin)
+                tri = yade_mesh.read_ascii_stl(self.jobdir / files[name])
+                wall = yade_walls.MeshWall(name, yade_mesh.topology(tri), material, skin)
                 anchor = None
                 if name == "upper_punch":  # it moves with its facets: where they are now
                     anchor = ids[0]
@@ -563,7 +566,7 @@ class Compaction:
                     O.bodies[i].mask = FACET_MASK
             facet_ids = [i for v in self.stl.values() for i in v]
             groups = list(self.stl.values())
-        engines, self.callback = yade_cohesion.install(
+        engines, self.callback = yade_engines.install(
             self.model,
             self.radius.tolist(),
             facet_ids=facet_ids,

@@ -37,7 +37,8 @@ from typing import Any
 from yade import O, PyRunner, Vector3, utils
 
 import __main__
-from comparison import yade_cohesion as yc
+from comparison.yade import engines as yc
+from comparison.yade.model import ContactModel
 
 BODY = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz")
 DIAG = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
@@ -200,7 +201,7 @@ def main(argv: list[str]) -> None:
     workdir = Path(argv[2])
     sc = cfg["scenario"]
     run = cfg["run"]
-    model = yc.ContactModel(
+    model = ContactModel(
         law=sc["law"],
         cohesion_energy_density=sc["cohesion_energy_density"],
         friction=sc["friction"],

@@ -10,7 +10,7 @@ Three stateless steps, as the LIGGGHTS backend:
 * :func:`read_raw` (the script's CSV -> DataFrame) and :func:`contact_frame`
   (-> the ``contact.csv`` history), both pure.
 
-The model is :mod:`comparison.yade_cohesion`: YADE's Hertz–Mindlin with
+The model is :mod:`comparison.yade` (``docs/yade-cohesion.md``): YADE's Hertz–Mindlin with
 LIGGGHTS's damping and a Python cohesion callback.
 
 Output timing. YADE integrates with leapfrog: at step ``n`` the
@@ -92,7 +92,7 @@ def render(
     The scenario's ``clip_normal_force`` becomes the model's ``unclip_normal``
     (its negation: YADE's Mindlin clips, the callback adds the attractive part
     back unless the scenario clips). The keyword options are those of
-    :class:`comparison.yade_cohesion.ContactModel`: ``wall_cohesion`` (cohesion
+    :class:`comparison.yade.model.ContactModel`: ``wall_cohesion`` (cohesion
     on the wall too; the runner passes the scenario's key) and ``callback_cap``
     (force (True) or forbid (False) the friction cap in the callback; None: the
     model's choice).

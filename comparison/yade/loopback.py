@@ -1,4 +1,4 @@
-"""Keep YADE's remote servers on loopback (imported by ``yade -L comparison.yade_loopback``).
+"""Keep YADE's remote servers on loopback (imported by ``yade -L comparison.yade.loopback``).
 
 YADE 2023.02a starts a Python prompt server (ports 9000+, a six-letter cookie)
 and an XML-RPC info server (21000+) on *every* interface before it runs a

@@ -1,0 +1,164 @@
+"""The constants of the callback's bodies (spheres and facets) and the contact terms of pairs.
+
+Per-sphere radius, elastic constants and mass, the facets' elastic constants and
+velocity groups, read once from the scene (:meth:`Bodies.from_scene`) or given as
+arrays (:meth:`Bodies.build`, for tests); from them the Hertz constants of a
+sphere–sphere or sphere–facet contact and LIGGGHTS's Hertz + damping force, in one
+place for every caller. numpy and :mod:`comparison.laws` only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from comparison import laws
+
+#: ``refR1 / r`` of YADE's ``Ig2_Facet_Sphere_ScGeom(hertzian=True)`` (measured): a facet
+#: contact has R* = r·1e8 r/(r + 1e8 r) = r (1 − 1e-8).
+FACET_REF_RADIUS_FACTOR = 1.0e8
+
+
+@dataclass(frozen=True, eq=False)
+class Bodies:
+    """Spheres ``0 .. n-1`` and the wall facets after them (arrays indexed by body id)."""
+
+    radius: np.ndarray  #: (n,)
+    young: np.ndarray  #: (n,)
+    poisson: np.ndarray  #: (n,)
+    mass: np.ndarray  #: (n,)
+    restitution: float
+    facet_ids: tuple[int, ...]
+    facet_set: frozenset[int]
+    size: int  #: number of body ids covered: spheres and facets
+    vel_key: np.ndarray  #: (size,) velocity key of each facet: its rigid group or itself
+    young_by_id: np.ndarray  #: (size,) spheres and facets
+    poisson_by_id: np.ndarray  #: (size,)
+
+    @property
+    def n(self) -> int:
+        """Number of spheres."""
+        return int(self.radius.size)
+
+    @classmethod
+    def build(
+        cls,
+        radius: Sequence[float] | np.ndarray,
+        young: Sequence[float] | np.ndarray,
+        poisson: Sequence[float] | np.ndarray,
+        mass: Sequence[float] | np.ndarray,
+        restitution: float,
+        *,
+        facets: Mapping[int, tuple[float, float]] | None = None,
+        rigid_groups: Sequence[Sequence[int]] = (),
+    ) -> Bodies:
+        """From arrays; ``facets`` maps each facet id to its (young, poisson)."""
+        r = np.asarray(radius, dtype=float)
+        n = int(r.size)
+        if n == 0:
+            raise ValueError("no spheres")
+        facets = dict(facets or {})
+        facet_ids = tuple(int(f) for f in facets)
+        if any(f < n for f in facet_ids):
+            raise ValueError("facet ids must come after the sphere ids")
+        facet_set = frozenset(facet_ids)
+        size = max([n, *(f + 1 for f in facet_ids)])
+        vel_key = np.arange(size)
+        groups = [list(map(int, g)) for g in rigid_groups if len(g)]
+        for k, group in enumerate(groups):
+            if not set(group) <= facet_set:
+                raise ValueError("rigid_groups must contain facet ids only")
+            vel_key[group] = size + k
+        young_a = np.asarray(young, dtype=float)
+        poisson_a = np.asarray(poisson, dtype=float)
+        young_by_id = np.zeros(size)
+        poisson_by_id = np.zeros(size)
+        young_by_id[:n], poisson_by_id[:n] = young_a, poisson_a
+        for f, (y, p) in facets.items():
+            young_by_id[f], poisson_by_id[f] = y, p
+        return cls(
+            radius=r,
+            young=young_a,
+            poisson=poisson_a,
+            mass=np.asarray(mass, dtype=float),
+            restitution=float(restitution),
+            facet_ids=facet_ids,
+            facet_set=facet_set,
+            size=size,
+            vel_key=vel_key,
+            young_by_id=young_by_id,
+            poisson_by_id=poisson_by_id,
+        )
+
+    @classmethod
+    def from_scene(
+        cls,
+        omega: Any,
+        radii: Sequence[float],
+        restitution: float,
+        *,
+        facet_ids: Sequence[int] = (),
+        rigid_groups: Sequence[Sequence[int]] = (),
+    ) -> Bodies:
+        """Read the spheres ``0 .. len(radii)-1`` and the facets from YADE's ``O``."""
+        radius = np.asarray(radii, dtype=float)
+        n = int(radius.size)
+        if n == 0:
+            raise ValueError("no spheres")
+        young, poisson, mass = [], [], []
+        for i in range(n):
+            b = omega.bodies[i]
+            if b is None or b.shape.__class__.__name__ != "Sphere":
+                raise ValueError(f"body {i} is not a sphere: the spheres must be bodies 0..{n - 1}")
+            if not math.isclose(b.shape.radius, radius[i], rel_tol=1e-12):
+                raise ValueError(
+                    f"radii[{i}] = {radius[i]!r} but body {i} has radius {b.shape.radius!r}"
+                )
+            young.append(b.material.young)
+            poisson.append(b.material.poisson)
+            mass.append(b.state.mass)
+        ids = [int(f) for f in facet_ids]
+        if any(f < n for f in ids):
+            raise ValueError("facet ids must come after the sphere ids")
+        facets = {}
+        for f in ids:
+            mat = omega.bodies[f].material
+            facets[f] = (mat.young, mat.poisson)
+        return cls.build(
+            radius, young, poisson, mass, restitution, facets=facets, rigid_groups=rigid_groups
+        )
+
+    def pair_terms(self, i: np.ndarray, j: np.ndarray) -> tuple[Any, Any, Any]:
+        """Y*, R*, m* of sphere–sphere contacts (i, j)."""
+        ystar = laws.effective_young(self.young[i], self.poisson[i], self.young[j], self.poisson[j])
+        rstar = laws.equivalent_radius(self.radius[i], self.radius[j])
+        mstar = laws.equivalent_mass(self.mass[i], self.mass[j])
+        return ystar, rstar, mstar
+
+    def facet_terms(self, sph: np.ndarray, fac: np.ndarray) -> tuple[Any, Any, Any]:
+        """Y*, R*, m* of sphere–facet contacts: YADE's facet R*, a massless fixed facet."""
+        ystar = laws.effective_young(
+            self.young[sph], self.poisson[sph], self.young_by_id[fac], self.poisson_by_id[fac]
+        )
+        r = self.radius[sph]
+        rstar = laws.equivalent_radius(r, FACET_REF_RADIUS_FACTOR * r)
+        return ystar, rstar, self.mass[sph]
+
+    def hertz(
+        self, delta: np.ndarray, approach: np.ndarray, ystar: Any, rstar: Any, mstar: Any
+    ) -> np.ndarray:
+        """LIGGGHTS's (unclipped) Hertz + damping normal force, positive repulsive."""
+        return np.asarray(
+            laws.hertz_normal_force(delta, approach, ystar, rstar, mstar, self.restitution)
+        )
+
+
+def accumulate(target: np.ndarray, ids: np.ndarray, values: np.ndarray) -> None:
+    """target[ids] += values.T (rows of ``target``, columns of ``values``), summing repeats."""
+    size = target.shape[0]
+    for c in range(3):
+        target[:, c] += np.bincount(ids, weights=values[c], minlength=size)
