@@ -31,7 +31,6 @@ from comparison import laws
 from comparison.contact.layout import wall_square
 from comparison.contact.runner import COLUMNS, expected_columns, run_contact
 from comparison.contact.scenario import (
-    ContactMaterial,
     Scenario,
     SphereBody,
     WallBody,
@@ -41,6 +40,7 @@ from comparison.errors import ReadError, SimulationFailed
 from comparison.liggghts import contact as lb
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as LIO
+from comparison.study import Material
 
 pytestmark = pytest.mark.liggghts
 
@@ -49,9 +49,9 @@ CONFIGS = sorted((ROOT / "configs" / "contact").glob("*.yaml"))
 GOLDEN = Path(__file__).resolve().parent / "golden" / "contact_liggghts"
 REGEN = os.environ.get("COHESION_STUDY_REGEN_GOLDEN") == "1"
 
-GLASS = ContactMaterial(young=4.8e10, poisson=0.25, density=2500.0)
+GLASS = Material(young=4.8e10, poisson=0.25, density=2500.0)
 #: The 2018 study's MP material (d = 2.1 mm).
-MP = ContactMaterial(young=2.5e8, poisson=0.25, density=3500.0)
+MP = Material(young=2.5e8, poisson=0.25, density=3500.0)
 R_GLASS = 0.01
 R_MP = 1.05e-3
 COHESIVE = ("sjkr", "sjkr2", "sjkr2_paper", "linear")

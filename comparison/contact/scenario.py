@@ -21,15 +21,7 @@ from comparison.schema import (
     positive,
     spec,
 )
-
-
-@dataclass(frozen=True)
-class ContactMaterial:
-    """Elastic properties of one material."""
-
-    young: float = spec("Young's modulus", unit="Pa", check=positive)
-    poisson: float = spec("Poisson's ratio", check=in_range(0.0, 0.5, hi_open=True))
-    density: float = spec("density", unit="kg/m^3", check=positive)
+from comparison.study import Material  # one material type for studies and scenarios
 
 
 @dataclass(frozen=True)
@@ -72,7 +64,7 @@ class Scenario:
         "cohesion energy density k of F = k A", unit="J/m^3", check=non_negative
     )
     gravity: Vector = spec("gravitational acceleration", unit="m/s^2")
-    materials: dict[str, ContactMaterial] = spec("materials by name", check=non_empty)
+    materials: dict[str, Material] = spec("materials by name", check=non_empty)
     bodies: tuple[SphereBody | WallBody, ...] = spec("exactly two bodies, the first a sphere")
     friction_cap: CapName | None = spec(
         "Coulomb cap: hertz | hertz_minus_cohesion (default per law)", default=None
