@@ -60,6 +60,13 @@ def _legend(fig: Any, laws: list[str], sims: list[str]) -> None:
                frameon=False)
 
 
+def _log_if_wide(ax: Any, values: pd.Series) -> None:
+    """A log y axis when the values span more than a decade (costs across speeds)."""
+    v = values[values > 0]
+    if len(v) and v.max() > 10.0 * v.min():
+        ax.set_yscale("log")
+
+
 def _level_label(x: float) -> str:
     return f"{x:g}"
 
@@ -97,7 +104,7 @@ def figure_factor(ok: pd.DataFrame, factor: str, path: Path) -> bool:
                 ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xticks(levels, [_level_label(x) for x in levels] if i == 2 else [])
             if metric == "wall_time":
-                ax.set_yscale("log")
+                _log_if_wide(ax, sub[metric])
             name, unit = METRICS[metric]
             ax.set_ylabel(f"{name} ({unit})", fontsize=9)
             ax.grid(alpha=0.3)
@@ -153,7 +160,7 @@ def figure_models(ok: pd.DataFrame, path: Path) -> bool:
         name, unit = METRICS[metric]
         ax.set_ylabel(f"{name} ({unit})", fontsize=9)
         if metric == "wall_time":
-            ax.set_yscale("log")
+            _log_if_wide(ax, data[metric])
         ax.grid(alpha=0.3, axis="y")
     from matplotlib.patches import Patch
 
