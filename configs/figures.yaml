@@ -6,16 +6,17 @@
 # What runs (the `include` rules at the end; docs/study-file.md), chosen with
 # `cohesion-study plan configs/figures.yaml --cost --jobs 2` to fit about two hours on
 # 2 cores. YADE costs ~20x LIGGGHTS per particle-step (README, "Speed"), so:
-#   - LIGGGHTS runs every MP setup except 10-13 with seeds 1 and 2, and setup 17 on UD
-#     and ND;
+#   - LIGGGHTS runs every MP setup except 10-13 with seed 1, and setup 17 with seeds 1
+#     and 2 on MP, UD and ND;
 #   - YADE runs seed 1 of the MP setups whose punch moves at >= 0.1 m/s and whose
 #     timestep is >= 2e-6 s, except setup 5: 2, 3, 4, 6 (10, 15, 20, 30 % Rayleigh),
 #     7, 8, 9 (tolerances) and 16, 17; setup 1 (1e-6 s), setup 5 and the slow speeds
 #     14-15 (0.01-0.05 m/s: 1.3-0.3 h per YADE job) run in LIGGGHTS only;
 #   - setups 10-13 (0.1-5 mm/s: 2.7-131 h per YADE job, 0.1-6 h per LIGGGHTS job) are
-#     cluster-scale and stay out (setup 13 in LIGGGHTS was cut when the campaign ran
-#     8.7 min per job, 17 % above the model); they are listed so that the setups table
-#     is the paper's.
+#     cluster-scale and stay out; they are listed so that the setups table is the
+#     paper's. Cut while the campaign ran, because its jobs ran 16-17 % above the cost
+#     model and a test run shared the cores: setup 13 and seed 2 in LIGGGHTS (but on
+#     setup 17), setup 5 and linear on setups 7-9 in YADE.
 # The report marks every point that ran in one simulator only.
 # The bed is settled once per setup timestep/tolerance, law and seed in LIGGGHTS and
 # compacted in both codes (creation: shared, as configs/demo.yaml).
@@ -115,9 +116,12 @@ margins:                        # equivalence margins of the report (TOST)
   porosity_points: 1.0
 
 include:
-  - {simulators: [liggghts], psds: [MP], setups: [1, 2, 3, 4, 5, 6, 7, 8, 9, 14, 15, 16, 17]}
-  - {simulators: [liggghts], psds: [UD, ND], setups: [17],
+  - {simulators: [liggghts], psds: [MP], setups: [1, 2, 3, 4, 5, 6, 7, 8, 9, 14, 15, 16], seeds: [1],
+     note: "LIGGGHTS: seed 1 on every factor setup, seeds 1 and 2 on setup 17"}
+  - {simulators: [liggghts], psds: [MP, UD, ND], setups: [17],
      note: "UD and ND in LIGGGHTS only: the PSD findings compare PSDs within one code"}
-  - {simulators: [yade], psds: [MP], setups: [2, 3, 4, 6, 7, 8, 9, 16, 17], seeds: [1],
+  - {simulators: [yade], psds: [MP], setups: [2, 3, 4, 6, 16, 17], seeds: [1],
      note: "YADE: seed 1 only, and not setups 1 (1e-6 s), 5 (25 % Rayleigh) nor the slow
        speeds 14-15"}
+  - {simulators: [yade], psds: [MP], setups: [7, 8, 9], laws: [sjkr, sjkr2], seeds: [1],
+     note: "YADE on the tolerance setups 7-9: SJKR and SJKR2 only"}
