@@ -150,6 +150,10 @@ def caveats(ok: pd.DataFrame, study: dict[str, Any] | None, unstable: str,
     for rule in (study or {}).get("include") or []:
         if rule.get("note"):
             out.append(f"Selection: {rule['note']}.")
+    out.append("Cost is each job's wall time: jobs that ran side by side (run --jobs N) or "
+               "beside other work shared the cores, so a cost difference below ~20 % between "
+               "jobs of different runs is not a finding; the steps each job took "
+               "(results.csv: n_steps) are exact.")
     if process.get("creation") == "shared":
         out.append("creation: shared — one settled bed per law and seed, compacted in both "
                    "codes: a YADE − LIGGGHTS difference is the contact models', not the beds'.")
