@@ -190,8 +190,9 @@ def test_paper_findings(campaign):
         assert por.verdict == "disagree" and por.evidence.startswith("setup 16")
         speed = found[("Fig. 7a: no relationship between punch speed and max force", sim)]
         assert speed.verdict == "not testable"  # two speeds only (setups 16, 17)
-        assert found[("Fig. 5a: max force flat up to ~15 % Rayleigh, falling beyond", sim)]\
-            .verdict == "not testable"
+        five_a = ("Fig. 5a: max force flat at small timesteps, falling from ~15 % Rayleigh on",
+                  sim)
+        assert found[five_a].verdict == "not testable"
     pairing = [f for f in found.values() if "the paper's pairing" in f.statement]
     assert {f.simulator for f in pairing} == {"sjkr2/liggghts vs linear/yade",
                                               "sjkr2/yade vs linear/liggghts"}

@@ -68,7 +68,7 @@ def _log_if_wide(ax: Any, values: pd.Series) -> None:
 
 
 def _level_label(x: float) -> str:
-    return f"{x:g}"
+    return f"{x:.3g}"
 
 
 def figure_factor(ok: pd.DataFrame, factor: str, path: Path) -> bool:

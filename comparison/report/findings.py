@@ -23,6 +23,9 @@ from comparison.report.stability import flagged_unstable
 
 #: "falls with the factor": Spearman's rank correlation at or below this.
 FALLING_RHO = -0.8
+#: Figure 5a: the paper's force is flat at small timesteps and falls from ~15 % of the
+#: Rayleigh time on; Table 2's levels are ~5, 10, 15, 20, 25, 30 %, so "small" is below 12 %.
+FLAT_BELOW = 12.0
 #: "no relationship": the least-squares slope's two-sided p-value above this.
 TREND_P = 0.05
 
@@ -46,7 +49,7 @@ def _levels(ok: pd.DataFrame, factor: str, metric: str) -> dict[tuple[str, str],
 
 
 def _fmt_levels(s: pd.Series, unit: str) -> str:
-    return ", ".join(f"{x:g}→{v:.3g}" for x, v in s.items()) + f" {unit}"
+    return ", ".join(f"{x:.3g}→{v:.3g}" for x, v in s.items()) + f" {unit}"
 
 
 def _trend(ok: pd.DataFrame, factor: str, metric: str, unit: str, min_levels: int,
@@ -89,13 +92,15 @@ def _slope_p(jobs: pd.DataFrame, metric: str, log_x: bool) -> tuple[float, float
 
 
 def _force_timestep(s: pd.Series, _: pd.DataFrame) -> tuple[bool, str]:
-    low, high = s[s.index <= 16.0], s[s.index > 16.0]
+    low, high = s[s.index < FLAT_BELOW], s[s.index >= FLAT_BELOW]
     if len(low) < 2 or not len(high):
-        return False, "needs two levels up to 15 % Rayleigh and one beyond"
+        return False, (f"needs two levels below {FLAT_BELOW:g} % Rayleigh and one from "
+                       "there on")
     spread = 100.0 * (low.max() - low.min()) / low.mean()
-    falling = bool(high.iloc[-1] < low.iloc[-1])
-    return spread <= 5.0 and falling, (f"spread up to 15 % Rayleigh {spread:.1f} %, "
-                                       f"{'falls' if falling else 'does not fall'} beyond")
+    fall = 100.0 * (high.iloc[-1] - low.iloc[-1]) / low.iloc[-1]
+    return spread <= 5.0 and fall < -5.0, (
+        f"spread below {FLAT_BELOW:g} % Rayleigh {spread:.1f} %, from there on "
+        f"{fall:+.0f} %")
 
 
 def _no_trend(metric: str, log_x: bool, unit: str) -> Callable[[pd.Series, pd.DataFrame],
@@ -109,7 +114,8 @@ def _no_trend(metric: str, log_x: bool, unit: str) -> Callable[[pd.Series, pd.Da
 
 def _falls(s: pd.Series, _: pd.DataFrame) -> tuple[bool, str]:
     rho = _spearman(s)
-    return rho <= FALLING_RHO, f"Spearman ρ = {rho:+.2f}, ×{s.iloc[0] / s.iloc[-1]:.2g} first/last"
+    ratio = s.iloc[0] / s.iloc[-1]
+    return rho <= FALLING_RHO + 1e-9, f"Spearman ρ = {rho:+.2f}, ×{ratio:.2g} first/last"
 
 
 def _force_tolerance(s: pd.Series, _: pd.DataFrame) -> tuple[bool, str]:
@@ -127,7 +133,7 @@ def _cost_tolerance(s: pd.Series, _: pd.DataFrame) -> tuple[bool, str]:
     rho = _spearman(s)
     first = float(steps.iloc[0]) if len(steps) else float("nan")
     biggest = bool(len(steps)) and first == steps.min()
-    return (rho <= FALLING_RHO and biggest), (f"Spearman ρ = {rho:+.2f}; largest drop "
+    return (rho <= FALLING_RHO + 1e-9 and biggest), (f"Spearman ρ = {rho:+.2f}; largest drop "
                                               f"{'first' if biggest else 'not first'}")
 
 
@@ -158,7 +164,8 @@ def _factor_findings(ok: pd.DataFrame) -> list[tuple[str, str, str]]:
         ev += (f". {len(unstable)} of these jobs are flagged unstable (setups "
                f"{', '.join(map(str, sorted(set(unstable['setup']))))}): their force is "
                "numerical, see the stability section")
-    rows.append(("Fig. 5a: max force flat up to ~15 % Rayleigh, falling beyond", verdict, ev))
+    rows.append(("Fig. 5a: max force flat at small timesteps, falling from ~15 % Rayleigh on",
+                 verdict, ev))
     rows.append(("Fig. 5b: eliminated contacts do not depend on the timestep",
                  *_trend(ok, "timestep", "eliminated_contacts_percent", "%", 3,
                          _no_trend("eliminated_contacts_percent", False, "points"))))
