@@ -23,7 +23,7 @@
 name: figures
 description: >-
   Figures 5-8 of the 2018 study with data: every factor of Table 2 on MP (setups 1-9,
-  13-17), every law, both simulators (YADE on the faster setups, seed 1), and setup 17
+  14-17), every law, both simulators (YADE on the faster setups, seed 1), and setup 17
   on UD and ND in LIGGGHTS.
 
 materials:                      # paper Table 1
