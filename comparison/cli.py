@@ -19,31 +19,16 @@ import sys
 from collections.abc import Sequence
 
 from comparison import __version__
+from comparison.commands.common import (  # noqa: F401  (cli.EXIT_* are the exit codes)
+    EXIT_BROKEN_PIPE,
+    EXIT_FAILED,
+    EXIT_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_UNSTABLE,
+    HelpFormatter,
+)
 from comparison.errors import CohesionStudyError, InputError, SimulationFailed
-
-#: Everything worked.
-EXIT_OK = 0
-#: A job or a simulation failed, or ``reproduce``/``--check`` found a mismatch.
-EXIT_FAILED = 1
-#: Bad input: a study or scenario file, an option, a path, a tampered job directory.
-EXIT_INPUT = 2
-#: Every job ran, but a result is flagged unstable (``results.json`` ``"stable": false``).
-EXIT_UNSTABLE = 3
-#: Interrupted (Ctrl-C).
-EXIT_INTERRUPTED = 130
-#: stdout was closed early (``cohesion-study plan --json | head``): 128 + SIGPIPE.
-EXIT_BROKEN_PIPE = 141
-
-
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows every option's default; ``(default: None)`` and flags' False are left out."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        help_text = action.help or ""
-        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in help_text \
-                or not action.option_strings:
-            return help_text
-        return help_text + " (default: %(default)s)"
 
 
 def build_parser() -> argparse.ArgumentParser:

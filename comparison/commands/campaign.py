@@ -22,7 +22,7 @@ BATCH_WARNING = ("# WARNING: run by hand, yade-batch serves an HTTP status page 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register the campaign subcommands."""
-    from comparison.cli import HelpFormatter
+    from comparison.commands.common import HelpFormatter
 
     p = sub.add_parser(
         "run", help="run a study's jobs (skips finished ones), then collect",
@@ -112,7 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     from comparison.aggregate import collect
     from comparison.backends import RunOptions
     from comparison.campaign import record_campaign, run_campaign
-    from comparison.cli import EXIT_FAILED, EXIT_OK, EXIT_UNSTABLE
+    from comparison.commands.common import EXIT_FAILED, EXIT_OK, EXIT_UNSTABLE
     from comparison.jobs import prepare
 
     if args.jobs < 1 or args.threads < 1:
@@ -178,7 +178,7 @@ def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
 
 
 def _check(out: Path, n: int) -> int:
-    from comparison.cli import EXIT_FAILED
+    from comparison.commands.common import EXIT_FAILED
     from comparison.reproduce import reproduce, sample_finished
 
     code = 0
@@ -191,7 +191,7 @@ def _check(out: Path, n: int) -> int:
 
 def _run_job(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions, run_job
-    from comparison.cli import EXIT_FAILED
+    from comparison.commands.common import EXIT_FAILED
     from comparison.integrity import verify_inputs
 
     if args.threads < 1 or args.timeout <= 0:
@@ -217,7 +217,7 @@ def _batch_table(args: argparse.Namespace) -> int:
     import shlex
 
     from comparison.batch import batch_command, collect, run_batch, write_batch_table
-    from comparison.cli import EXIT_FAILED
+    from comparison.commands.common import EXIT_FAILED
     from comparison.jobs import prepare
 
     if args.jobs < 1 or args.threads < 1:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``contact`` subcommand."""
-    from comparison.cli import HelpFormatter
+    from comparison.commands.common import HelpFormatter
 
     p = sub.add_parser(
         "contact",

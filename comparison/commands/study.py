@@ -20,7 +20,7 @@ PLAN_COLUMNS = [
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register ``validate``, ``plan`` and ``prepare``."""
-    from comparison.cli import HelpFormatter
+    from comparison.commands.common import HelpFormatter
 
     p = sub.add_parser("validate", help="check a study file; exit 0 if valid, 2 if not",
                        formatter_class=HelpFormatter)
