@@ -11,6 +11,7 @@ the in-plane travel bound.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +41,28 @@ def schedule(scenario: Scenario) -> Schedule:
         round(scenario.output_interval / scenario.dt),
         round(scenario.duration / scenario.output_interval),
     )
+
+
+def run_meta(scenario: Scenario, simulator: str, friction_cap: str,
+             details: dict[str, Any], wall_time: float) -> dict[str, Any]:
+    """The metadata of a contact run, the same keys in both backends; ``details`` goes
+    under the simulator's own key (what it ran: engines, contact model)."""
+    from comparison.simulators import version
+
+    return {
+        "simulator": simulator,
+        "version": version(simulator),
+        "law": scenario.law,
+        "friction_cap": friction_cap,
+        "dt": scenario.dt,
+        "output_interval": scenario.output_interval,
+        "steps": schedule(scenario).steps,
+        "cohesion_energy_density": scenario.cohesion_energy_density,
+        "geometry": "sphere-wall" if wall(scenario) is not None else "sphere-sphere",
+        "clip_normal_force": scenario.clip_normal_force,
+        simulator: details,
+        "wall_time": round(wall_time, 3),
+    }
 
 
 def spheres(scenario: Scenario) -> list[SphereBody]:

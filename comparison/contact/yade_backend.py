@@ -59,7 +59,7 @@ from comparison.errors import ReadError, SimulationFailed
 from comparison.io import write_text_atomic
 from comparison.liggghts import deck as lr
 from comparison.schema import to_plain
-from comparison.simulators import YADE_SCRIPTS, run_yade, version
+from comparison.simulators import YADE_SCRIPTS, run_yade
 
 SCRIPT = YADE_SCRIPTS / "contact.py"
 INPUT = "scenario.json"
@@ -267,25 +267,6 @@ def simulate(
             "(timestep too large?)",
             log=str(log),
         )
-    sched = layout.schedule(scenario)
-    meta = {
-        "simulator": "yade",
-        "version": version("yade"),
-        "law": scenario.law,
-        "friction_cap": laws.resolve_cap(scenario.law, scenario.friction_cap),
-        "dt": scenario.dt,
-        "output_interval": scenario.output_interval,
-        "steps": sched.steps,
-        "cohesion_energy_density": scenario.cohesion_energy_density,
-        "geometry": "sphere-wall" if layout.wall(scenario) is not None else "sphere-sphere",
-        "clip_normal_force": scenario.clip_normal_force,
-        "yade": {
-            "engines": summary["engines"],
-            "model": summary["model"],
-            "materials": summary["materials"],
-            "callback": summary["callback"],
-            "facets": summary["facets"],
-        },
-        "wall_time": round(outcome.wall_time, 3),
-    }
-    return ContactRun(frame, meta)
+    details = {k: summary[k] for k in ("engines", "model", "materials", "callback", "facets")}
+    cap = laws.resolve_cap(scenario.law, scenario.friction_cap)
+    return ContactRun(frame, layout.run_meta(scenario, "yade", cap, details, outcome.wall_time))

@@ -45,7 +45,7 @@ from comparison.contact.scenario import Scenario
 from comparison.errors import ReadError, SimulationFailed
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import check_run, parse_dump
-from comparison.simulators import run_liggghts, version
+from comparison.simulators import run_liggghts
 
 DECK = "in.contact"
 DATA = "data.particles"
@@ -302,19 +302,6 @@ def simulate(
             log=str(log),
         )
     model = model_of(scenario)
-    sched = layout.schedule(scenario)
-    meta = {
-        "simulator": "liggghts",
-        "version": version("liggghts"),
-        "law": scenario.law,
-        "friction_cap": model.cap,
-        "dt": scenario.dt,
-        "output_interval": scenario.output_interval,
-        "steps": sched.steps,
-        "cohesion_energy_density": scenario.cohesion_energy_density,
-        "geometry": "sphere-wall" if layout.wall(scenario) is not None else "sphere-sphere",
-        "clip_normal_force": scenario.clip_normal_force,
-        "liggghts": model.meta(wall_cohesion=wall_cohesion if layout.wall(scenario) else None),
-        "wall_time": round(outcome.wall_time, 3),
-    }
-    return ContactRun(frame, meta)
+    details = model.meta(wall_cohesion=wall_cohesion if layout.wall(scenario) else None)
+    return ContactRun(frame, layout.run_meta(scenario, "liggghts", model.cap, details,
+                                             outcome.wall_time))
