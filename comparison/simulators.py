@@ -40,6 +40,8 @@ from comparison.errors import InputError, SimulationFailed
 #: Directory that contains the ``comparison`` package; put on YADE's
 #: ``PYTHONPATH`` so scripts running inside ``yade`` can import it.
 PACKAGE_PARENT = Path(__file__).resolve().parent.parent
+#: Default wall-time limit of one job's simulator run (``run --timeout``): 6 h.
+JOB_TIMEOUT = 6 * 3600.0
 #: The YADE-side scripts shipped with the repository.
 YADE_SCRIPTS = PACKAGE_PARENT / "yade_scripts"
 #: Open MPI settings for every simulator process: a serial singleton that

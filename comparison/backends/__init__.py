@@ -41,6 +41,7 @@ from comparison import results
 from comparison.errors import InputError, ReadError, SimulationFailed
 from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
+from comparison.simulators import JOB_TIMEOUT
 
 Mode = Literal["full", "settle", "from_settled"]
 #: Where a campaign keeps its shared settling runs: ``<jobs dir>/_settled/<settle_key>/``.
@@ -60,7 +61,7 @@ class RunOptions:
     compaction, retraction, matrix removal and rest.
     """
 
-    timeout: float = 6 * 3600.0
+    timeout: float = JOB_TIMEOUT
     threads: int = 1
     vtk: bool = False
     mode: Mode = "full"

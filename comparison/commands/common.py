@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from comparison.backends import RunOptions
 from comparison.errors import InputError
+from comparison.simulators import JOB_TIMEOUT
 
 #: Everything worked.
 EXIT_OK = 0
@@ -33,8 +33,8 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return help_text + " (default: %(default)s)"
 
 
-#: Default of every --timeout: RunOptions's (one place).
-DEFAULT_TIMEOUT: float = RunOptions.timeout
+#: Default of every --timeout: a job's wall-time limit (simulators.JOB_TIMEOUT).
+DEFAULT_TIMEOUT: float = JOB_TIMEOUT
 #: Help of every STUDY positional.
 STUDY_HELP = "study YAML file (keys: docs/study-file.md), e.g. configs/demo.yaml"
 #: Filter options: (option, Job attribute, type, what it selects).

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from comparison.commands.common import DEFAULT_TIMEOUT
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``converge`` subcommand."""
@@ -21,7 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="2: dt and dt/2 (default); 3: also dt/4")
     p.add_argument("--out", type=Path, help="where the levels and the table go")
     p.add_argument("--threads", type=int, default=1, help="threads per job (YADE)")
-    p.add_argument("--timeout", type=float, default=6 * 3600.0, help="seconds per job")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds per job")
     p.set_defaults(func=_run)
 
 
