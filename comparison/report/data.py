@@ -6,6 +6,8 @@ also in mm; one model is one law in one simulator.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import pandas as pd
 
 #: The report's folder inside a campaign directory.
@@ -39,9 +41,9 @@ def model_name(law: str, simulator: str) -> str:
     return f"{law}/{simulator}"
 
 
-def law_order(laws: object) -> list[str]:
+def law_order(laws: Iterable[str]) -> list[str]:
     """The laws present, in :data:`LAWS` order (unknown names last, sorted)."""
-    present = set(laws)  # type: ignore[call-overload]
+    present = set(laws)
     return [x for x in LAWS if x in present] + sorted(present - set(LAWS))
 
 

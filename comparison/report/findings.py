@@ -63,7 +63,8 @@ def _trend(ok: pd.DataFrame, factor: str, metric: str, unit: str, min_levels: in
         return "not testable", (f"needs ≥ {min_levels} of setups {', '.join(map(str, setups))}"
                                 f" (finished: {have})")
     verdicts, parts = [], []
-    for (law, psd), s in sorted(lv.items(), key=lambda kv: (law_order([kv[0][0]]), kv[0])):
+    rank = {law: i for i, law in enumerate(law_order(law for law, _ in lv))}
+    for (law, psd), s in sorted(lv.items(), key=lambda kv: (rank[kv[0][0]], kv[0][1])):
         jobs = ok[(ok["law"] == law) & (ok["psd"] == psd) & ok["setup"].isin(setups)]
         good, why = test(s, jobs.assign(_x=jobs[xcol]))
         verdicts.append(good)
