@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from comparison import laws
-from comparison.yade.bodies import Bodies
+from comparison.yade.bodies import Bodies, accumulate
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,9 +192,7 @@ class VerletPairs:
         if self.incidence is not None:
             fx[:n] += self.incidence @ fv.T
         else:
-            w2 = np.concatenate((fv, -fv), axis=1)
-            for c in range(3):
-                fx[:n, c] += np.bincount(self.ids2, weights=w2[c], minlength=n)
+            accumulate(fx[:n], self.ids2, np.concatenate((fv, -fv), axis=1))
         return PairStep(delta, dv, dist, fcoh, fhm, touching)
 
 
