@@ -7,9 +7,9 @@ Usage (the project's virtualenv)::
         [--gaps 0.012 0.010 0.008] [--compacted-only] [--settled-only]
 
 For each PSD the outer process builds the bed input with the project's own
-modules — the particle list (:func:`comparison.particles.make_particles`),
-the initial packing (:func:`comparison.packing.pack_cylinder`) and the die
-facets (:func:`comparison.geometry.die_meshes`, setup 1's tolerance) — and
+modules — the particle list (:func:`comparison.inputs.particles.make_particles`),
+the initial packing (:func:`comparison.inputs.packing.pack_cylinder`) and the die
+facets (:func:`comparison.inputs.geometry.die_meshes`, setup 1's tolerance) — and
 runs ONE yade process with this same file (``--inner``). That process builds
 the bed in the 22 mm die, settles it under gravity without cohesion, saves
 it, then times ``--steps`` steps of each variant, every variant starting from
@@ -55,10 +55,10 @@ DT_SETTLE = 2.0e-6
 
 def build_input(study_path: Path, psd: str, seed: int) -> dict:
     """Particles, packing and die facets of one PSD as plain JSON data."""
-    from comparison.geometry import DieGeometry, die_meshes
-    from comparison.packing import Cylinder, pack_cylinder
-    from comparison.particles import make_particles
-    from comparison.study import load_study
+    from comparison.config.study import load_study
+    from comparison.inputs.geometry import DieGeometry, die_meshes
+    from comparison.inputs.packing import Cylinder, pack_cylinder
+    from comparison.inputs.particles import make_particles
 
     study = load_study(study_path)
     parts = make_particles(study, psd)
@@ -208,7 +208,7 @@ def compacted_input(study_path: Path, out: Path, seed: int) -> dict:
     """A prepared YADE job (setup 17 MP, linear) and its LIGGGHTS-settled bed."""
     from comparison import jobs
     from comparison.backends import RunOptions, settle_bed, settle_key
-    from comparison.study import load_study
+    from comparison.config.study import load_study
 
     study = load_study(study_path)
     sel = jobs.select(

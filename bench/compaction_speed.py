@@ -9,7 +9,7 @@ YADE/LIGGGHTS per law (target <= 3 for setup 16 MP).
 
 YADE also runs with its contact surfaces taken straight from the STL files
 (``compaction.py --surfaces stl``, run through :func:`comparison.simulators.run_yade`
-and measured with :func:`comparison.results.measure`), once per ``--axial`` value of
+and measured with :func:`comparison.measure.results.measure`), once per ``--axial`` value of
 ``geometry.axial_divisions`` (the die wall split into rings: the same surface with
 shorter facets and tighter bounding boxes). The default surfaces (one plane facet per
 punch and per side of the die) do not depend on ``axial_divisions``.
@@ -37,13 +37,14 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from comparison import jobs, results, simulators  # noqa: E402
+from comparison import jobs, simulators  # noqa: E402
 from comparison.backends import RunOptions, run_job  # noqa: E402
 from comparison.backends import yade as yade_backend  # noqa: E402
-from comparison.errors import ReadError, SimulationFailed  # noqa: E402
+from comparison.config.errors import ReadError, SimulationFailed  # noqa: E402
+from comparison.config.study import load_study  # noqa: E402
+from comparison.inputs.stepplan import step_plan_of  # noqa: E402
 from comparison.liggghts import io as liggghts_io  # noqa: E402
-from comparison.stepplan import step_plan_of  # noqa: E402
-from comparison.study import load_study  # noqa: E402
+from comparison.measure import results  # noqa: E402
 
 STUDY = ROOT / "configs" / "study_2018.yaml"
 TIMEOUT = 12 * 3600.0

@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from comparison import jobs, simulators
 from comparison.backends import RunOptions, run_job
-from comparison.study import load_study
+from comparison.config.study import load_study
 
 MODES = ("loopback", "system")
 

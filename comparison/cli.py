@@ -4,8 +4,8 @@ Every subcommand lives in its own module and registers itself through an
 ``add_parser(subparsers)`` function that sets ``func`` on its parser; ``func``
 takes the parsed arguments and returns an exit code. Every error ends in one
 ``cohesion-study: error: ...`` line on stderr, without a traceback:
-:class:`comparison.errors.InputError` (and an unusable path) exits 2, a
-simulator that failed (:class:`comparison.errors.SimulationFailed`, with its
+:class:`comparison.config.errors.InputError` (and an unusable path) exits 2, a
+simulator that failed (:class:`comparison.config.errors.SimulationFailed`, with its
 log's path) exits 1.
 
 Exit codes (README.md, "Exit codes"):
@@ -28,7 +28,7 @@ from comparison.commands.common import (  # noqa: F401  (cli.EXIT_* are the exit
     EXIT_UNSTABLE,
     HelpFormatter,
 )
-from comparison.errors import CohesionStudyError, InputError, SimulationFailed
+from comparison.config.errors import CohesionStudyError, InputError, SimulationFailed
 
 
 def build_parser() -> argparse.ArgumentParser:

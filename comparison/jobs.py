@@ -26,23 +26,24 @@ from typing import Any
 
 import numpy as np
 
-from comparison import geometry, laws
-from comparison.errors import InputError
-from comparison.io import content_id, write_text_atomic
-from comparison.laws import rayleigh_time_strict
-from comparison.layout import PARTICLE_FILE, RESULTS_FILE, SETUP_FILE, STL_FILES
-from comparison.packing import Cylinder, PackingError, pack_cylinder, solid_fraction
-from comparison.particles import (
+from comparison import laws
+from comparison.config.errors import InputError
+from comparison.config.schema import to_plain
+from comparison.config.study import Setup, Study, included
+from comparison.inputs import geometry
+from comparison.inputs.packing import Cylinder, PackingError, pack_cylinder, solid_fraction
+from comparison.inputs.particles import (
     ParticleList,
     make_particles,
     rayleigh_time_study,
     reference_particles,
 )
-from comparison.schedule import Schedule, SettlingPlan, punch_schedule, steps
-from comparison.schedule import settling_plan as _settling_plan
-from comparison.schema import to_plain
-from comparison.stepplan import StepPlanError, with_step_plan
-from comparison.study import Setup, Study, included
+from comparison.inputs.schedule import Schedule, SettlingPlan, punch_schedule, steps
+from comparison.inputs.schedule import settling_plan as _settling_plan
+from comparison.inputs.stepplan import StepPlanError, with_step_plan
+from comparison.io import content_id, write_text_atomic
+from comparison.laws import rayleigh_time_strict
+from comparison.layout import PARTICLE_FILE, RESULTS_FILE, SETUP_FILE, STL_FILES
 
 #: Bumped whenever the meaning of a resolved setup changes (invalidates job ids).
 SCHEMA_VERSION = 1
@@ -125,7 +126,7 @@ class Job:
 
         Until rest, settling really ends at the first check where the bed is at
         rest; the run records that time and every later stage moves with it
-        (:func:`comparison.schedule.shift_stages`).
+        (:func:`comparison.inputs.schedule.shift_stages`).
         """
         p, g = self.study.process, self.study.geometry
         return punch_schedule(
@@ -317,7 +318,7 @@ def particle_text(job: Job) -> str:
 
 def resolved_setup(job: Job) -> dict[str, Any]:
     """``setup.json``: the job's spec, id and derived numbers, its step plan included
-    (``derived.step_plan``, :func:`comparison.stepplan.step_plan`)."""
+    (``derived.step_plan``, :func:`comparison.inputs.stepplan.step_plan`)."""
     sched = job.schedule
     plist = particles(job.study, job.psd)
     setup = {
@@ -347,10 +348,10 @@ def render_job(job: Job) -> dict[str, str]:
     """All input files of a job, in memory: ``{filename: text}``; setup.json last.
 
     setup.json records the SHA-256 of the other files and of itself
-    (:func:`comparison.integrity.seal_setup`); that block is not part of the spec,
+    (:func:`comparison.campaigns.integrity.seal_setup`); that block is not part of the spec,
     so it leaves the job id alone.
     """
-    from comparison.integrity import seal_setup
+    from comparison.campaigns.integrity import seal_setup
 
     files = {PARTICLE_FILE: particle_text(job)}
     for name, text in stl_texts(job.die).items():
@@ -374,7 +375,12 @@ def _existing(job: Job, directory: Path) -> bool:
     prepared and is written again. One prepared by an older version (no input
     hashes) gets them once its files match a fresh render.
     """
-    from comparison.integrity import INPUT_FILES, TamperedJob, verify_inputs, verify_results
+    from comparison.campaigns.integrity import (
+        INPUT_FILES,
+        TamperedJob,
+        verify_inputs,
+        verify_results,
+    )
 
     if not (directory / SETUP_FILE).exists():
         return False
@@ -401,7 +407,7 @@ def prepare(jobs: Iterable[Job], out: Path) -> Iterator[tuple[Job, Path, bool]]:
     left there. Every existing directory is verified first (its spec against
     its name, its files against the hashes in setup.json, a results.json
     against its digest): a tampered one raises
-    :class:`comparison.integrity.TamperedJob` before anything is written.
+    :class:`comparison.campaigns.integrity.TamperedJob` before anything is written.
     """
     jobs = list(jobs)
     done = {job.job_id: _existing(job, out / job.job_id) for job in jobs}

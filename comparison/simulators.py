@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from comparison.errors import InputError, SimulationFailed
+from comparison.config.errors import InputError, SimulationFailed
 
 #: Directory that contains the ``comparison`` package; put on YADE's
 #: ``PYTHONPATH`` so scripts running inside ``yade`` can import it.

@@ -25,7 +25,7 @@ def retimed(setup: dict, dt: float) -> dict:
     """``setup`` (a setup.json) at timestep ``dt``, as a prepare at ``dt`` derives it:
     ``derived.settling``'s steps scaled and the step plan (``derived.step_plan``)
     recomputed, so that both backends accept it."""
-    from comparison.stepplan import with_step_plan
+    from comparison.inputs.stepplan import with_step_plan
 
     ratio = setup["spec"]["timestep"] / dt
     settling = dict(setup["derived"]["settling"])
@@ -44,7 +44,7 @@ def fixed_settling(text: str) -> str:
 
 @pytest.fixture(scope="session")
 def study():
-    from comparison.study import load_study
+    from comparison.config.study import load_study
 
     return load_study(STUDY)
 

@@ -32,20 +32,21 @@ import pytest
 from conftest import TEMPLATE, fixed_settling
 
 from comparison import jobs as J
-from comparison import laws, results
+from comparison import laws
 from comparison.backends import SETTLED_FILE, RunOptions, load_setup, run_job
 from comparison.cli import main as cli
-from comparison.errors import InputError, ReadError
+from comparison.config.errors import InputError, ReadError
+from comparison.config.study import load_study
 from comparison.formats import SETTLED_COLUMNS
+from comparison.inputs.schedule import settling_plan
+from comparison.inputs.stepplan import with_step_plan
 from comparison.liggghts import compaction as C
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as LIO
 from comparison.liggghts import plan as P
 from comparison.liggghts import render as R
 from comparison.liggghts.io import parse_dump
-from comparison.schedule import settling_plan
-from comparison.stepplan import with_step_plan
-from comparison.study import load_study
+from comparison.measure import results
 
 pytestmark = pytest.mark.liggghts
 

@@ -22,11 +22,13 @@ import pandas as pd
 import pytest
 from conftest import TEMPLATE, fixed_settling, retimed
 
-from comparison import batch, formats, jobs, results
+from comparison import formats, jobs
 from comparison.backends import RunOptions, run_job
 from comparison.backends import yade as yade_backend
-from comparison.errors import InputError
-from comparison.study import load_study
+from comparison.campaigns import batch
+from comparison.config.errors import InputError
+from comparison.config.study import load_study
+from comparison.measure import results
 
 pytestmark = pytest.mark.yade
 
@@ -443,7 +445,7 @@ def test_yade_batch_runs_a_table(tmp_path):
     assert bad["status"] == "failed"
     assert bad["failure_reason"].startswith("bad input") and "matrix.stl" in bad["failure_reason"]
     # the same job through run_job gives the same numbers, bit for bit
-    from comparison.reproduce import INPUTS, compare
+    from comparison.campaigns.reproduce import INPUTS, compare
 
     again = tmp_path / "again" / dirs["linear"].name
     again.mkdir(parents=True)

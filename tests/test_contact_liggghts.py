@@ -28,6 +28,8 @@ import pandas as pd
 import pytest
 
 from comparison import laws
+from comparison.config.errors import ReadError, SimulationFailed
+from comparison.config.study import Material
 from comparison.contact.layout import wall_square
 from comparison.contact.runner import COLUMNS, expected_columns, run_contact
 from comparison.contact.scenario import (
@@ -36,11 +38,9 @@ from comparison.contact.scenario import (
     WallBody,
     load_scenario,
 )
-from comparison.errors import ReadError, SimulationFailed
 from comparison.liggghts import contact as lb
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as LIO
-from comparison.study import Material
 
 pytestmark = pytest.mark.liggghts
 

@@ -18,10 +18,10 @@ import yaml
 from analytic import impact
 
 from comparison import laws
+from comparison.config.errors import ReadError, SimulationFailed
 from comparison.contact import yade_backend
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import load_scenario
-from comparison.errors import ReadError, SimulationFailed
 
 pytestmark = pytest.mark.yade
 

@@ -10,11 +10,11 @@ import pandas as pd
 import pytest
 from tiny import tiny_study
 
-from comparison import converge as C
 from comparison import jobs
+from comparison.campaigns import converge as C
 from comparison.cli import main as cli
-from comparison.errors import InputError
-from comparison.study import load_study
+from comparison.config.errors import InputError
+from comparison.config.study import load_study
 
 LIGGGHTS_ONLY = ("simulators: [yade, liggghts]", "simulators: [liggghts]")
 SETUP_17 = "{id: 17, timestep: {MP: 2.0e-6}"

@@ -15,11 +15,11 @@ from conftest import DEMO, ROOT, STUDY, TEMPLATE
 from test_cli import cli
 from tiny import tiny_study
 
-from comparison import campaign, cost
-from comparison.errors import InputError
-from comparison.integrity import TamperedJob, write_results
+from comparison.campaigns import campaign, cost
+from comparison.campaigns.integrity import TamperedJob, write_results
+from comparison.config.errors import InputError
+from comparison.config.study import load_study
 from comparison.jobs import expand, prepare, select
-from comparison.study import load_study
 
 PARITY = ROOT / "configs" / "parity.yaml"
 

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from comparison.config.study import Margins
 from comparison.report.data import FACTORS, single_simulator_levels
 from comparison.report.figures import figure_factor, figure_models
 from comparison.report.findings import paper_findings
@@ -17,7 +18,6 @@ from comparison.report.stats import (
     laws_within_simulator,
     same_law_across_simulators,
 )
-from comparison.study import Margins
 
 RAYLEIGH = {1: 5.0, 2: 10.0, 3: 15.0, 4: 20.0, 5: 25.0, 6: 30.0}
 TOLERANCE = {7: 1e-6, 2: 1e-5, 8: 1e-4, 9: 1e-3}

@@ -1,4 +1,4 @@
-"""Frozen-state force parity (``cohesion-study frozen``, :mod:`comparison.frozen`).
+"""Frozen-state force parity (``cohesion-study frozen``, :mod:`comparison.measure.frozen`).
 
 Pure parts directly; then real runs on a small bed: the tiny study (24 spheres of
 2.1 mm in an 8 mm die) compacted in LIGGGHTS to a 3.2 mm gap (about 70 % solid:
@@ -23,13 +23,13 @@ import pandas as pd
 import pytest
 from tiny import tiny_study
 
-from comparison import frozen as F
 from comparison import jobs as J
 from comparison import laws
 from comparison.backends import RunOptions, load_setup, run_job
 from comparison.cli import main as cli
-from comparison.errors import InputError
-from comparison.study import load_study
+from comparison.config.errors import InputError
+from comparison.config.study import load_study
+from comparison.measure import frozen as F
 
 GAP = 0.0032
 LAWS = ("sjkr", "sjkr2", "linear")

@@ -1,4 +1,4 @@
-"""Tests of comparison.geometry: pure mesh tests and real YADE / LIGGGHTS import runs."""
+"""Tests of comparison.inputs.geometry: pure mesh tests and real YADE / LIGGGHTS import runs."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from comparison import geometry as g
+from comparison.inputs import geometry as g
 from comparison.simulators import run_liggghts, run_yade
 
 R = 0.011  # study die radius (m)

@@ -12,15 +12,15 @@ import pytest
 from conftest import DEMO, ROOT
 
 from comparison import jobs as J
-from comparison.integrity import (
+from comparison.campaigns.integrity import (
     TamperedJob,
     verify_inputs,
     verify_jobdir,
     verify_results,
     write_results,
 )
+from comparison.config.study import load_study
 from comparison.io import content_id
-from comparison.study import load_study
 
 #: setup 17, MP, linear, LIGGGHTS, seed 1 of the demo (its id is in README.md's plan table)
 SELECT = {"setup": [17], "law": ["linear"], "simulator": ["liggghts"], "seed": [1]}

@@ -9,8 +9,8 @@ import pytest
 from conftest import DEMO, ROOT, STUDY, TEMPLATE
 
 from comparison import jobs as J
-from comparison.packing import min_gap
-from comparison.study import load_study
+from comparison.config.study import load_study
+from comparison.inputs.packing import min_gap
 
 PLAN_KEYS = {"job_id", "setup", "psd", "law", "simulator", "seed", "timestep", "rayleigh_time",
              "rayleigh_percent", "tolerance", "n_facets", "punch_speed", "n_particles",
@@ -142,7 +142,7 @@ def test_same_seed_gives_byte_identical_files(prepared, tmp_path):
 
 def test_prepare_is_idempotent(prepared):
     sel, out, _ = prepared
-    from comparison.integrity import write_results
+    from comparison.campaigns.integrity import write_results
 
     marker = out / sel[0].job_id / "results.json"
     write_results(marker.parent, {"job_id": sel[0].job_id, "status": "ok"})

@@ -23,7 +23,7 @@ from listeners import Watch
 from tiny import tiny_study
 
 from comparison import simulators
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 
 SELECT = ["--setup", "17", "--law", "linear", "--seed", "1"]
 SCENARIO = ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml"
@@ -207,9 +207,9 @@ def test_only_the_simulator_module_starts_simulators():
     starts = [s for d in ("comparison", "bench", "yade_scripts") for p in
               sorted((ROOT / d).rglob("*.py")) for s in _process_starts(p)]
     allowed = {"comparison/simulators.py", "comparison/backends/__init__.py",
-               "comparison/batch.py"}
+               "comparison/campaigns/batch.py"}
     assert {s.split(":")[0] for s in starts} <= allowed, starts
-    batch = (ROOT / "comparison" / "batch.py").read_text()
+    batch = (ROOT / "comparison" / "campaigns" / "batch.py").read_text()
     assert "env=env" in batch and 'simulator_env("yade-batch"' in batch
     backends = (ROOT / "comparison" / "backends" / "__init__.py").read_text()
     assert backends.count("subprocess.run(") == 2 and backends.count('"git"') == 2

@@ -1,4 +1,4 @@
-"""The metrics of comparison.results against answers known without the code.
+"""The metrics of comparison.measure.results against answers known without the code.
 
 Every expected value here is a closed form or a count worked out by hand for a
 configuration built by hand (simple-cubic lattices, single spheres at a plane),
@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparison import results as R
 from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS
+from comparison.measure import results as R
 
 RAD = 1.05e-3  # the MP sphere radius [m]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison.packing import (
+from comparison.inputs.packing import (
     Cylinder,
     PackingError,
     min_gap,
@@ -13,7 +13,7 @@ from comparison.packing import (
     placement_order,
     solid_fraction,
 )
-from comparison.particles import make_particles
+from comparison.inputs.particles import make_particles
 
 CYL = Cylinder(radius=0.010, bottom=0.0, top=0.025)
 

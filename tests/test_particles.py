@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from comparison.laws import rayleigh_time, rayleigh_time_strict
-from comparison.particles import (
+from comparison.inputs.particles import (
     class_counts,
     largest_remainder,
     make_particles,
     rayleigh_time_study,
     reference_particles,
 )
+from comparison.laws import rayleigh_time, rayleigh_time_strict
 
 
 @pytest.mark.parametrize(("psd", "count"), [("MP", 556), ("UD", 922), ("ND", 698)])

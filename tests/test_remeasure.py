@@ -1,4 +1,4 @@
-"""Re-measuring finished jobs from their raw output (comparison.remeasure)."""
+"""Re-measuring finished jobs from their raw output (comparison.measure.remeasure)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,11 @@ import pytest
 from conftest import STUDY
 from test_metrics import RAD, lattice, snap
 
-from comparison import integrity, remeasure, results
 from comparison import jobs as J
+from comparison.campaigns import integrity
+from comparison.config.study import load_study
 from comparison.formats import SNAPSHOTS, TIMESERIES_COLUMNS
-from comparison.study import load_study
+from comparison.measure import remeasure, results
 
 
 @pytest.fixture

@@ -17,12 +17,12 @@ import pytest
 from conftest import STUDY
 
 from comparison import jobs as J
-from comparison.aggregate import collect
+from comparison.campaigns.aggregate import collect
+from comparison.config.study import Margins, load_study
 from comparison.report import write_report as report
 from comparison.report.data import ok_jobs
 from comparison.report.findings import paper_findings
 from comparison.report.stats import equivalence_table, tost
-from comparison.study import Margins, load_study
 
 
 def test_tost_verdicts():
@@ -360,7 +360,7 @@ def test_report_draws_contacts_after_removal_when_recorded(tmp_path):
 
 
 def test_gallery_copies_the_report_and_writes_its_provenance(campaign, tmp_path):
-    from comparison.campaign import record_campaign
+    from comparison.campaigns.campaign import record_campaign
     from comparison.report.gallery import markdown_table, write_gallery
 
     out, _ = campaign

@@ -14,10 +14,10 @@ from conftest import STUDY
 from test_report import fake_results
 
 from comparison import jobs as J
-from comparison.aggregate import collect
+from comparison.campaigns.aggregate import collect
+from comparison.config.study import load_study
 from comparison.report import write_report as report
 from comparison.report.data import ok_jobs
-from comparison.study import load_study
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def timestep_campaign(tmp_path_factory):
     """Setups 1, 2, 4, 5, 6 (MP, linear, LIGGGHTS, seed 1): 5 and 6 unstable, 4 failed after
     going unstable; setup 6 rerun at dt/2 (converge.json), losing force; setup 1 rerun and
     converged."""
-    from comparison import converge as C
+    from comparison.campaigns import converge as C
 
     out = tmp_path_factory.mktemp("timestep")
     study = load_study(STUDY)

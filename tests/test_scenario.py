@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from conftest import ROOT, assert_located
 
+from comparison.config.errors import InputError
 from comparison.contact.scenario import load_scenario, rayleigh_time
-from comparison.errors import InputError
 
 BASE = ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml"
 WALL = ROOT / "configs" / "contact" / "head_on_sphere_wall.yaml"

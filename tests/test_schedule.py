@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from comparison.schedule import punch_schedule, steps
+from comparison.inputs.schedule import punch_schedule, steps
 
 GAPS = dict(initial_gap=0.025, compaction_gap=0.008, retraction_gap=0.016, rest_time=0.05)
 

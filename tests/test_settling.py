@@ -19,10 +19,10 @@ from conftest import FIXED_SETTLING, TEMPLATE, assert_located, fixed_settling
 from tiny import tiny_study
 
 from comparison import jobs as J
-from comparison import results
 from comparison.backends import RunOptions, load_setup, run_job, settle_key
-from comparison.errors import InputError
-from comparison.schedule import (
+from comparison.config.errors import InputError
+from comparison.config.study import REST_KINETIC_ENERGY_RATIO, load_study
+from comparison.inputs.schedule import (
     SettlingPlan,
     punch_schedule,
     settled_row_time,
@@ -30,7 +30,7 @@ from comparison.schedule import (
     settling_plan,
     shift_stages,
 )
-from comparison.study import REST_KINETIC_ENERGY_RATIO, load_study
+from comparison.measure import results
 
 ROOT = Path(__file__).resolve().parent.parent
 PARITY = ROOT / "configs" / "parity.yaml"
@@ -353,7 +353,7 @@ def check_schedule_follows_from_settled(d: Path, bed: dict) -> None:
 def test_converge_refines_the_settling_plan_to_the_finer_timestep(tmp_path):
     """dt/2 (``cohesion-study converge``): the same check times and threshold in twice the
     steps, exactly the settling plan a study with that timestep gives."""
-    from comparison import converge as C
+    from comparison.campaigns import converge as C
 
     (d,) = rest_jobs(tmp_path / "a", "liggghts", **REACHABLE)
     (tmp_path / "b").mkdir()
@@ -373,7 +373,7 @@ def test_escape_check_follows_the_recorded_settling(tmp_path):
     """Particles may leave once the matrix is removed: after the *recorded* settling, the
     removal comes earlier than setup.json's schedule says, and the check follows it."""
     from comparison.backends import check_escapes
-    from comparison.errors import SimulationFailed
+    from comparison.config.errors import SimulationFailed
 
     setup = json.loads((ROOT / "tests" / "data" / "liggghts" / "setup.json").read_text())
     n0 = setup["derived"]["n_particles"]

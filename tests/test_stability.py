@@ -1,4 +1,4 @@
-"""The stability criterion (comparison.stability) on constructed series and real runs."""
+"""The stability criterion (comparison.measure.stability) on constructed series and real runs."""
 
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ import pytest
 from conftest import retimed
 from tiny import tiny_study
 
-from comparison import jobs, results, stability
-from comparison.aggregate import collect
+from comparison import jobs
 from comparison.backends import run_job
-from comparison.study import load_study
+from comparison.campaigns.aggregate import collect
+from comparison.config.study import load_study
+from comparison.measure import results, stability
 
 MASS = 9.2e-3  # kg: the MP bed
 TAU = 2.13e-5  # s: its Rayleigh time

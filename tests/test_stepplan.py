@@ -1,4 +1,4 @@
-"""The one step plan (comparison.stepplan) and both simulators executing it.
+"""The one step plan (comparison.inputs.stepplan) and both simulators executing it.
 
 ``yade_scripts/compaction.py`` runs inside YADE (it imports ``yade`` at the top), so its
 ``plan`` is taken out of the script's source and run here with the names it uses: the
@@ -14,13 +14,14 @@ from typing import Any
 
 import pytest
 
-from comparison import formats, stepplan
+from comparison import formats
 from comparison import jobs as J
 from comparison.backends import BACKENDS, Backend, backend
-from comparison.converge import refined_setup
-from comparison.errors import InputError
+from comparison.campaigns.converge import refined_setup
+from comparison.config.errors import InputError
+from comparison.config.study import load_study
+from comparison.inputs import stepplan
 from comparison.liggghts.plan import plan as liggghts_plan
-from comparison.study import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "yade_scripts" / "compaction.py"

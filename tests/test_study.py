@@ -7,8 +7,8 @@ import dataclasses
 import pytest
 from conftest import DEMO, STUDY, assert_located
 
-from comparison.errors import InputError
-from comparison.study import load_study, schema_reference
+from comparison.config.errors import InputError
+from comparison.config.study import load_study, schema_reference
 
 
 def test_study_2018_matches_the_paper(study):

@@ -19,7 +19,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from comparison import geometry, laws, simulators
+from comparison import laws, simulators
+from comparison.inputs import geometry
 from comparison.liggghts import deck as liggghts_deck
 from comparison.yade import mesh as ym
 from comparison.yade import walls as yw

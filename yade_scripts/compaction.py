@@ -5,7 +5,7 @@ Run directly (what :mod:`comparison.backends.yade` does)::
     yade -n -x yade_scripts/compaction.py JOBDIR [--mode full|settle|from_settled]
          [--initial-state FILE] [--vtk] [--punch-surface plane|stl] [--verlet-radii X]
 
-or as one line of a ``yade-batch`` table (:mod:`comparison.batch`), whose columns
+or as one line of a ``yade-batch`` table (:mod:`comparison.campaigns.batch`), whose columns
 ``jobdir``, ``mode``, ``initial_state``, ``vtk`` (and optionally ``surfaces``)
 this script reads with ``readParamsFromTable`` when ``YADE_BATCH`` is set.
 
@@ -37,7 +37,7 @@ The scene (all numbers from ``JOBDIR/setup.json``; nothing is decided here):
 * the stages of ``derived.schedule``: settling (punch at rest), compaction (upper
   punch at -v), retraction (+v), rest (the matrix facets are erased at its start).
   Stage boundaries are the steps of the job's step plan (``derived.step_plan``,
-  :mod:`comparison.stepplan`, the steps LIGGGHTS's deck runs); t = step * dt from the
+  :mod:`comparison.inputs.stepplan`, the steps LIGGGHTS's deck runs); t = step * dt from the
   start of settling, also in mode from_settled (which starts at the step where settling ended
   and first runs one step with a vanishing dt so that its first row
   holds the settled bed's contact forces), so times match the full schedule. The
@@ -63,7 +63,7 @@ STL triangles, which give a sphere one contact per triangle within reach, edges 
 vertices included (a sphere near a punch's fan centre gets up to one per fan
 triangle, a sphere pressed into the die wall 3-5): kept to show that difference.
 
-Output (``comparison.results``, columns from ``comparison.formats``):
+Output (``comparison.measure.results``, columns from ``comparison.formats``):
 ``raw/timeseries.csv`` at every save interval, ``raw/snapshot_<name>.csv`` at the
 exact steps of the snapshots, ``raw/settled.csv`` in mode settle, ``raw/yade_run.json``
 (steps, loop wall time, engine timings, interaction counts at the snapshots, callback
@@ -135,13 +135,13 @@ from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
     SNAPSHOTS,
     TIMESERIES_COLUMNS,
 )
-from comparison.schedule import (  # noqa: E402  (the settling criterion, defined once)
+from comparison.inputs.schedule import (  # noqa: E402  (the settling criterion, defined once)
     settled_row_time,
     settling_end,
     settling_record,
 )
-from comparison.schedule import start_record as schedule_start_record  # noqa: E402
-from comparison.stepplan import StepPlanError, step_plan_of  # noqa: E402  (the step plan)
+from comparison.inputs.schedule import start_record as schedule_start_record  # noqa: E402
+from comparison.inputs.stepplan import StepPlanError, step_plan_of  # noqa: E402  (the step plan)
 from comparison.yade import engines as yade_engines  # noqa: E402
 from comparison.yade import mesh as yade_mesh  # noqa: E402
 from comparison.yade import model as yade_model  # noqa: E402
@@ -234,7 +234,7 @@ def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> d
     """Steps of every event: stage boundaries, saves, snapshots; pure arithmetic.
 
     Every step number is the job's step plan (``derived.step_plan``,
-    :func:`comparison.stepplan.step_plan_of`), the one LIGGGHTS's deck runs too.
+    :func:`comparison.inputs.stepplan.step_plan_of`), the one LIGGGHTS's deck runs too.
     ``settled_step``: where settling ended (a from_settled run's start, or what a run
     that settles until rest found); every later stage moves with it. None: the
     planned end of settling (``settling.max_step``).
@@ -283,7 +283,7 @@ def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> d
 
 
 def start_record(setup: dict[str, Any], initial_state: Path) -> dict[str, Any]:
-    """A from_settled run's settling record (:func:`comparison.schedule.start_record`)."""
+    """A from_settled run's settling record (:func:`comparison.inputs.schedule.start_record`)."""
     try:
         return schedule_start_record(setup, initial_state)
     except ValueError as err:

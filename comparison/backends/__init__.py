@@ -6,13 +6,13 @@ A backend is a module (:data:`BACKENDS`: ``comparison.liggghts.compaction``,
     run(jobdir: Path, setup: dict, options: RunOptions) -> dict
 
 It executes the job's step plan (``setup.json``'s ``derived.step_plan``,
-:mod:`comparison.stepplan`) and runs its simulator inside ``jobdir`` from the prepared inputs
+:mod:`comparison.inputs.stepplan`) and runs its simulator inside ``jobdir`` from the prepared inputs
 (``particles.txt`` or ``options.initial_state``, the STL files, ``setup.json``
 already loaded as ``setup``), leaves the raw output described in
-:mod:`comparison.results` under ``jobdir/raw/`` and a log under
+:mod:`comparison.measure.results` under ``jobdir/raw/`` and a log under
 ``jobdir/<simulator>.log``, and returns the *run info*: at least
 ``simulator_version``, ``wall_time`` [s] and ``n_steps``. It raises
-:class:`comparison.errors.SimulationFailed` with a reason when the simulator
+:class:`comparison.config.errors.SimulationFailed` with a reason when the simulator
 crashes, times out or produces nothing usable. Backends hold no state.
 
 :func:`run_job` wraps a backend: it records a failure with its reason in
@@ -37,10 +37,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
 
-from comparison import results
-from comparison.errors import InputError, ReadError, SimulationFailed
+from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
+from comparison.measure import results
 from comparison.simulators import JOB_TIMEOUT
 
 Mode = Literal["full", "settle", "from_settled"]
@@ -161,7 +161,7 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     # what the backend reports (the mode it really ran, its threads) wins
     res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
                 if res.get(k) is None})
-    from comparison.integrity import write_results
+    from comparison.campaigns.integrity import write_results
 
     write_results(jobdir, res)  # sealed: reproduce and run check its digest
     return res
@@ -296,7 +296,9 @@ def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, A
     extra = {k: v for k, v in info.items() if isinstance(v, str | int | float)}
     res = results.failed_results(setup["job_id"], spec["simulator"], spec["law"], reason,
                                  friction_cap=spec["friction_cap"], **extra)
-    from comparison.aggregate import stability_of  # whether it went unstable before failing
+    from comparison.campaigns.aggregate import (
+        stability_of,  # whether it went unstable before failing
+    )
 
     res.update(stability_of(jobdir, setup))
     try:

@@ -4,13 +4,13 @@
 runs ``yade -n -j THREADS -x yade_scripts/compaction.py JOBDIR --mode MODE
 [--initial-state FILE] [--vtk]`` through :func:`comparison.simulators.run_yade`
 inside the job directory (log ``JOBDIR/yade.log``), checks that the raw output
-of :mod:`comparison.results` is there, and returns the run info. Everything
+of :mod:`comparison.measure.results` is there, and returns the run info. Everything
 the scene needs is in the job directory; this module decides nothing about
 physics. The script's own account of the run (``raw/yade_run.json``: steps,
 loop wall time, engine timings, collider and callback statistics) is merged
 into the run info with a ``yade_`` prefix.
 
-Failures raise :class:`comparison.errors.SimulationFailed` with the reason
+Failures raise :class:`comparison.config.errors.SimulationFailed` with the reason
 and the log: a nonzero exit (the script's ``[compaction] ERROR`` line or the
 last Python exception of the log is quoted), a timeout, a non-finite state
 (the script exits 3), or missing output files.
@@ -23,10 +23,11 @@ import re
 from pathlib import Path
 from typing import Any
 
-from comparison import results, simulators
+from comparison import simulators
 from comparison.backends import SETTLED_FILE
-from comparison.errors import SimulationFailed
+from comparison.config.errors import SimulationFailed
 from comparison.formats import SETTLING_FILE
+from comparison.measure import results
 
 #: The YADE-side script.
 SCRIPT = simulators.YADE_SCRIPTS / "compaction.py"

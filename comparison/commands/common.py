@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 from comparison.simulators import JOB_TIMEOUT
 
 #: Everything worked.
@@ -70,8 +70,8 @@ def load_jobs(args: argparse.Namespace) -> tuple[Any, list[Any]]:
     particles do not fit fails before anything is written. A filter value the
     study does not have is an InputError naming the allowed values.
     """
+    from comparison.config.study import load_study
     from comparison.jobs import check_packings, expand, select
-    from comparison.study import load_study
 
     study = load_study(args.study)
     check_filters(study, args)

@@ -1,4 +1,4 @@
-"""``plan --cost``: the expected CPU time of a study's jobs (model: comparison/cost.py)."""
+"""``plan --cost``: the expected CPU time of a study's jobs (model: campaigns/cost.py)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from comparison import cost
+from comparison.campaigns import cost
 from comparison.commands.common import DEFAULT_TIMEOUT, print_table
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 
 #: Columns of the job table: (header, the cell of an item).
 COST_COLUMNS: tuple[tuple[str, Callable[[cost.Item], str]], ...] = (

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from comparison.commands.common import STUDY_HELP, add_filters, load_jobs, print_table
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 
 PLAN_COLUMNS = [
     ("job_id", "{}"), ("setup", "{}"), ("psd", "{}"), ("law", "{}"), ("simulator", "{}"),
@@ -31,8 +31,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                        formatter_class=HelpFormatter,
                        description="List the selected jobs. With --cost, their expected CPU "
                        "time instead (steps × particles × a rate per simulator and law, "
-                       "comparison/cost.py), totals per simulator and per setup, the wall "
-                       "time on --jobs workers run longest first (as `run` does) and the "
+                       "comparison/campaigns/cost.py), totals per simulator and per setup, the "
+                       "wall time on --jobs workers run longest first (as `run` does) and the "
                        "cores that make it a one-day run.")
     p.add_argument("study", type=Path, help=STUDY_HELP)
     p.add_argument("--json", action="store_true", help="print a JSON list of objects "
@@ -42,7 +42,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calibrate", type=Path, action="append", metavar="DIR",
                    help="with --cost: take the rates from the finished jobs of this campaign "
                    "directory (the --out of run; repeatable, pooled) where it has them "
-                   "(default: the measured table in comparison/cost.py)")
+                   "(default: the measured table in comparison/campaigns/cost.py)")
     p.add_argument("--jobs", type=int, metavar="N",
                    help="with --cost: workers of the wall-time estimate (default: 1)")
     add_filters(p)
@@ -58,8 +58,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def _validate(args: argparse.Namespace) -> int:
+    from comparison.config.study import load_study
     from comparison.jobs import check_packings, expand
-    from comparison.study import load_study
 
     study = load_study(args.study)
     check_packings(study)

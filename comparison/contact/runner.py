@@ -16,8 +16,8 @@ from typing import Any
 
 import pandas as pd
 
+from comparison.config.errors import InputError, SimulationFailed
 from comparison.contact.scenario import Scenario, load_scenario
-from comparison.errors import InputError, SimulationFailed
 from comparison.io import write_json_atomic, write_text_atomic
 
 #: The contact-scenario backend module of each simulator.

@@ -10,8 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from comparison.laws import CapName, LawName
-from comparison.schema import (
+from comparison.config.schema import (
     Located,
     Vector,
     in_range,
@@ -21,7 +20,8 @@ from comparison.schema import (
     positive,
     spec,
 )
-from comparison.study import Material  # one material type for studies and scenarios
+from comparison.config.study import Material  # one material type for studies and scenarios
+from comparison.laws import CapName, LawName
 
 
 @dataclass(frozen=True)

@@ -52,13 +52,13 @@ import numpy as np
 import pandas as pd
 
 from comparison import laws
+from comparison.config.errors import ReadError, SimulationFailed
+from comparison.config.schema import to_plain
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
-from comparison.errors import ReadError, SimulationFailed
 from comparison.io import write_text_atomic
 from comparison.liggghts import deck as lr
-from comparison.schema import to_plain
 from comparison.simulators import YADE_SCRIPTS, run_yade
 
 SCRIPT = YADE_SCRIPTS / "contact.py"

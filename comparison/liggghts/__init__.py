@@ -3,7 +3,7 @@
 A setup followed through a run stays here:
 
 * :mod:`comparison.liggghts.plan` — the run's :class:`~comparison.liggghts.plan.Plan`:
-  the job's step plan (:mod:`comparison.stepplan`, ``setup.json``'s
+  the job's step plan (:mod:`comparison.inputs.stepplan`, ``setup.json``'s
   ``derived.step_plan``, the steps YADE executes too) for one mode and settled step;
 * :mod:`comparison.liggghts.deck` — deck primitives shared by both decks: exact number
   formatting, templates, the contact model of a law (:class:`GranularModel`),
@@ -62,7 +62,7 @@ prints the settled step. The later stages' ``run`` lengths are relative, so they
 wherever settling ended; the deck's headers count their steps from ``settled``. After
 the run, :func:`comparison.liggghts.compaction.run` reads the marker, evaluates the
 criterion itself on the thermo rows of the check steps
-(:func:`comparison.schedule.settling_end`; a disagreement is an unusable output), and
+(:func:`comparison.inputs.schedule.settling_end`; a disagreement is an unusable output), and
 builds the plan from the settled step; ``raw/settling.json`` records it. A from_settled
 run starts at the step in the ``settling.json`` beside its initial state.
 

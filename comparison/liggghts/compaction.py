@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison import results, schedule
 from comparison.backends import SETTLED_FILE, RunOptions
-from comparison.errors import InputError, ReadError, SimulationFailed
+from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLING_FILE
+from comparison.inputs import schedule
+from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
 from comparison.io import write_json_atomic, write_text_atomic
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import (
@@ -43,14 +44,14 @@ from comparison.liggghts.io import (
 )
 from comparison.liggghts.plan import Plan, plan
 from comparison.liggghts.render import DECK, VTK_DIR, mapping, render
-from comparison.schedule import settled_row_time, settling_end, settling_record
+from comparison.measure import results
 from comparison.simulators import run_liggghts, version
 
 # ------------------------------------------------------------------ settling
 
 
 def start_record(setup: dict[str, Any], options: RunOptions) -> dict[str, Any] | None:
-    """A from_settled run's settling record (:func:`comparison.schedule.start_record`)."""
+    """A from_settled run's settling record (:func:`comparison.inputs.schedule.start_record`)."""
     if options.mode != "from_settled":
         return None
     if options.initial_state is None:

@@ -39,10 +39,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from comparison.config.errors import ReadError, SimulationFailed
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
-from comparison.errors import ReadError, SimulationFailed
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import check_run, parse_dump
 from comparison.simulators import run_liggghts

@@ -39,7 +39,7 @@ import numpy as np
 import trimesh
 
 from comparison import laws
-from comparison.geometry import stl_text
+from comparison.inputs.geometry import stl_text
 from comparison.io import write_text_atomic
 
 TEMPLATES_DIR = Path(__file__).resolve().parent.parent / "templates"
@@ -403,7 +403,8 @@ def square_mesh_vertices(
 
 
 def square_mesh_stl(centre: Vector, normal: Vector, half_size: float, name: str = "wall") -> str:
-    """ASCII STL text of :func:`square_mesh_vertices` (via :func:`comparison.geometry.stl_text`)."""
+    """ASCII STL text of :func:`square_mesh_vertices` (via
+    :func:`comparison.inputs.geometry.stl_text`)."""
     vertices, faces = square_mesh_vertices(centre, normal, half_size)
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
     return stl_text(mesh, name)

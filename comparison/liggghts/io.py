@@ -6,7 +6,7 @@
   :func:`settled_step_of_log` (where the deck's settling loop ended);
 * the output: :func:`parse_thermo` (thermo file -> one frame per ``run``),
   :func:`parse_dump` (``dump custom`` / ``write_dump`` files, also the contact deck's),
-  and the raw CSVs of :mod:`comparison.results`: :func:`timeseries_frame`,
+  and the raw CSVs of :mod:`comparison.measure.results`: :func:`timeseries_frame`,
   :func:`snapshot_frame`, :func:`settled_frame`, :func:`csv_text`.
 
 The names of the files and thermo columns the compaction deck writes are defined
@@ -23,13 +23,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison import results
 from comparison.backends import RunOptions
-from comparison.errors import InputError, ReadError, SimulationFailed
+from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS
 from comparison.jobs import PARTICLE_FILE
 from comparison.liggghts.deck import Atom
 from comparison.liggghts.plan import Plan
+from comparison.measure import results
 
 LOG = "liggghts.log"
 THERMO_FILE = "liggghts_thermo.txt"
@@ -169,7 +169,7 @@ def log_error(log: Path) -> str | None:
 
 
 def check_run(returncode: int, log: Path) -> None:
-    """Raise :class:`~comparison.errors.SimulationFailed` for a failed LIGGGHTS run.
+    """Raise :class:`~comparison.config.errors.SimulationFailed` for a failed LIGGGHTS run.
 
     The log's ``ERROR`` line is the reason when there is one (LIGGGHTS can exit
     0 after an error), else a non-zero exit code.
@@ -312,7 +312,7 @@ def parse_thermo(path: str | Path, columns: Sequence[str] | None = None) -> list
 
 
 def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
-    """``raw/timeseries.csv`` (:data:`comparison.results.TIMESERIES_COLUMNS`) on the grid.
+    """``raw/timeseries.csv`` (:data:`comparison.measure.results.TIMESERIES_COLUMNS`) on the grid.
 
     Keeps the first row of each step and the steps of :attr:`Plan.grid`; raises
     :class:`ReadError` when a grid step is missing.
@@ -348,7 +348,7 @@ def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
 
 
 def snapshot_frame(dump: pd.DataFrame) -> pd.DataFrame:
-    """A snapshot dump -> :data:`comparison.results.SNAPSHOT_COLUMNS`."""
+    """A snapshot dump -> :data:`comparison.measure.results.SNAPSHOT_COLUMNS`."""
     return dump[results.SNAPSHOT_COLUMNS].sort_values("id").reset_index(drop=True)
 
 

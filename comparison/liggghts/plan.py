@@ -1,8 +1,8 @@
-"""The step plan of one LIGGGHTS run: the job's :class:`~comparison.stepplan.StepPlan`
+"""The step plan of one LIGGGHTS run: the job's :class:`~comparison.inputs.stepplan.StepPlan`
 for a mode and a settled step, in the shape the deck and the parsers use.
 
 Every step number comes from ``setup.json``'s ``derived.step_plan``
-(:func:`comparison.stepplan.step_plan_of`), which ``yade_scripts/compaction.py``
+(:func:`comparison.inputs.stepplan.step_plan_of`), which ``yade_scripts/compaction.py``
 executes too; nothing is rounded here.
 """
 
@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from comparison.errors import InputError
-from comparison.schedule import SettlingPlan
-from comparison.stepplan import MODES, StepPlanError, step_plan_of
+from comparison.config.errors import InputError
+from comparison.inputs.schedule import SettlingPlan
+from comparison.inputs.stepplan import MODES, StepPlanError, step_plan_of
 
 
 @dataclass(frozen=True)

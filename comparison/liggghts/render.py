@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 from comparison.jobs import STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import (
@@ -246,7 +246,7 @@ def render(
     where a from_settled run starts); ``model`` the job's contact model (None:
     :func:`mapping`). ``edit``, if given, may change the template context
     (``compaction.in.j2``'s names: ``meshes``, ``wall_gran``, ``body_forces``,
-    ``blocks``, ...) before the deck is rendered: other tools (:mod:`comparison.frozen`)
+    ``blocks``, ...) before the deck is rendered: other tools (:mod:`comparison.measure.frozen`)
     reuse the deck this way.
     """
     spec = setup["spec"]

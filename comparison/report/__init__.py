@@ -1,6 +1,6 @@
 """The cross-simulator report of a campaign directory.
 
-``write_report(DIR)`` collects the job table (:mod:`comparison.aggregate`) and
+``write_report(DIR)`` collects the job table (:mod:`comparison.campaigns.aggregate`) and
 writes ``DIR/report/index.html`` with its PNG figures and CSV tables beside it:
 one self-contained folder that opens from disk. The page's order is in
 :mod:`comparison.report.page`; the statistics in :mod:`comparison.report.stats`
@@ -16,8 +16,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from comparison.aggregate import collect
-from comparison.campaign import campaign_study
+from comparison.campaigns.aggregate import collect
+from comparison.campaigns.campaign import campaign_study
+from comparison.config.study import Margins
 from comparison.io import write_text_atomic
 from comparison.report import figures, page
 from comparison.report.data import FACTORS, REPORT_DIR, ok_jobs, single_simulator_levels
@@ -37,7 +38,6 @@ from comparison.report.stats import (
     laws_within_simulator,
     same_law_across_simulators,
 )
-from comparison.study import Margins
 
 __all__ = ["REPORT_DIR", "Report", "build", "render_html", "write_report"]
 

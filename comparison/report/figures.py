@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison import results
 from comparison.layout import SETUP_FILE
+from comparison.measure import results
 from comparison.report.data import (
     FACTORS,
     METRICS,

@@ -1,6 +1,6 @@
 """Porosity, every definition a reader could mean, next to the paper's numbers.
 
-Each definition of :mod:`comparison.results` (and the compact's height in the
+Each definition of :mod:`comparison.measure.results` (and the compact's height in the
 die's cross-section) in percent, with the arithmetic that says which of them
 the paper's 54.5 → 44.7 % (MP) can be.
 """

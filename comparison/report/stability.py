@@ -1,7 +1,7 @@
 """Stability of every job and timestep convergence of the timestep setups 1–6.
 
 A job is flagged unstable when its kinetic energy grew without a matching punch
-work (:mod:`comparison.stability`); ``cohesion-study converge`` reruns a job at
+work (:mod:`comparison.measure.stability`); ``cohesion-study converge`` reruns a job at
 dt/2 and records whether each metric is dt-converged.
 """
 
@@ -27,7 +27,7 @@ def unstable_sentence(ok: pd.DataFrame) -> str:
     bad = ok[flagged_unstable(ok)]
     if bad.empty:
         return ("No finished job is flagged unstable (kinetic energy against the punch's "
-                "work, comparison.stability).")
+                "work, comparison.measure.stability).")
     items = []
     for _, r in bad.sort_values(["setup", "psd", "model", "seed"]).iterrows():
         gap = r.get("instability_gap")
@@ -36,14 +36,14 @@ def unstable_sentence(ok: pd.DataFrame) -> str:
         items.append(f"{r['job_id']} (setup {r['setup']}, {r['psd']}, {r['model']}, seed "
                      f"{r['seed']}{where})")
     return (f"{len(bad)} of {len(ok)} finished jobs are flagged unstable — their kinetic "
-            "energy grew without a matching punch work (comparison.stability), so what they "
-            "measure from that gap on is numerical, not physical: " + "; ".join(items) + ".")
+            "energy grew without a matching punch work (comparison.measure.stability), so what "
+            "they measure from that gap on is numerical, not physical: " + "; ".join(items) + ".")
 
 
 def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
     """The timestep setups' finished and failed jobs with stability and dt convergence
     (from converge.json where ``cohesion-study converge`` ran)."""
-    from comparison import converge
+    from comparison.campaigns import converge
 
     sel = df[df["setup"].isin(FACTORS["timestep"][0]) & df["status"].isin(["ok", "failed"])]
     sel = sel.assign(_unstable=flagged_unstable(sel), model=[
@@ -72,7 +72,7 @@ def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
 
 def figure5_paragraph(tc: pd.DataFrame) -> str:
     """What stability and dt convergence say about the paper's Figure 5 finding."""
-    from comparison import converge
+    from comparison.campaigns import converge
     lead = ("The paper's Figure 5 finds that the max punch force falls as the timestep grows "
             "beyond ~15 % of the Rayleigh time. ")
     if tc.empty:

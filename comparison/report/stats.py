@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from comparison.config.study import Margins
 from comparison.report.data import law_order
-from comparison.study import Margins
 
 #: The metrics tested for equivalence.
 TESTED = ("max_punch_force", "eliminated_contacts_percent", "porosity_final")

@@ -11,7 +11,7 @@ equal mass per class the same solid volume as MP gives 921.4 particles (UD,
 Materials are assigned within each size class so that the mixture's mass
 fractions (80/20 by mass in the study) hold as closely as whole particles
 allow; the assignment depends on nothing random. The seed only moves particles
-(see :mod:`comparison.packing`).
+(see :mod:`comparison.inputs.packing`).
 
 Also the Rayleigh time of a PSD as the paper reports it (Eq. 1 is in
 :mod:`comparison.laws`).
@@ -28,7 +28,7 @@ import numpy as np
 from comparison.laws import rayleigh_time
 
 if TYPE_CHECKING:
-    from comparison.study import PSD, Study
+    from comparison.config.study import PSD, Study
 
 
 def largest_remainder(weights: np.ndarray, total: int) -> np.ndarray:

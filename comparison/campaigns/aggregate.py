@@ -15,9 +15,9 @@ from typing import Any
 
 import pandas as pd
 
-from comparison import results, stability
 from comparison.io import write_text_atomic
 from comparison.layout import SETUP_FILE
+from comparison.measure import results, stability
 
 TABLE_FILE = "results.csv"
 #: Columns taken from setup.json (definition and derived numbers).

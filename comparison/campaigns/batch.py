@@ -72,7 +72,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 from comparison.formats import MODES
 from comparison.io import write_text_atomic
 from comparison.layout import RAW_DIR, SETTLED_FILE, SETUP_FILE
@@ -163,7 +163,8 @@ def table_text(
             state_expr = "None"
         text = _checked_path(d, "job directory")
         rows.append([text, repr(text), repr(mode), state_expr, repr(bool(vtk)), str(threads)])
-    lines = ["# yade-batch table written by comparison.batch; run: see its module docstring"]
+    lines = ["# yade-batch table written by comparison.campaigns.batch; run: see its module "
+             "docstring"]
     lines += ["  ".join(r) for r in rows]
     return "\n".join(lines) + "\n"
 
@@ -277,10 +278,11 @@ def collect(jobdir: Path) -> dict[str, Any]:
     yade-batch appends to ``JOBDIR/yade.log``. A failed or incomplete job gets a
     "failed" results.json with the reason, as with run_job.
     """
-    from comparison import backends, results
+    from comparison import backends
     from comparison.backends import yade as yade_backend
-    from comparison.errors import ReadError, SimulationFailed
-    from comparison.integrity import write_results
+    from comparison.campaigns.integrity import write_results
+    from comparison.config.errors import ReadError, SimulationFailed
+    from comparison.measure import results
     from comparison.simulators import version
 
     jobdir = Path(jobdir)

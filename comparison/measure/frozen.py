@@ -69,9 +69,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison import laws, results, simulators
+from comparison import laws, simulators
 from comparison.backends import load_setup
-from comparison.errors import InputError, ReadError, SimulationFailed
+from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS, SNAPSHOT_COLUMNS
 from comparison.io import write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, STL_FILES
@@ -79,6 +79,7 @@ from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.plan import plan
 from comparison.liggghts.render import DECK, Block, mapping, render
+from comparison.measure import results
 
 FROZEN_JSON = "frozen.json"
 PARTICLES_CSV = "frozen_particles.csv"

@@ -1,9 +1,9 @@
 """Re-measure finished jobs from their raw output with this version's metrics.
 
-``python -m comparison.remeasure DIR`` checks every finished job directory under
-``DIR`` against its record (:mod:`comparison.integrity`), then recomputes its
+``python -m comparison.measure.remeasure DIR`` checks every finished job directory under
+``DIR`` against its record (:mod:`comparison.campaigns.integrity`), then recomputes its
 ``results.json`` and ``timeseries.csv`` from ``raw/`` with
-:func:`comparison.results.measure` — nothing is simulated — keeping what only the run
+:func:`comparison.measure.results.measure` — nothing is simulated — keeping what only the run
 knew (simulator version, wall time, steps, provenance, the backend's extras). It
 rewrites the records: run it on a copy of a campaign you want to keep as it was.
 Failed and unfinished jobs are left alone. Then ``cohesion-study collect DIR`` and
@@ -17,9 +17,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from comparison import integrity, results
+from comparison.campaigns import integrity
 
 #: Keys of a results.json that measure computes (everything else came from the run).
+from comparison.measure import results
+
 MEASURED_HERE = {*results.RESULT_KEYS, "max_punch_force_time", integrity.RECORD_KEY,
                  integrity.OUTPUTS_KEY}
 #: What the run knew that measure needs back.
@@ -48,7 +50,7 @@ def remeasure(jobdir: Path) -> dict[str, Any] | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m comparison.remeasure",
+    parser = argparse.ArgumentParser(prog="python -m comparison.measure.remeasure",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("dir", type=Path, help="a campaign directory (a copy: it is rewritten)")
     args = parser.parse_args(argv)

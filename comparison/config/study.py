@@ -17,8 +17,7 @@ from typing import Literal
 import numpy as np
 
 from comparison import laws
-from comparison.laws import CapName, LawName
-from comparison.schema import (
+from comparison.config.schema import (
     FrozenDict,
     Located,
     Vector,
@@ -32,6 +31,7 @@ from comparison.schema import (
     spec,
     unique,
 )
+from comparison.laws import CapName, LawName
 
 SimulatorName = Literal["yade", "liggghts"]
 
@@ -463,7 +463,7 @@ def _check_psd(name: str, psd: PSD, doc: Located) -> None:
 
 def _check_factory_in_polygon(s: Study, setup: Setup, path: tuple, doc: Located) -> None:
     """The factory must fit inside the die polygon (its apothem) at this tolerance."""
-    from comparison.geometry import segments_for_tolerance
+    from comparison.inputs.geometry import segments_for_tolerance
 
     r_die = s.geometry.die_diameter / 2.0
     if setup.tolerance >= r_die:

@@ -33,13 +33,13 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from comparison import results
 from comparison.backends import RunOptions, load_setup, run_job
-from comparison.errors import InputError
+from comparison.config.errors import InputError
+from comparison.inputs.schedule import steps
+from comparison.inputs.stepplan import with_step_plan
 from comparison.io import content_id, write_json_atomic, write_text_atomic
 from comparison.jobs import PARTICLE_FILE, SETUP_FILE, STL_FILES
-from comparison.schedule import steps
-from comparison.stepplan import with_step_plan
+from comparison.measure import results
 
 CONVERGE_DIR = "_converge"
 CONVERGE_JSON = "converge.json"
@@ -105,7 +105,7 @@ def prepare_level(jobdir: Path, out: Path, factor: int) -> Path:
 
 def _results(jobdir: Path) -> dict[str, Any] | None:
     """A finished job's results (stability evaluated if they predate it), else None."""
-    from comparison.aggregate import stability_of
+    from comparison.campaigns.aggregate import stability_of
 
     try:
         res = json.loads((Path(jobdir) / results.RESULTS_FILE).read_text())

@@ -6,7 +6,7 @@ into ``setup.json`` as ``derived.step_plan`` (sealed with the rest of the file),
 the LIGGGHTS deck (:mod:`comparison.liggghts`) and
 ``yade_scripts/compaction.py`` read it back with :func:`step_plan_of`, which refuses a
 stored plan the setup does not give. This module imports nothing outside the
-standard library and :mod:`comparison.schedule`, so it loads inside YADE.
+standard library and :mod:`comparison.inputs.schedule`, so it loads inside YADE.
 
 Rounding rule
 -------------
@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from comparison.schedule import SettlingPlan, settling_of, steps
+from comparison.inputs.schedule import SettlingPlan, settling_of, steps
 
 #: The stages of a die-compaction job, in order.
 STAGES = ("settling", "compaction", "retraction", "rest")

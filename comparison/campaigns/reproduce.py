@@ -1,9 +1,9 @@
 """Re-run a finished job from its record and compare with the stored results.
 
-The job directory is verified first (:mod:`comparison.integrity`): its spec
+The job directory is verified first (:mod:`comparison.campaigns.integrity`): its spec
 must hash to its name and to the recorded ``setup_hash``, its input files and
 ``results.json`` must match their recorded SHA-256; a directory that does not
-is refused with :class:`comparison.integrity.TamperedJob` (exit 2). The inputs
+is refused with :class:`comparison.campaigns.integrity.TamperedJob` (exit 2). The inputs
 (setup.json, particles.txt, the STL files) are then copied into a scratch
 directory and run again with the recorded thread count. The verdict:
 
@@ -26,11 +26,11 @@ from typing import Any
 
 import pandas as pd
 
-from comparison import results
 from comparison.backends import RunOptions, run_job
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 from comparison.io import content_id
 from comparison.layout import INPUT_FILES, SETUP_FILE
+from comparison.measure import results
 
 COMPARED = ("max_punch_force", "eliminated_contacts_percent", "contacts_t1", "contacts_t2",
             "porosity_initial", "porosity_final", "particles_lost", "kinetic_energy_final",
@@ -56,7 +56,7 @@ class Verdict:
 
 def _load(jobdir: Path) -> dict[str, Any]:
     """The verified record of a finished job (TamperedJob when it does not match)."""
-    from comparison.integrity import TamperedJob, verify_inputs, verify_results
+    from comparison.campaigns.integrity import TamperedJob, verify_inputs, verify_results
 
     setup = verify_inputs(jobdir)
     if not (jobdir / results.RESULTS_FILE).exists():
@@ -141,7 +141,7 @@ def reproduce(jobdir: Path, *, rtol: float = 1e-6, keep: Path | None = None) -> 
 
 def sample_finished(out: Path, n: int, seed: int = 0) -> list[Path]:
     """Up to ``n`` finished (status ok) job directories, sampled reproducibly."""
-    from comparison.campaign import job_status
+    from comparison.campaigns.campaign import job_status
 
     done = sorted(d for d in Path(out).iterdir() if d.is_dir() and job_status(d) == "ok")
     random.Random(seed).shuffle(done)

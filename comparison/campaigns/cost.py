@@ -9,7 +9,7 @@ calibrated simulator, default (simulator, law), default simulator.
 
 Calibration (:func:`calibrate`) reads the finished jobs of campaign
 directories (the ``--out`` of ``run``), each through the integrity-checked
-readers of :mod:`comparison.integrity`: the rate of a job is its backend's
+readers of :mod:`comparison.campaigns.integrity`: the rate of a job is its backend's
 ``wall_time`` (times its ``threads``: core-seconds) / (``n_steps`` it ran ×
 ``derived.n_particles``), and the rate of a group is the median over its jobs.
 Wall time stands for CPU time: on a loaded machine it includes the waits.
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 from comparison.jobs import Job
 
 #: CPU seconds per particle-step, by (simulator, law); law None is the simulator's rate
@@ -57,7 +57,7 @@ DEFAULT_RATES: dict[tuple[str, str | None], float] = {
     ("yade", "sjkr2"): 6.76e-6,
 }
 #: Where the default rates come from (printed beside them).
-DEFAULT_SOURCE = "defaults (comparison/cost.py)"
+DEFAULT_SOURCE = "defaults (comparison/campaigns/cost.py)"
 #: Seconds in a day: the "one-day run" of ``plan --cost``.
 DAY = 86400.0
 
@@ -94,7 +94,7 @@ class RateTable:
             if key in self.defaults:
                 return Rate(simulator, key[1], self.defaults[key])
         raise ValueError(f"no rate for simulator {simulator!r}; add it to "
-                         "comparison.cost.DEFAULT_RATES")
+                         "comparison.campaigns.cost.DEFAULT_RATES")
 
 
 def rate_table(calibrated: dict[tuple[str, str | None], Rate] | None = None,
@@ -129,9 +129,9 @@ def finished_samples(directory: Path) -> list[Sample]:
 
     Sub-directories starting with ``_`` (shared settling runs, convergence
     levels) are skipped. A job directory that fails its integrity check raises
-    :class:`comparison.integrity.TamperedJob` (exit 2).
+    :class:`comparison.campaigns.integrity.TamperedJob` (exit 2).
     """
-    from comparison.integrity import SETUP_FILE
+    from comparison.campaigns.integrity import SETUP_FILE
 
     directory = Path(directory)
     if (directory / SETUP_FILE).is_file():
@@ -145,7 +145,12 @@ def samples_of(job_dirs: Iterable[Path]) -> list[Sample]:
 
     A job run with ``threads`` > 1 counts ``wall_time × threads`` core-seconds.
     """
-    from comparison.integrity import RESULTS_FILE, SETUP_FILE, verify_inputs, verify_results
+    from comparison.campaigns.integrity import (
+        RESULTS_FILE,
+        SETUP_FILE,
+        verify_inputs,
+        verify_results,
+    )
 
     out = []
     for d in job_dirs:
@@ -195,7 +200,7 @@ def calibrate(directories: Sequence[Path]) -> dict[tuple[str, str | None], Rate]
                 "no finished job to calibrate from (no job directory with a results.json "
                 "of status ok)", file=str(directory),
                 fix="give --calibrate the --out of a `run` that finished jobs, or drop "
-                "--calibrate to use the defaults of comparison/cost.py")
+                "--calibrate to use the defaults of comparison/campaigns/cost.py")
         samples += found
     return rates_from(samples, ", ".join(str(d) for d in directories))
 

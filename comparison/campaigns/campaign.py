@@ -11,7 +11,7 @@ and ``dask`` (a Dask distributed scheduler at ``--scheduler ADDRESS``, or a
 LocalCluster of ``--jobs`` workers when no address is given). Each job is one
 task; a task's failure is recorded in its results.json and never stops others.
 
-Jobs start longest first by the cost model (:mod:`comparison.cost`, rated on the
+Jobs start longest first by the cost model (:mod:`comparison.campaigns.cost`, rated on the
 selected jobs already finished in the campaign where there are some), so
 parallel workers finish together; the progress bar counts modelled CPU seconds, so its ETA is the
 remaining modelled cost over the rate observed so far, not a job count.
@@ -27,9 +27,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from comparison import cost, results
 from comparison.backends import RunOptions, run_job
+from comparison.campaigns import cost
 from comparison.jobs import Job, prepare
+from comparison.measure import results
 
 
 @dataclass(frozen=True)
@@ -52,8 +53,8 @@ def record_campaign(out: Path, study_path: Path, study: object) -> None:
     command line that ran it."""
     import shlex
 
+    from comparison.config.schema import to_plain
     from comparison.io import write_json_atomic
-    from comparison.schema import to_plain
 
     write_json_atomic(out / CAMPAIGN_FILE, {
         "study_file": str(study_path), "study": to_plain(study),
@@ -170,7 +171,7 @@ class ModelledCosts:
 
 
 def modelled_costs(jobs: list[Job], out: Path) -> ModelledCosts:
-    """The cost model of ``jobs`` in ``out`` (:mod:`comparison.cost`).
+    """The cost model of ``jobs`` in ``out`` (:mod:`comparison.campaigns.cost`).
 
     Rates come from those of ``jobs`` that finished in ``out`` where there are
     some, else from the defaults; the ETA only needs their ratios, the observed
@@ -267,7 +268,7 @@ def _run_dask(todo: list[Path], workers: int, scheduler: str | None, options: Ru
 def _record_crash(jobdir: Path, err: BaseException) -> None:
     """A worker that died without writing results: record why, keep going."""
     from comparison.backends import load_setup
-    from comparison.integrity import write_results
+    from comparison.campaigns.integrity import write_results
 
     try:
         setup = load_setup(jobdir)

@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 
 Check = Callable[[Any], str | None]
 #: A 3-vector in a schema (a YAML list of three numbers).

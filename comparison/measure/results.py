@@ -46,8 +46,8 @@ contacts
     :func:`eliminated_percent`).
 stability
     ``stable``, ``instability_gap`` [m] (None when stable), ``peak_kinetic_energy`` [J]
-    and the other keys of :mod:`comparison.stability`, from the timeseries alone
-    (:func:`comparison.stability.of_timeseries`: existing job directories can be
+    and the other keys of :mod:`comparison.measure.stability`, from the timeseries alone
+    (:func:`comparison.measure.stability.of_timeseries`: existing job directories can be
     re-evaluated).
 particles lost
     particles below the lower punch face minus one diameter, or outside the
@@ -65,7 +65,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison import stability
 from comparison.formats import (
     SETTLING_FILE,
     SNAPSHOT_COLUMNS,
@@ -73,6 +72,7 @@ from comparison.formats import (
     TIMESERIES_COLUMNS,
     TIMESERIES_OPTIONAL,
 )
+from comparison.inputs.schedule import shift_stages
 from comparison.io import write_text_atomic
 from comparison.layout import (  # noqa: F401  (results.RESULTS_FILE etc. are the same names)
     RAW_DIR,
@@ -80,7 +80,7 @@ from comparison.layout import (  # noqa: F401  (results.RESULTS_FILE etc. are th
     RESULTS_FILE,
     TIMESERIES_FILE,
 )
-from comparison.schedule import shift_stages
+from comparison.measure import stability
 
 __all__ = ["SNAPSHOTS", "SNAPSHOT_COLUMNS", "TIMESERIES_COLUMNS", "measure"]
 
@@ -206,7 +206,7 @@ def cap_volume(r: np.ndarray, h: np.ndarray) -> np.ndarray:
 def die_wall_caps(pos: np.ndarray, r: np.ndarray, die_radius: float,
                   n_sides: int) -> np.ndarray:
     """Volume of each sphere beyond the side planes of the die (regular ``n_sides``-gon
-    inscribed in ``die_radius``, a vertex at angle 0, as :mod:`comparison.geometry`).
+    inscribed in ``die_radius``, a vertex at angle 0, as :mod:`comparison.inputs.geometry`).
 
     Each sphere loses its cap beyond the side plane it crosses most: a sphere at a
     vertex also crosses the neighbouring plane, and summing both caps would count
@@ -410,7 +410,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
               *(c for c in TIMESERIES_COLUMNS if c.startswith("kinetic_energy") and c in ts),
               "n_particles", *(c for c in ("n_contacts", "bed_top") if c in ts)]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
-    from comparison.integrity import write_results
+    from comparison.campaigns.integrity import write_results
 
     write_results(jobdir, results)
     return results

@@ -11,7 +11,7 @@ On top of that:
   canonical JSON without that key) and ``outputs_sha256`` (``timeseries.csv``).
 
 :func:`verify_inputs` and :func:`verify_results` re-hash and raise
-:class:`TamperedJob` (an :class:`~comparison.errors.InputError`, exit 2) on any
+:class:`TamperedJob` (an :class:`~comparison.config.errors.InputError`, exit 2) on any
 difference, naming the file and what to do. ``run``, ``prepare``,
 ``batch-table``, ``run-job``, ``reproduce``, ``collect`` and ``report`` call
 them before they use a directory. These digests carry no secret: they catch an edited, truncated or
@@ -26,7 +26,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from comparison.errors import InputError
+from comparison.config.errors import InputError
 from comparison.io import canonical_json, content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, OUTPUT_FILES, RESULTS_FILE, SETUP_FILE
 

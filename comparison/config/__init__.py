@@ -1,0 +1,3 @@
+"""The study file: its schema (keys, types, defaults, units), loading and validation, located
+input errors.
+"""
