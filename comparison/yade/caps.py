@@ -21,7 +21,38 @@ from comparison.yade.bodies import accumulate
 from comparison.yade.model import ContactModel
 
 if TYPE_CHECKING:
-    from comparison.yade.callback import CohesionCallback
+    from comparison.yade.bodies import Bodies
+    from comparison.yade.contacts import PhysCache
+    from comparison.yade.facets import FacetContacts
+    from comparison.yade.pairs import VerletPairs
+
+
+class CapHost(Protocol):
+    """What a cap uses of the callback that owns it (:class:`~comparison.yade.callback.
+    CohesionCallback` is one): its state and its three shared steps."""
+
+    model: ContactModel
+    #: YADE's ``O``
+    omega: Any
+    bodies: Bodies
+    pairs: VerletPairs
+    facets: FacetContacts
+    cache: PhysCache | None
+    #: bodies that exist at the last positions read
+    live: int
+    #: sphere–sphere contacts with cohesion in the last step
+    cohesive_contacts: int
+    #: seconds spent reading and writing YADE, by kind
+    split: dict[str, float]
+
+    def velocities(self, x: np.ndarray) -> np.ndarray:
+        """v(n − 1/2) of the spheres at positions ``x``."""
+
+    def slide(self, batch: ContactBatch, x: np.ndarray, fx: np.ndarray, tq: np.ndarray) -> None:
+        """Correct the contacts of ``batch`` above their cap: forces into ``fx``, torques ``tq``."""
+
+    def apply(self, fx: np.ndarray, tq: np.ndarray | None, walls: bool) -> None:
+        """Add ``fx`` (and ``tq``) to YADE's force container."""
 
 
 def reduced_cap(mu: Any, fhm: np.ndarray, fcoh: np.ndarray, *, unclip: bool) -> np.ndarray:
@@ -63,7 +94,7 @@ class YadeCap:
     state_from_before = False
     torques = False
 
-    def __init__(self, cb: CohesionCallback) -> None:
+    def __init__(self, cb: CapHost) -> None:
         self.cb = cb
         model = cb.model
         self.needs_before = model.secant_shear
@@ -108,7 +139,7 @@ class TanCap:
     state_from_before = True
     torques = True
 
-    def __init__(self, cb: CohesionCallback) -> None:
+    def __init__(self, cb: CapHost) -> None:
         self.cb = cb
         self._pending: tuple[Any, ...] | None = None
 
@@ -219,7 +250,7 @@ class CorrectCap:
     state_from_before = False
     torques = True
 
-    def __init__(self, cb: CohesionCallback) -> None:
+    def __init__(self, cb: CapHost) -> None:
         self.cb = cb
 
     def before(self, x: np.ndarray) -> None:
@@ -314,7 +345,7 @@ class CorrectCap:
         return True
 
 
-def make_cap(cb: CohesionCallback) -> FrictionCap:
+def make_cap(cb: CapHost) -> FrictionCap:
     """The strategy of the callback's model: bulk (YADE's cap), tan or correct."""
     model: ContactModel = cb.model
     if not model.caps_in_callback:
