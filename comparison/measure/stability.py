@@ -1,64 +1,10 @@
 """Stability of a die-compaction run, measured from its timeseries (pure functions).
 
 A numerically unstable dense bed does not blow up at once: its kinetic energy (mostly
-spin) grows exponentially while the punch keeps pushing at the same rate, the contact
-forces get noisy and the punch force falls short. The Rayleigh criterion does not see
-this; the energy does. :func:`assess` decides from the series of one run (time, punch
-gap, punch force, kinetic energy) whether the kinetic energy grew *without a cause*.
-
-The criterion
--------------
-Only the compaction stage is judged (the punch moves down and does work on the bed;
-settling, retraction and rest have no work input to compare with). At every saved row
-the kinetic energy E is compared with what the punch can explain::
-
-    E_ref = 1/2 M v^2  +  F v tau        eta = E / E_ref
-
-``M`` the bed mass, ``v`` the punch speed (from the gap series), ``F`` the punch force
-(positive part), ``tau`` the Rayleigh time of the job: the bed moving with the punch,
-plus the work the punch puts in during one Rayleigh time, the time in which contact
-damping removes it. A stable bed keeps ``eta`` below about 1 and, as the force grows
-during compaction, ``eta`` *falls* (measured, MP bed in LIGGGHTS at 0.1 m/s and
-dt = 1e-6 s: E stays 1e-5 to 1e-4 J while F v tau grows from 1e-4 to 8e-3 J). An
-unstable bed makes ``eta`` *rise* by orders of magnitude (dt = 2.5e-6 s: from 0.02 to
-12 between gaps of 12.4 and 8.1 mm). So the run is unstable when
-
-* the rows are *loaded*: the punch-work term dominates, ``F v tau >= LOADED * 1/2 M v^2``
-  with F the highest force so far (before that the bed is pushed into shape and its
-  energy is the bulk motion, with bursts of ``eta`` ~ 1-4 when the punch first meets it;
-  a bed that blows apart loses its force, not its energy), and
-* the *sustained* ``eta`` (its minimum over :data:`SUSTAIN_ROWS` consecutive rows:
-  rearrangement bursts last one row at the study's save interval) has risen above its
-  *baseline*, the running minimum of the sustained ``eta`` over the loaded rows before
-  (not below :data:`ETA_FLOOR`: tiny baselines would turn noise into growth), either
-
-  - by :data:`GROWTH` times, to at least :data:`ETA_MIN` (growth to a negligible level
-    is not flagged), or
-  - by :data:`RISE` times, to at least :data:`ETA_MAX`: more kinetic energy than the
-    punch supplies, and rising (a bed still calming down from its pour when the punch
-    meets it has a large but *falling* ``eta``).
-
-A single row with ``eta >= ETA_EXPLODE`` that grew :data:`GROWTH` times over every
-earlier compaction row flags the run too, loaded or not (a bed that blows apart within a
-save interval, then loses its particles).
-
-``instability_gap`` is the punch gap at the last row before the first flagged row
-whose ``eta`` was within :data:`ONSET` times the baseline: where the growth left the
-noise band. ``peak_kinetic_energy`` (and its rotational part) are the maxima over the
-compaction stage, whatever the verdict.
-
-Calibration (LIGGGHTS, linear law, seed 1). MP bed (556 spheres) at 0.1 m/s: dt = 1e-6 s
-stays stable (sustained ``eta`` at most 0.22 when loaded, growth x1.4); dt = 2e-6 s
-(10 % Rayleigh) grows from 8.7 mm on (rotational energy x600 in the last 0.5 mm, growth
-x48, max force 4 % below dt = 1e-6 s); dt = 2.5e-6 s from 12 mm (``eta`` up to 11, max
-force 49 % below dt/2); at 0.2 m/s dt = 3.125e-6 s from 12 mm (``eta`` 24, max force 49 %
-below dt/2). The tiny test die (24 spheres, 0.5 m/s): 1e-6 and 2e-6 s stable (sustained
-``eta`` <= 0.05); 4e-6, 5e-6 and 6.25e-6 s flagged (sustained ``eta`` 3.2-8.3, max force
-63-74 % below dt = 1e-6 s); 1e-5 s blows apart within a row (``eta`` 6e3) and loses
-particles. YADE: the tiny die stable at 2e-6 s (``eta`` <= 0.11); at 6.25e-6 s at the edge
-(``eta`` 51-170: flagged or not by round-off), flagged at 6.76e-6 s (``eta`` 250);
-the MP bed at 0.2 m/s stable at 2e-6 s (``eta`` <= 0.15), flagged from
-12.4 mm at 3.125e-6 s (``eta`` 143, 71 % spin at the peak; max force 47 % below dt/2).
+spin) grows while the punch keeps pushing, and the punch force falls short. :func:`assess`
+compares the kinetic energy E with what the punch explains, eta = E / (1/2 M v^2 + F v tau),
+over the loaded compaction rows. The criterion, its constants and their calibration:
+``docs/stability.md``.
 """
 
 from __future__ import annotations
