@@ -38,7 +38,8 @@ def test_relative_links_resolve(page):
 
 def test_nothing_points_outside_the_repository():
     """No tracked text names the developers' notes or a path above the repository root."""
-    pattern = re.compile(r"ENGINE-FACTS|\.\./shared|/work/")
+    # spelled in pieces, so that this file does not match itself
+    pattern = re.compile("|".join(["ENGINE" + "-FACTS", r"\.\./" + "shared", "/" + "work/"]))
     hits = []
     for name in _tracked():
         path = ROOT / name

@@ -15,8 +15,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Compute one step of contact forces of one state (the job's snapshot "
         "at the gap, or --state FILE) in YADE and in LIGGGHTS, nothing moving, and write "
         "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/measure/frozen.py). Exit 0 "
-        "when every difference is within issue 8's tolerances, 1 when not (or a simulator "
-        "failed), 2 on bad input.",
+        "when every difference is within the parity tolerances (per particle |ΔF| <= 1e-5 of "
+        "the mean contact force at rest, 1e-4 moving; punch and die forces 1e-4 relative), "
+        "1 when not (or a simulator failed), 2 on bad input.",
     )
     p.add_argument("jobdir", type=Path, help="a prepared job directory (its setup.json)")
     p.add_argument(

@@ -1,5 +1,5 @@
 # Head-on impact of two glass spheres (r = 10 mm) at +-5 m/s with LIGGGHTS's sjkr2
-# cohesion (the issue's example). Units: SI (m, s, kg, Pa, J/m^3).
+# cohesion. Units: SI (m, s, kg, Pa, J/m^3).
 # Hertz estimate: contact time ~44 us, max overlap ~0.15 mm, peak force ~4.4 kN;
 # the cohesion force at the peak (k 4 pi R* delta) is ~0.6 % of it.
 law: sjkr2
