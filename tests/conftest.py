@@ -7,6 +7,9 @@ from pathlib import Path
 
 import pytest
 
+#: The simulator guard (tests/simguard.py): a test that starts YADE or LIGGGHTS is marked.
+pytest_plugins = ["simguard"]
+
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = ROOT / "configs" / "study_2018.yaml"
 DEMO = ROOT / "configs" / "demo.yaml"
