@@ -48,8 +48,6 @@ from comparison.liggghts import render as R
 from comparison.liggghts.io import parse_dump
 from comparison.measure import results
 
-pytestmark = pytest.mark.liggghts
-
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "golden"
 DATA = HERE / "data" / "liggghts"
@@ -427,6 +425,7 @@ def _check_contact_columns(jobdir: Path, setup: dict, ts: pd.DataFrame) -> None:
     assert counted > 0
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("law", laws.LAW_NAMES)
 def test_each_law_compacts_the_tiny_die(job, law):
     jobdir = job(law)
@@ -452,6 +451,7 @@ def test_each_law_compacts_the_tiny_die(job, law):
     assert (ts.loc[ts["time"] < t1, "n_particles"] == 32).all()
 
 
+@pytest.mark.liggghts
 def test_settle_then_from_settled_gives_the_same_schema(job, tmp_path):
     settle_dir = job("sjkr2")
     setup = load_setup(settle_dir)
@@ -499,6 +499,7 @@ def test_settle_then_from_settled_gives_the_same_schema(job, tmp_path):
     assert ts["lower_punch_force"].iloc[0] > 0
 
 
+@pytest.mark.liggghts
 def test_settling_without_cohesion_runs_settle_then_from_settled(job):
     jobdir = job("sjkr2")
     path = jobdir / "setup.json"
@@ -518,6 +519,7 @@ def test_settling_without_cohesion_runs_settle_then_from_settled(job):
     assert ts["time"].iloc[0] == pytest.approx(0.01, abs=1e-15)
 
 
+@pytest.mark.liggghts
 def test_vtk_output(job):
     jobdir = job("sjkr2")
     res = run_job(jobdir, RunOptions(vtk=True))
@@ -532,6 +534,7 @@ def test_vtk_output(job):
     assert "radius" in text
 
 
+@pytest.mark.liggghts
 def test_corrupted_stl_fails_with_the_reason_and_keeps_the_log(job):
     jobdir = job("sjkr2")
     (jobdir / "matrix.stl").write_text("solid broken\n  facet normal 0 0 1\n    outer loop\n")
@@ -542,6 +545,7 @@ def test_corrupted_stl_fails_with_the_reason_and_keeps_the_log(job):
     assert json.loads((jobdir / results.RESULTS_FILE).read_text())["status"] == "failed"
 
 
+@pytest.mark.liggghts
 def test_exploding_timestep_fails_and_does_not_raise(job):
     jobdir = job("none")
     path = jobdir / "setup.json"

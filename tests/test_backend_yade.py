@@ -30,8 +30,6 @@ from comparison.config.errors import InputError
 from comparison.config.study import load_study
 from comparison.measure import results
 
-pytestmark = pytest.mark.yade
-
 GOLDEN = Path(__file__).resolve().parent / "golden"
 REGEN = os.environ.get("COHESION_STUDY_REGEN_GOLDEN") == "1"
 LAWS = ("none", "sjkr", "sjkr2", "linear")
@@ -101,6 +99,7 @@ def ran(tmp_path_factory):
 # ------------------------------------------------------------------ every law
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("law", LAWS)
 def test_law_runs_and_measures(ran, law):
     d, res = ran[law]
@@ -118,6 +117,7 @@ def test_law_runs_and_measures(ran, law):
         assert res["contacts_t1"] > 0 and res["contacts_t2"] > 0
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("law", LAWS)
 def test_punch_force_sign_and_peak(ran, law):
     d, res = ran[law]
@@ -143,6 +143,7 @@ def test_punch_force_sign_and_peak(ran, law):
     assert ts["punch_z"].iloc[-1] == pytest.approx(spec["process"]["retraction_gap"], abs=1e-9)
 
 
+@pytest.mark.yade
 def test_raw_output_schema_and_save_grid(ran):
     d, _ = ran["sjkr2"]
     setup = setup_of(d)
@@ -188,6 +189,7 @@ def test_raw_output_schema_and_save_grid(ran):
     assert all("facet-facet" not in c for c in run["interaction_counts"].values())
 
 
+@pytest.mark.yade
 def test_settling_weight_rests_on_the_lower_punch(ran):
     d, _ = ran["none"]
     setup = setup_of(d)
@@ -202,6 +204,7 @@ def test_settling_weight_rests_on_the_lower_punch(ran):
     assert low.iloc[-5:].mean() > 0.0
 
 
+@pytest.mark.yade
 def test_vtk_output(ran):
     d, _ = ran["none"]
     files = sorted((d / "vtk").glob("*.vtk"))
@@ -211,6 +214,7 @@ def test_vtk_output(ran):
     assert not (ran["linear"][0] / "vtk").exists()
 
 
+@pytest.mark.yade
 def test_matrix_removal_and_escapes(ran):
     """After the matrix goes, a cohesionless bed may spill; particles out of the box count."""
     for law in LAWS:
@@ -231,6 +235,7 @@ def test_matrix_removal_and_escapes(ran):
     assert (rest["lower_punch_force"].iloc[2:] > 0).sum() >= 3
 
 
+@pytest.mark.yade
 def test_stl_surfaces_run(spare_job):
     """The STL facets as contact surfaces throughout (``--surfaces stl``)."""
     from comparison import simulators
@@ -253,6 +258,7 @@ def test_stl_surfaces_run(spare_job):
 # ------------------------------------------------------------------ settle -> from_settled
 
 
+@pytest.mark.yade
 def test_settle_then_from_settled(tmp_path):
     d = prepare_tiny(tmp_path / "jobs", settling=0.05, laws=("none",))["none"]
     setup = setup_of(d)
@@ -290,6 +296,7 @@ def test_settle_then_from_settled(tmp_path):
     )
 
 
+@pytest.mark.yade
 def test_run_job_settles_without_cohesion_first(tmp_path):
     """settling_cohesion false: run_job settles in JOBDIR/settle (law none), then compacts."""
     extra = (("settling_cohesion: true", "settling_cohesion: false"),)
@@ -306,6 +313,7 @@ def test_run_job_settles_without_cohesion_first(tmp_path):
     assert res["max_punch_force"] > 1.0
 
 
+@pytest.mark.yade
 @pytest.mark.liggghts
 def test_run_job_from_a_bed_settled_by_liggghts(tmp_path):
     """creation shared: LIGGGHTS settles the bed, YADE compacts it (settled.csv both ways)."""
@@ -336,6 +344,7 @@ def _retime(d: Path, dt: float) -> None:
     (d / "setup.json").write_text(json.dumps(retimed(setup_of(d), dt)))
 
 
+@pytest.mark.yade
 def test_nan_fails_with_reason(spare_job):
     lines = (spare_job / "particles.txt").read_text().splitlines()
     f = lines[3].split()
@@ -349,6 +358,7 @@ def test_nan_fails_with_reason(spare_job):
     assert json.loads((spare_job / "results.json").read_text())["status"] == "failed"
 
 
+@pytest.mark.yade
 def test_huge_timestep_fails_with_reason(spare_job):
     _retime(spare_job, 2.5e-4)  # 12x the Rayleigh time
     res = run_job(spare_job, RunOptions(timeout=600))
@@ -357,6 +367,7 @@ def test_huge_timestep_fails_with_reason(spare_job):
     assert (spare_job / "yade.log").is_file()
 
 
+@pytest.mark.yade
 def test_corrupted_stl_fails_with_reason(spare_job):
     (spare_job / "upper_punch.stl").write_text("solid upper_punch\n  facet normal 0 0 -1\n ???\n")
     res = run_job(spare_job, RunOptions(timeout=600))
@@ -366,6 +377,7 @@ def test_corrupted_stl_fails_with_reason(spare_job):
     assert res["log"] == "yade.log"
 
 
+@pytest.mark.yade
 def test_timeout_fails_with_reason(spare_job):
     res = run_job(spare_job, RunOptions(timeout=0.5))
     assert res["status"] == "failed" and "timeout" in res["failure_reason"]
@@ -418,6 +430,7 @@ def test_batch_table_rejects(tmp_path):
         batch.write_batch_table(_fake_jobs(tmp_path / "m"), tmp_path, mode="fast")
 
 
+@pytest.mark.yade
 def test_yade_batch_runs_a_table(tmp_path):
     """A real yade-batch run of two tiny jobs (and a broken one) leaves the backend's output."""
     dirs = prepare_tiny(tmp_path / "jobs", laws=("none", "linear", "sjkr"))

@@ -92,8 +92,6 @@ from comparison.contact.scenario import Scenario, SphereBody, load_scenario
 from comparison.liggghts import contact as liggghts_contact
 from comparison.simulators import run_yade
 
-pytestmark = [pytest.mark.yade, pytest.mark.liggghts]
-
 ROOT = Path(__file__).resolve().parent.parent
 
 R = 1.05e-3
@@ -327,6 +325,8 @@ def _frames(results, case) -> tuple[pd.DataFrame, pd.DataFrame]:
     return got["yade"], got["liggghts"]
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 @pytest.mark.parametrize("case", ALL_CASES, ids=CASE_IDS)
 def test_force_histories_agree(case, results):
     yade, lig = _frames(results, case)
@@ -353,6 +353,8 @@ def test_force_histories_agree(case, results):
         assert hm_l.min() < -0.01 * c.peak
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_cohesion_is_a_visible_fraction(results):
     """The scenario is chosen so that cohesion matters: 5-25 % of the peak force."""
     for e in RESTITUTIONS:
@@ -363,6 +365,8 @@ def test_cohesion_is_a_visible_fraction(results):
             assert 0.05 < frac < 0.25, (law, e, frac)
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_clipping_matters_at_e_02(results):
     """The clipped and unclipped runs differ visibly (the key is not a no-op in either code)."""
     for sim in ("yade", "liggghts"):
@@ -373,6 +377,8 @@ def test_clipping_matters_at_e_02(results):
             assert np.max(np.abs(a["normal_force"] - b["normal_force"])) > 0.05 * peak, (sim, g)
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_report(results, capsys):
     """Print the agreement table (always shown, also without ``-s``)."""
     rows = []
@@ -512,6 +518,8 @@ def test_examples_are_all_covered():
     assert {p.stem for p in EXAMPLES} == set(EXAMPLE_TOLERANCE)
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_shipped_example_agrees(path, examples, capsys):
     got = examples[path.stem]
@@ -525,6 +533,8 @@ def test_shipped_example_agrees(path, examples, capsys):
         assert d[name] <= tol, (name, d)
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_large_overlap_parity_and_the_ratcheting_negative_control(examples):
     """delta/r = 0.3, sticking, with spin: YADE (LIGGGHTS's kinematics) and LIGGGHTS agree
     to ~1e-5; YADE's default ``avoidGranularRatcheting=True`` would differ by ~14 %.
@@ -564,6 +574,8 @@ def test_large_overlap_parity_and_the_ratcheting_negative_control(examples):
     assert dft_r > 0.1 and dw_r > 0.1, (dft_r, dw_r)  # [0.14, 0.14]
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_oblique_wall_onset_is_secant_vs_incremental_shear(tmp_path, examples):
     """The 30 % tangential difference at first touch of ``oblique_spin_sphere_wall``.
 
@@ -625,6 +637,8 @@ SHEAR_HISTORY_CONTROL = {
 }
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 @pytest.mark.parametrize("stem", sorted(SHEAR_HISTORY_CONTROL))
 def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     """Positive control of the onset explanation: YADE with LIGGGHTS's tangential

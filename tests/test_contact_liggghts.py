@@ -42,8 +42,6 @@ from comparison.liggghts import contact as lb
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as LIO
 
-pytestmark = pytest.mark.liggghts
-
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = sorted((ROOT / "configs" / "contact").glob("*.yaml"))
 GOLDEN = Path(__file__).resolve().parent / "golden" / "contact_liggghts"
@@ -308,6 +306,7 @@ def test_contact_frame_needs_every_snapshot():
 # ------------------------------------------------------------------ running
 
 
+@pytest.mark.liggghts
 def test_dump_timing_force_from_same_step_positions(tmp_path):
     """A dump row at step n: x(n), v(n), and the force from x(n) with v(n-1/2) damping.
 
@@ -333,6 +332,7 @@ def test_dump_timing_force_from_same_step_positions(tmp_path):
     assert c["time"].iloc[0] == round(c["time"].iloc[0] / s.dt) * s.dt
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 def test_elastic_impact_matches_analytic_hertz(geometry, tmp_path):
     ystar = laws.effective_young(GLASS.young, GLASS.poisson)
@@ -361,6 +361,7 @@ def test_elastic_impact_matches_analytic_hertz(geometry, tmp_path):
     assert f["tangential_force"].abs().max() == 0.0
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 def test_restitution_half(geometry, tmp_path):
     if geometry == "sphere-sphere":
@@ -375,6 +376,7 @@ def test_restitution_half(geometry, tmp_path):
     assert ratio == pytest.approx(0.5, rel=1e-3)
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("law", COHESIVE)
 def test_cohesive_pair_settles_at_equilibrium(law, tmp_path):
     s = load_scenario(ROOT / "configs" / "contact" / "cohesive_pair_at_rest.yaml")
@@ -390,6 +392,7 @@ def test_cohesive_pair_settles_at_equilibrium(law, tmp_path):
     )
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("law", COHESIVE)
 def test_wall_cohesion_option_settles_at_wall_equilibrium(law, tmp_path):
     s = load_scenario(ROOT / "configs" / "contact" / "cohesive_pair_at_rest.yaml")
@@ -430,6 +433,7 @@ def _cap_ratio(frame: pd.DataFrame, cap: str, mu: float) -> np.ndarray:
     return c["tangential_force"].to_numpy() / laws.coulomb_cap(mu, f_hertz, fcoh, cap)
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("cap", laws.CAP_NAMES)
 def test_tangential_force_bounded_by_cap(cap, tmp_path):
     s = _oblique_cohesive(cap)
@@ -443,6 +447,7 @@ def test_tangential_force_bounded_by_cap(cap, tmp_path):
     assert other.max() > 5.0  # the other cap would be violated: the caps are told apart
 
 
+@pytest.mark.liggghts
 def test_tangential_damping_exceeds_cap_while_sticking(tmp_path):
     """LIGGGHTS checks the elastic shear force against the cap, then adds damping.
 
@@ -455,6 +460,7 @@ def test_tangential_damping_exceeds_cap_while_sticking(tmp_path):
     assert ratio.max() > 1.5
 
 
+@pytest.mark.liggghts
 def test_meta_and_columns(tmp_path):
     s = load_scenario(ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml")
     run = lb.simulate(s, tmp_path)
@@ -470,6 +476,7 @@ def test_meta_and_columns(tmp_path):
     assert (tmp_path / lb.LOG).exists() and (tmp_path / lb.DECK).exists()
 
 
+@pytest.mark.liggghts
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_every_config_runs_through_the_runner(path, tmp_path):
     csv = run_contact(path, "liggghts", tmp_path)
@@ -498,6 +505,7 @@ def test_deep_initial_overlap_fails_with_reason(tmp_path):
         lb.simulate(s, tmp_path)
 
 
+@pytest.mark.liggghts
 def test_exploding_run_fails_with_reason(tmp_path):
     # spheres at rest overlapping by 10 % of r with a timestep near the Rayleigh time:
     # the first step throws them out of the box
@@ -519,11 +527,13 @@ def test_nonzero_exit_fails_with_reason(tmp_path, monkeypatch):
         lb.simulate(head_on_pair(), tmp_path)
 
 
+@pytest.mark.liggghts
 def test_timeout_fails_with_reason(tmp_path):
     with pytest.raises(SimulationFailed, match="timeout"):
         lb.simulate(head_on_pair(duration=0.05), tmp_path, timeout=0.05)
 
 
+@pytest.mark.liggghts
 def test_nan_history_fails_with_reason(tmp_path, monkeypatch):
     real = lb.parse_dump
 

@@ -23,8 +23,6 @@ from comparison.contact import yade_backend
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import load_scenario
 
-pytestmark = pytest.mark.yade
-
 GLASS = {"young": 4.8e10, "poisson": 0.25, "density": 2500.0}
 STEEL = {"young": 2.0e11, "poisson": 0.3, "density": 7800.0}
 MP = {"young": 2.5e8, "poisson": 0.25, "density": 3500.0}
@@ -124,6 +122,7 @@ def _signed_overlap(df: pd.DataFrame) -> np.ndarray:
 # ------------------------------------------------------------------ elastic Hertz
 
 
+@pytest.mark.yade
 def test_head_on_sphere_sphere_matches_analytic_hertz(tmp_path):
     doc = scenario(
         [sphere((-0.0101, 0, 0), velocity=(5, 0, 0)), sphere((0.0101, 0, 0), velocity=(-5, 0, 0))],
@@ -149,6 +148,7 @@ def test_head_on_sphere_sphere_matches_analytic_hertz(tmp_path):
     assert df["vx1"].iloc[i0 - 1] == 5.0
 
 
+@pytest.mark.yade
 def test_head_on_sphere_wall_matches_analytic_hertz(tmp_path):
     doc = scenario(
         [sphere((0, 0, 0.01005), velocity=(0, 0, -2)), wall()],
@@ -170,6 +170,7 @@ def test_head_on_sphere_wall_matches_analytic_hertz(tmp_path):
 # ------------------------------------------------------------------ restitution
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 def test_restitution_half_clipped(tmp_path, geometry):
     """e = 0.5, ``clip_normal_force: true``: the rebound ratio is 0.550, not 0.5.
@@ -221,6 +222,7 @@ def test_restitution_half_clipped(tmp_path, geometry):
     assert df["normal_force"].min() >= 0.0
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 @pytest.mark.parametrize("e", [0.2, 0.5])
 def test_unclipped_normal_force_gives_the_restitution(tmp_path, geometry, e):
@@ -279,6 +281,7 @@ def _pair_at_rest(law, k=3e6, overlap=1e-6):
     )
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("law", COHESIVE)
 def test_cohesive_pair_settles_to_equilibrium_overlap(tmp_path, law):
     df, raw = run(tmp_path, law, _pair_at_rest(law))
@@ -297,6 +300,7 @@ def test_cohesive_pair_settles_to_equilibrium_overlap(tmp_path, law):
     assert np.allclose(df["normal_force"], raw["hertz_normal"] - coh, rtol=0, atol=1e-9 * coh.max())
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("law", ["sjkr", "sjkr2"])
 def test_wall_cohesion_settles_to_equilibrium_overlap(tmp_path, law):
     doc = scenario(
@@ -341,6 +345,7 @@ def _oblique(cap, e, law="sjkr2", k=3e6, mu=0.3):
     )
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("cap", ["hertz", "hertz_minus_cohesion"])
 def test_oblique_impact_tangential_force_bounded_by_cap(tmp_path, cap):
     """e = 1 (no tangential damping): |Ft| <= cap in every row, and it reaches the cap."""
@@ -360,6 +365,7 @@ def test_oblique_impact_tangential_force_bounded_by_cap(tmp_path, cap):
     assert sticking.sum() > 5  # it also sticks, below the cap
 
 
+@pytest.mark.yade
 def test_oblique_caps_differ_and_damping_exceeds_the_cap_when_sticking(tmp_path):
     """With damping (e = 0.5) the elastic part obeys the cap; sticking adds damping on top.
 
@@ -391,6 +397,7 @@ def test_oblique_caps_differ_and_damping_exceeds_the_cap_when_sticking(tmp_path)
     assert np.max(np.abs(a - b)) > 0.05 * max(a.max(), b.max())
 
 
+@pytest.mark.yade
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 def test_callback_cap_reproduces_yades_own_cap(tmp_path, geometry):
     """No cohesion: capping in the callback (mu |F_HM - 0|) equals YADE's own cap."""
@@ -493,6 +500,7 @@ def yade_contact_body_columns():
 # ------------------------------------------------------------------ failures
 
 
+@pytest.mark.yade
 def test_broken_script_raises_simulation_failed(tmp_path, monkeypatch):
     broken = tmp_path / "broken.py"
     broken.write_text("raise RuntimeError('deliberately broken script')\n")
@@ -504,6 +512,7 @@ def test_broken_script_raises_simulation_failed(tmp_path, monkeypatch):
     assert err.value.log and Path(err.value.log).is_file()
 
 
+@pytest.mark.yade
 def test_non_finite_history_raises_simulation_failed(tmp_path):
     """Two spheres on the same centre: YADE's contact normal is 0/0, the history NaN."""
     doc = _pair_at_rest("sjkr2")

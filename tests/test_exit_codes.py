@@ -78,9 +78,9 @@ def test_run_job_failure_is_one_error_line(tmp_path):
     assert "timeout after 0.2 s" in line and str(jobdir / "liggghts.log") in line
 
 
-@pytest.mark.parametrize("simulator", [pytest.param("liggghts", marks=pytest.mark.liggghts),
-                                       pytest.param("yade", marks=pytest.mark.yade)])
+@pytest.mark.parametrize("simulator", ["liggghts", "yade"])
 def test_contact_failure_is_one_error_line(tmp_path, simulator):
+    """``false`` stands in for the simulator: no real one starts (unmarked)."""
     fake = shutil.which("false")
     res = cli("contact", SCENARIO, "--simulator", simulator, "--out", "rel", cwd=tmp_path,
               env={f"COHESION_STUDY_{simulator.upper()}": fake})

@@ -9,6 +9,8 @@ import pytest
 from comparison import simulators
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_versions():
     assert simulators.version("yade") == "2023.02a"
     assert simulators.version("liggghts") == "3.8.0"
