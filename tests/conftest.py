@@ -1,8 +1,14 @@
-"""Shared fixtures: the repository's configs and a way to break them."""
+"""Shared fixtures: the repository's configs, a way to break them, the tiny campaign."""
 
 from __future__ import annotations
 
+import json
 import re
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -73,3 +79,104 @@ def assert_located(err, path: Path, key: str, words: str) -> None:
     assert words in err.message + (err.fix or "")
     assert err.line is not None and err.line >= 1
     assert f"{path}:{err.line}: key '{key}'" in err.render()
+
+
+#: The shared tiny campaign's selection: the tiny study's setup 17, two laws, both
+#: simulators, its two seeds (8 jobs).
+TINY_CAMPAIGN_SELECT = ("--setup", "17", "--law", "sjkr2", "--law", "linear")
+#: The markers of a test that uses :func:`tiny_campaign` (it runs both simulators).
+TINY_CAMPAIGN_MARKS = (pytest.mark.yade, pytest.mark.liggghts)
+
+
+@dataclass(frozen=True)
+class TinyCampaign:
+    """The shared tiny campaign, run once per session. Read only: a test that must
+    change a job (or the campaign) copies it first (``shutil.copytree``)."""
+
+    study: Path
+    out: Path
+    #: The ``cohesion-study run ... --report`` that made it.
+    run: subprocess.CompletedProcess[str]
+    #: The :class:`listeners.Watch` that watched that run's process tree.
+    watch: object
+
+    def job(self, simulator: str, law: str = "linear", seed: int = 1) -> Path:
+        """The job directory of ``simulator``, ``law`` and ``seed``."""
+        for d in sorted(self.out.iterdir()):
+            setup = d / "setup.json"
+            if setup.is_file():
+                spec = json.loads(setup.read_text())["spec"]
+                if (spec["simulator"], spec["law"], spec["seed"]) == (simulator, law, seed):
+                    return d
+        raise AssertionError(f"no {simulator} {law} seed-{seed} job in {self.out}")
+
+
+def _tree_state(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="session")
+def tiny_campaign(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TinyCampaign]:
+    """``cohesion-study run`` (process pool, 2 workers, ``--report``) of the tiny study's
+    :data:`TINY_CAMPAIGN_SELECT`, watched by :class:`listeners.Watch`: once per session
+    for tests/test_campaign.py, test_loopback.py and test_stability.py. Mark its users
+    with :data:`TINY_CAMPAIGN_MARKS`. At the end of the session the campaign must be as
+    the run left it: a test that changed it errors there."""
+    from listeners import Watch
+    from tiny import tiny_study
+
+    tmp = tmp_path_factory.mktemp("tiny_campaign")
+    study = tiny_study(tmp)
+    out = tmp / "out"
+    cmd = [sys.executable, "-m", "comparison", "run", str(study), "--out", str(out),
+           "--jobs", "2", *TINY_CAMPAIGN_SELECT, "--report", "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    with Watch(proc.pid) as watch:
+        stdout, stderr = proc.communicate(timeout=1800)
+    res = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
+    assert res.returncode == 0, res.stdout + res.stderr
+    before = _tree_state(out)
+    yield TinyCampaign(study, out, res, watch)
+    after = _tree_state(out)
+    changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    assert not changed, f"a test changed the shared tiny campaign: {changed[:10]}"
+
+
+@dataclass(frozen=True)
+class RunJob:
+    """``cohesion-study run-job NAME`` run in the job's parent directory, watched."""
+
+    jobdir: Path
+    run: subprocess.CompletedProcess[str]
+    watch: object
+
+
+@pytest.fixture(scope="session")
+def tiny_run_job(tiny_campaign: TinyCampaign,
+                 tmp_path_factory: pytest.TempPathFactory) -> dict[str, RunJob]:
+    """``run-job`` with a relative path (cwd: the jobs directory) of the tiny campaign's
+    linear seed-1 job of each simulator, copied as ``prepare`` leaves it (its inputs
+    only, no results): {simulator: RunJob}. For test_loopback.py and test_campaign.py;
+    mark its users with :data:`TINY_CAMPAIGN_MARKS`."""
+    from listeners import Watch
+
+    from comparison.layout import INPUT_FILES, SETUP_FILE
+
+    done = {}
+    for simulator in ("liggghts", "yade"):
+        shared = tiny_campaign.job(simulator)
+        out = tmp_path_factory.mktemp(f"run_job_{simulator}")
+        (out / shared.name).mkdir()
+        for name in (SETUP_FILE, *INPUT_FILES):
+            shutil.copy(shared / name, out / shared.name / name)
+        cmd = [sys.executable, "-m", "comparison", "run-job", shared.name]
+        proc = subprocess.Popen(cmd, cwd=out, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
+        with Watch(proc.pid) as watch:
+            stdout, stderr = proc.communicate(timeout=900)
+        done[simulator] = RunJob(out / shared.name,
+                                 subprocess.CompletedProcess(cmd, proc.returncode, stdout,
+                                                             stderr), watch)
+    return done

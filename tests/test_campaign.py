@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,16 +12,14 @@ import time
 
 import pandas as pd
 import pytest
-from conftest import ROOT
+from conftest import ROOT, TINY_CAMPAIGN_SELECT
 from tiny import tiny_study
 
 from comparison import jobs as J
 from comparison.campaigns.campaign import run_campaign
 from comparison.config.study import load_study
 
-pytestmark = [pytest.mark.yade, pytest.mark.liggghts]
-
-SELECT = ["--setup", "17", "--law", "sjkr2", "--law", "linear"]
+SELECT = list(TINY_CAMPAIGN_SELECT)
 
 
 def cli(*args, timeout=900):
@@ -28,17 +27,15 @@ def cli(*args, timeout=900):
                           capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory):
-    """The tiny study's setup 17, two laws, both simulators, two seeds: run + report."""
-    tmp = tmp_path_factory.mktemp("campaign")
-    study = tiny_study(tmp)
-    out = tmp / "out"
-    res = cli("run", study, "--out", out, "--jobs", 2, *SELECT, "--report", "--no-progress")
-    assert res.returncode == 0, res.stdout + res.stderr
-    return study, out, res
+@pytest.fixture
+def finished(tiny_campaign):
+    """The shared tiny campaign (conftest.tiny_campaign): the tiny study's setup 17, two
+    laws, both simulators, two seeds: run + report. Read only."""
+    return tiny_campaign.study, tiny_campaign.out, tiny_campaign.run
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_every_job_finished_and_the_table_has_them(finished):
     _, out, res = finished
     table = pd.read_csv(out / "results.csv")
@@ -50,6 +47,8 @@ def test_every_job_finished_and_the_table_has_them(finished):
     assert "8 run (8 ok, 0 failed)" in res.stdout
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_report_references_exist(finished):
     _, out, _ = finished
     html = (out / "report" / "index.html").read_text()
@@ -60,6 +59,8 @@ def test_report_references_exist(finished):
     assert "equivalence" in html.lower()
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_provenance(finished):
     _, out, _ = finished
     table = pd.read_csv(out / "results.csv")
@@ -69,13 +70,19 @@ def test_provenance(finished):
         assert res.get(key) is not None, key
 
 
-def test_second_run_skips_everything(finished):
-    study, out, _ = finished
+@pytest.mark.yade
+@pytest.mark.liggghts
+def test_second_run_skips_everything(finished, tmp_path):
+    study, shared, _ = finished
+    out = tmp_path / "out"  # a copy: the shared campaign stays as it was
+    shutil.copytree(shared, out)
     res = cli("run", study, "--out", out, *SELECT, "--no-progress")
     assert res.returncode == 0
     assert "8 already finished, 0 run" in res.stdout
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_reproduce_bitwise_and_mismatch(finished, tmp_path):
     _, out, _ = finished
     table = pd.read_csv(out / "results.csv")
@@ -85,8 +92,6 @@ def test_reproduce_bitwise_and_mismatch(finished, tmp_path):
         assert res.returncode == 0, res.stdout + res.stderr
         assert "reproduced (bitwise comparison)" in res.stdout
     # a tampered record is caught
-    import shutil
-
     src = out / table["job_id"].iloc[0]
     fake = tmp_path / src.name
     shutil.copytree(src, fake)
@@ -104,6 +109,8 @@ def test_reproduce_bitwise_and_mismatch(finished, tmp_path):
     assert res.returncode == 1 and "MISMATCH" in res.stdout and "max_punch_force" in res.stdout
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_failing_job_leaves_the_others_and_the_report_intact(tmp_path):
     study = tiny_study(tmp_path)
     out = tmp_path / "out"
@@ -129,6 +136,8 @@ def test_failing_job_leaves_the_others_and_the_report_intact(tmp_path):
     assert "failed" in html and bad["job_id"] in html
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_killed_run_loses_nothing_finished(tmp_path):
     study = tiny_study(tmp_path)
     out = tmp_path / "out"
@@ -153,6 +162,8 @@ def test_killed_run_loses_nothing_finished(tmp_path):
     assert (table["status"] == "ok").all()
 
 
+@pytest.mark.yade
+@pytest.mark.liggghts
 def test_dask_local_cluster(tmp_path):
     study = tiny_study(tmp_path)
     out = tmp_path / "out"
@@ -168,13 +179,16 @@ def test_bad_study_is_rejected(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_run_job_with_a_relative_path(tmp_path):
-    """Simulators run inside the job directory: a relative path must still work."""
-    study = tiny_study(tmp_path)
-    out = tmp_path / "out"
-    sel = J.select(J.expand(load_study(study)), setup=[17], law=["linear"], seed=[1])
-    for _, d, _ in J.prepare(sel, out):
-        res = subprocess.run([sys.executable, "-m", "comparison", "run-job", d.name],
-                             cwd=out, capture_output=True, text=True, timeout=600)
+@pytest.mark.yade
+@pytest.mark.liggghts
+def test_run_job_with_a_relative_path(tiny_run_job):
+    """Simulators run inside the job directory: a relative path must still work.
+
+    conftest.tiny_run_job: ``run-job NAME`` in the jobs directory of a freshly prepared
+    copy of the tiny study's setup-17 linear seed-1 job of each simulator."""
+    assert sorted(tiny_run_job) == ["liggghts", "yade"]
+    for ran in tiny_run_job.values():
+        res, d = ran.run, ran.jobdir
+        assert res.args[-1] == d.name  # relative
         assert res.returncode == 0, res.stdout + res.stderr
         assert json.loads((d / "results.json").read_text())["status"] == "ok"

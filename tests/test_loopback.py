@@ -11,14 +11,13 @@ LIGGGHTS runs with Open MPI's default settings.
 from __future__ import annotations
 
 import ast
-import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, TINY_CAMPAIGN_MARKS
 from listeners import Watch
 from tiny import tiny_study
 
@@ -30,6 +29,9 @@ SCENARIO = ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml"
 #: Both simulators, each test marked with the one it starts.
 BOTH = [pytest.param("liggghts", marks=pytest.mark.liggghts),
         pytest.param("yade", marks=pytest.mark.yade)]
+#: The same, for tests that also read the shared tiny campaign (which runs both).
+BOTH_ON_THE_CAMPAIGN = [pytest.param(sim, marks=TINY_CAMPAIGN_MARKS)
+                        for sim in ("liggghts", "yade")]
 
 
 def watched(*args: object, cwd: Path = ROOT, timeout: float = 900) -> tuple[
@@ -51,23 +53,11 @@ def assert_loopback_only(watch: Watch, *simulator: str) -> None:
     assert not exposed, "listening beyond loopback: " + ", ".join(map(str, exposed))
 
 
-@pytest.fixture(scope="module")
-def campaign(tmp_path_factory):
-    """`run` (process pool) of the tiny study's setup 17, linear, seed 1, both simulators."""
-    tmp = tmp_path_factory.mktemp("loopback")
-    study = tiny_study(tmp)
-    out = tmp / "out"
-    res, watch = watched("run", study, "--out", out, "--jobs", 1, *SELECT, "--no-progress")
-    assert res.returncode == 0, res.stdout + res.stderr
-    return study, out, watch
-
-
-def _jobdir(out: Path, simulator: str) -> Path:
-    for d in sorted(out.iterdir()):
-        setup = d / "setup.json"
-        if setup.exists() and json.loads(setup.read_text())["spec"]["simulator"] == simulator:
-            return d
-    raise AssertionError(f"no {simulator} job in {out}")
+@pytest.fixture
+def campaign(tiny_campaign):
+    """`run` (process pool) of the tiny study's setup 17, both simulators, watched: the
+    shared tiny campaign (conftest.tiny_campaign), read only."""
+    return tiny_campaign.study, tiny_campaign.out, tiny_campaign.watch
 
 
 @pytest.mark.liggghts
@@ -114,19 +104,18 @@ def test_run_with_the_process_pool(campaign):
     assert_loopback_only(watch, "liggghts", "yade")
 
 
-@pytest.mark.parametrize("simulator", BOTH)
-def test_run_job(campaign, simulator):
-    _, out, _ = campaign
-    d = _jobdir(out, simulator)
-    res, watch = watched("run-job", d.name, cwd=out)
+@pytest.mark.parametrize("simulator", BOTH_ON_THE_CAMPAIGN)
+def test_run_job(tiny_run_job, simulator):
+    """run-job of a copy of the shared tiny campaign's job (conftest.tiny_run_job)."""
+    res, watch = tiny_run_job[simulator].run, tiny_run_job[simulator].watch
     assert res.returncode == 0, res.stdout + res.stderr
     assert_loopback_only(watch, simulator)
 
 
-@pytest.mark.parametrize("simulator", BOTH)
-def test_reproduce(campaign, simulator):
-    _, out, _ = campaign
-    res, watch = watched("reproduce", _jobdir(out, simulator), cwd=out)
+@pytest.mark.parametrize("simulator", BOTH_ON_THE_CAMPAIGN)
+def test_reproduce(tiny_campaign, simulator):
+    out = tiny_campaign.out
+    res, watch = watched("reproduce", tiny_campaign.job(simulator), cwd=out)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "reproduced (bitwise comparison)" in res.stdout
     assert_loopback_only(watch, simulator)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import retimed
+from conftest import TINY_CAMPAIGN_MARKS, retimed
 from tiny import tiny_study
 
 from comparison import jobs
@@ -196,13 +196,16 @@ def tiny_jobs(tmp_path_factory) -> dict[str, Path]:
     return {job.simulator: d for job, d, _ in jobs.prepare(sel, root / "jobs")}
 
 
-@pytest.mark.parametrize("simulator", SIMULATORS)
-def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_jobs, simulator,
+@pytest.mark.parametrize("simulator", [pytest.param(sim, marks=TINY_CAMPAIGN_MARKS)
+                                       for sim in ("liggghts", "yade")])
+def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_campaign, simulator,
                                                                   tmp_path):
+    """The tiny study's setup-17 linear job, run by the shared tiny campaign (a copy)."""
     camp = tmp_path / "camp"
-    jobdir = camp / tiny_jobs[simulator].name
-    shutil.copytree(tiny_jobs[simulator], jobdir)
-    res = run_job(jobdir)
+    shared = tiny_campaign.job(simulator, "linear", 1)
+    jobdir = camp / shared.name
+    shutil.copytree(shared, jobdir)
+    res = json.loads((jobdir / results.RESULTS_FILE).read_text())  # what run_job returned
     assert res["status"] == "ok", res["failure_reason"]
     for key in stability.RESULT_KEYS:
         assert key in res
