@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -111,6 +113,25 @@ class TinyCampaign:
         raise AssertionError(f"no {simulator} {law} seed-{seed} job in {self.out}")
 
 
+def _watched(args: list[str], cwd: Path, timeout: float
+             ) -> tuple[subprocess.CompletedProcess[str], object]:
+    """``cohesion-study ARGS`` in ``cwd`` under a :class:`listeners.Watch`; on a timeout
+    its whole process group (pool workers, simulators) is killed before it re-raises."""
+    from listeners import Watch
+
+    cmd = [sys.executable, "-m", "comparison", *args]
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    with Watch(proc.pid) as watch:
+        try:
+            stdout, stderr = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            raise
+    return subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr), watch
+
+
 def _tree_state(root: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
             for p in sorted(root.rglob("*")) if p.is_file()}
@@ -123,19 +144,13 @@ def tiny_campaign(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TinyCamp
     for tests/test_campaign.py, test_loopback.py and test_stability.py. Mark its users
     with :data:`TINY_CAMPAIGN_MARKS`. At the end of the session the campaign must be as
     the run left it: a test that changed it errors there."""
-    from listeners import Watch
     from tiny import tiny_study
 
     tmp = tmp_path_factory.mktemp("tiny_campaign")
     study = tiny_study(tmp)
     out = tmp / "out"
-    cmd = [sys.executable, "-m", "comparison", "run", str(study), "--out", str(out),
-           "--jobs", "2", *TINY_CAMPAIGN_SELECT, "--report", "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    with Watch(proc.pid) as watch:
-        stdout, stderr = proc.communicate(timeout=1800)
-    res = subprocess.CompletedProcess(cmd, proc.returncode, stdout, stderr)
+    res, watch = _watched(["run", str(study), "--out", str(out), "--jobs", "2",
+                           *TINY_CAMPAIGN_SELECT, "--report", "--no-progress"], ROOT, 1800)
     assert res.returncode == 0, res.stdout + res.stderr
     before = _tree_state(out)
     yield TinyCampaign(study, out, res, watch)
@@ -160,8 +175,6 @@ def tiny_run_job(tiny_campaign: TinyCampaign,
     linear seed-1 job of each simulator, copied as ``prepare`` leaves it (its inputs
     only, no results): {simulator: RunJob}. For test_loopback.py and test_campaign.py;
     mark its users with :data:`TINY_CAMPAIGN_MARKS`."""
-    from listeners import Watch
-
     from comparison.layout import INPUT_FILES, SETUP_FILE
 
     done = {}
@@ -171,12 +184,6 @@ def tiny_run_job(tiny_campaign: TinyCampaign,
         (out / shared.name).mkdir()
         for name in (SETUP_FILE, *INPUT_FILES):
             shutil.copy(shared / name, out / shared.name / name)
-        cmd = [sys.executable, "-m", "comparison", "run-job", shared.name]
-        proc = subprocess.Popen(cmd, cwd=out, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, start_new_session=True)
-        with Watch(proc.pid) as watch:
-            stdout, stderr = proc.communicate(timeout=900)
-        done[simulator] = RunJob(out / shared.name,
-                                 subprocess.CompletedProcess(cmd, proc.returncode, stdout,
-                                                             stderr), watch)
+        res, watch = _watched(["run-job", shared.name], out, 900)
+        done[simulator] = RunJob(out / shared.name, res, watch)
     return done
