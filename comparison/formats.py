@@ -6,6 +6,8 @@ the column lists exist once. Units are SI.
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 #: raw/timeseries.csv: one row per save interval. ``kinetic_energy`` is the total,
 #: translational (sum of m v^2 / 2) plus rotational (sum of I w^2 / 2), of the particles;
 #: ``n_contacts`` the particle–particle pairs in contact (overlap > 0 in YADE, >= 0 in
@@ -24,7 +26,8 @@ SNAPSHOTS = ("compaction_start", "max_compaction", "removal_t1", "removal_t2", "
 SETTLED_COLUMNS = ["id", "radius", "density", "material", "x", "y", "z", "vx", "vy", "vz",
                    "wx", "wy", "wz"]
 #: Run modes: the whole process; settling only; the process from a settled bed.
-MODES = ("full", "settle", "from_settled")
+Mode = Literal["full", "settle", "from_settled"]
+MODES: tuple[str, ...] = get_args(Mode)
 #: raw/settling.json: how settling ended (step, time, kinetic energy, whether at rest),
 #: written by every run; a from_settled run copies it from its initial state's directory.
 SETTLING_FILE = "settling.json"

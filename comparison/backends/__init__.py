@@ -35,15 +35,15 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from comparison.config.errors import InputError, ReadError, SimulationFailed
+from comparison.formats import Mode
 from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
 from comparison.measure import results
 from comparison.simulators import JOB_TIMEOUT
 
-Mode = Literal["full", "settle", "from_settled"]
 #: Where a campaign keeps its shared settling runs: ``<jobs dir>/_settled/<settle_key>/``.
 SHARED_SETTLE_DIR = "_settled"
 #: A settling run's outcome in its directory: status (ok/failed), simulator, wall_time [s].

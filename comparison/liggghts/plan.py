@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from comparison.config.errors import InputError
+from comparison.formats import MODES
 from comparison.inputs.schedule import SettlingPlan
-from comparison.inputs.stepplan import MODES, StepPlanError, step_plan_of
+from comparison.inputs.stepplan import StepPlanError, step_plan_of
 
 
 @dataclass(frozen=True)
