@@ -127,6 +127,7 @@ import numpy as np  # noqa: E402
 from yade import O, utils, ymport  # noqa: E402
 from yade.wrapper import TranslationEngine  # noqa: E402
 
+from comparison.domain import domain_box  # noqa: E402  (the LIGGGHTS backend's box)
 from comparison.formats import (  # noqa: E402  (the raw formats, defined once)
     MODES,
     SETTLED_COLUMNS,
@@ -156,8 +157,6 @@ EXIT_INPUT, EXIT_NAN = 2, 3
 SPHERE_MASK, FACET_MASK, SELF_AVOID_MASK, DISABLED_MASK = 0b01, 0b11, 0b10, 0
 #: How the walls meet the particles (module doc, "Walls").
 SURFACES = ("mesh", "stl")
-#: Margin of the domain box in largest particle diameters (= the LIGGGHTS backend's).
-BOX_MARGIN_DIAMETERS = 4.0
 
 
 class InputProblem(Exception):
@@ -298,24 +297,6 @@ def stage_at(stages: list[dict[str, Any]], step: int) -> dict[str, Any]:
     return stages[-1]
 
 
-def domain_box(spec: dict[str, Any], particles: list[dict[str, Any]]) -> tuple[Any, Any]:
-    """The box outside which particles are taken out of the run.
-
-    As the LIGGGHTS backend's simulation box: the die (both diameters, up to the
-    highest of die wall, initial gap, retraction gap and factory top) and the
-    particles, enlarged by BOX_MARGIN_DIAMETERS largest diameters on every side.
-    """
-    g, f, p = spec["geometry"], spec["factory"], spec["process"]
-    r_die = max(g["die_diameter"], g["punch_diameter"]) / 2.0
-    top = max(g["die_height"], g["initial_gap"], p["retraction_gap"], f["top"])
-    pos = np.array([q["pos"] for q in particles], dtype=float)
-    rad = np.array([q["radius"] for q in particles], dtype=float)[:, None]
-    lo = np.minimum([-r_die, -r_die, 0.0], (pos - rad).min(axis=0))
-    hi = np.maximum([r_die, r_die, top], (pos + rad).max(axis=0))
-    margin = BOX_MARGIN_DIAMETERS * 2.0 * float(rad.max())
-    return tuple((lo - margin).tolist()), tuple((hi + margin).tolist())
-
-
 # ------------------------------------------------------------------ input files
 
 
@@ -442,7 +423,8 @@ class Compaction:
             particles = read_particles(self.jobdir / self.setup["derived"]["files"]["particles"])
         if not particles:
             raise InputProblem("no particles")
-        self.box = domain_box(spec, particles)
+        self.box = domain_box(spec, [p["pos"] for p in particles],
+                              [p["radius"] for p in particles])
         mats = spec["materials"]
         self.materials = {}
         for name in sorted({p["material"] for p in particles}):

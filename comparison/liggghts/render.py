@@ -14,9 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from comparison.config.errors import InputError
+from comparison.domain import domain_box
 from comparison.jobs import STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import (
@@ -35,8 +34,6 @@ DATA_FILE = "data.compaction"
 VTK_DIR = "vtk"
 #: Mesh fix ids, in the order they are declared (also the STL stems).
 MESHES = ("matrix", "lower_punch", "upper_punch")
-#: Box margin around the die and the particles, in largest particle diameters.
-BOX_MARGIN_DIAMETERS = 4.0
 #: Neighbour skin in smallest particle radii.
 SKIN_RADII = 0.5
 
@@ -87,16 +84,9 @@ def _cohesion_matrix(n_types: int, k: float, wall_cohesion: bool) -> list[list[f
 
 
 def _box(setup: dict[str, Any], atoms: list[lr.Atom]) -> lr.Box:
-    spec = setup["spec"]
-    g, f, p = spec["geometry"], spec["factory"], spec["process"]
-    r_die = max(g["die_diameter"], g["punch_diameter"]) / 2.0
-    top = max(g["die_height"], g["initial_gap"], p["retraction_gap"], f["top"])
-    pts = [(-r_die, -r_die, 0.0), (r_die, r_die, top)]
-    for a in atoms:
-        pts.append(tuple(c - a.radius for c in a.position))
-        pts.append(tuple(c + a.radius for c in a.position))
-    dmax = 2.0 * max(a.radius for a in atoms)
-    return lr.Box.around(np.array(pts), BOX_MARGIN_DIAMETERS * dmax)
+    """The simulation box: the job's domain box (:func:`comparison.domain.domain_box`)."""
+    lo, hi = domain_box(setup["spec"], [a.position for a in atoms], [a.radius for a in atoms])
+    return lr.Box(lo, hi)
 
 
 @dataclass(frozen=True)
