@@ -1,13 +1,16 @@
-"""Raw output formats shared by both backends (standard library only).
+"""File formats shared by both backends (standard library only).
 
 Imported by the harness and by the scripts that run inside ``yade``, so that
-the column lists exist once. Units are SI.
+the column lists and run modes exist once. Units are SI.
 """
 
 from __future__ import annotations
 
 from typing import Literal, get_args
 
+#: particles.txt (:data:`comparison.layout.PARTICLE_FILE`): one particle a line;
+#: blank lines and ``#`` comments are skipped.
+PARTICLE_COLUMNS = ("id", "radius", "density", "material", "x", "y", "z")
 #: raw/timeseries.csv: one row per save interval. ``kinetic_energy`` is the total,
 #: translational (sum of m v^2 / 2) plus rotational (sum of I w^2 / 2), of the particles;
 #: ``n_contacts`` the particle–particle pairs in contact (overlap > 0 in YADE, >= 0 in
@@ -31,3 +34,12 @@ MODES: tuple[str, ...] = get_args(Mode)
 #: raw/settling.json: how settling ended (step, time, kinetic energy, whether at rest),
 #: written by every run; a from_settled run copies it from its initial state's directory.
 SETTLING_FILE = "settling.json"
+
+
+def particle_lines(text: str) -> list[tuple[int, list[str]]]:
+    """``(line number, fields)`` of every particle line of a particles.txt text."""
+    return [
+        (lineno, line.split())
+        for lineno, line in enumerate(text.splitlines(), 1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]

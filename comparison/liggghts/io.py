@@ -25,7 +25,7 @@ import pandas as pd
 
 from comparison.backends import RunOptions
 from comparison.config.errors import InputError, ReadError, SimulationFailed
-from comparison.formats import SETTLED_COLUMNS
+from comparison.formats import PARTICLE_COLUMNS, SETTLED_COLUMNS, particle_lines
 from comparison.jobs import PARTICLE_FILE
 from comparison.liggghts.deck import Atom
 from comparison.liggghts.plan import Plan
@@ -75,16 +75,13 @@ def atoms_from_particles(path: Path, setup: dict[str, Any]) -> list[Atom]:
     types = _material_types(setup)
     atoms = []
     try:
-        lines = Path(path).read_text().splitlines()
+        text = Path(path).read_text()
     except OSError as err:
         raise InputError(f"cannot read the particle file: {err}", file=str(path)) from None
-    for lineno, line in enumerate(lines, 1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        f = line.split()
-        if len(f) != 7 or f[3] not in types:
+    for lineno, f in particle_lines(text):
+        if len(f) != len(PARTICLE_COLUMNS) or f[3] not in types:
             raise InputError(
-                f"expected `id radius density material x y z` with a mixture "
+                f"expected `{' '.join(PARTICLE_COLUMNS)}` with a mixture "
                 f"material ({', '.join(types)})",
                 file=str(path),
                 line=lineno,
