@@ -20,7 +20,7 @@ noisy; the table gives medians and the ratio to plain per round.
 
 Compacted beds (``--gaps``, after the settled ones): the die-compaction job of setup 17
 MP, seed 1, as the harness runs it (``configs/parity.yaml``: a LIGGGHTS-settled bed,
-YADE's scene from ``yade_scripts/compaction.py`` with the LIGGGHTS mesh walls), compacted
+YADE's scene (:class:`comparison.yade.scene.Scene`) with the LIGGGHTS mesh walls), compacted
 with the linear law at 0.5 m/s to each gap in turn (the states are cached in ``--out``).
 At each gap every variant starts from the same state with the punch at rest: ``plain``
 is YADE's own Hertz–Mindlin with its facets and no Python at all (the floor of a YADE
@@ -329,16 +329,16 @@ def inner_compacted(inp: Path, out: Path) -> None:
     import comparison
     from comparison.yade import engines as yc
     from comparison.yade.model import ContactModel
+    from comparison.yade.options import parse_options
+    from comparison.yade.scene import Scene  # the job's own scene
 
     # (inside yade, __file__ is yade's own: find the scripts from the package)
     sys.path.insert(0, str(Path(comparison.__file__).resolve().parent.parent / "yade_scripts"))
-    import compaction as scene  # the job's own scene (yade_scripts/compaction.py)
+    import compaction  # noqa: F401  (closes YADE's servers, as the job's script does)
 
     cfg = json.loads(inp.read_text())
-    opts = scene.parse_options(
-        [cfg["jobdir"], "--mode", "from_settled", "--initial-state", cfg["state"]]
-    )
-    job = scene.Compaction(opts)
+    opts = parse_options([cfg["jobdir"], "--mode", "from_settled", "--initial-state", cfg["state"]])
+    job = Scene(opts)
     job.build()
     default_model = job.model
     mu, e, k = cfg["friction"], cfg["restitution"], cfg["cohesion_energy_density"]

@@ -39,12 +39,14 @@ sys.path.insert(0, str(ROOT))
 
 from comparison import jobs, simulators  # noqa: E402
 from comparison.backends import RunOptions, run_job  # noqa: E402
-from comparison.backends import yade as yade_backend  # noqa: E402
 from comparison.config.errors import ReadError, SimulationFailed  # noqa: E402
 from comparison.config.study import load_study  # noqa: E402
 from comparison.inputs.stepplan import step_plan_of  # noqa: E402
 from comparison.liggghts import io as liggghts_io  # noqa: E402
 from comparison.measure import results  # noqa: E402
+from comparison.yade import compaction as yade_backend  # noqa: E402
+from comparison.yade.exits import failure_reason  # noqa: E402
+from comparison.yade.io import LOG_FILE, RUN_FILE  # noqa: E402
 
 STUDY = ROOT / "configs" / "study_2018.yaml"
 TIMEOUT = 12 * 3600.0
@@ -92,7 +94,7 @@ def liggghts_breakdown(jobdir: Path) -> dict[str, Any]:
 def yade_breakdown(jobdir: Path) -> dict[str, Any]:
     """YADE's engine timings (``O.timingEnabled``), the callback split into bulk reads,
     per-contact reads/writes, numpy and force application, and the stage times."""
-    run = json.loads((jobdir / results.RAW_DIR / yade_backend.RUN_FILE).read_text())
+    run = json.loads((jobdir / results.RAW_DIR / RUN_FILE).read_text())
     parts = {name: e["seconds"] for name, e in run["engines"].items()}
     cb = run.get("callback") or {}
     split = cb.get("split_seconds") or {}
@@ -164,7 +166,7 @@ def run_yade_stl(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
     raw = jobdir / results.RAW_DIR
     shutil.rmtree(raw, ignore_errors=True)
     raw.mkdir()
-    log = jobdir / yade_backend.LOG_FILE
+    log = jobdir / LOG_FILE
     try:
         out = simulators.run_yade(
             yade_backend.SCRIPT,
@@ -175,8 +177,8 @@ def run_yade_stl(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
             threads=threads,
         )
         if out.returncode != 0:
-            raise SimulationFailed(yade_backend.failure_reason(log, out.returncode))
-        run = json.loads((raw / yade_backend.RUN_FILE).read_text())
+            raise SimulationFailed(failure_reason(log, out.returncode))
+        run = json.loads((raw / RUN_FILE).read_text())
         info = {
             "simulator_version": simulators.version("yade"),
             "wall_time": out.wall_time,

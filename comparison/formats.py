@@ -1,7 +1,7 @@
 """File formats shared by both backends (standard library only).
 
 Imported by the harness and by the scripts that run inside ``yade``, so that
-the column lists and run modes exist once. Units are SI.
+the column lists, run modes and exit codes exist once. Units are SI.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ MODES: tuple[str, ...] = get_args(Mode)
 #: raw/settling.json: how settling ended (step, time, kinetic energy, whether at rest),
 #: written by every run; a from_settled run copies it from its initial state's directory.
 SETTLING_FILE = "settling.json"
+#: Exit codes of the YADE scripts (0 ok, 1 any other error): bad input; non-finite state.
+EXIT_INPUT, EXIT_NAN = 2, 3
 
 
 def particle_lines(text: str) -> list[tuple[int, list[str]]]:

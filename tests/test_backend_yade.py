@@ -24,11 +24,11 @@ from conftest import TEMPLATE, fixed_settling, retimed
 
 from comparison import formats, jobs
 from comparison.backends import RunOptions, run_job
-from comparison.backends import yade as yade_backend
 from comparison.campaigns import batch
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
 from comparison.measure import results
+from comparison.yade import compaction as yade_backend
 
 pytestmark = pytest.mark.yade
 

@@ -1,13 +1,11 @@
 """The one step plan (comparison.inputs.stepplan) and both simulators executing it.
 
-``yade_scripts/compaction.py`` runs inside YADE (it imports ``yade`` at the top), so its
-``plan`` is taken out of the script's source and run here with the names it uses: the
-test fails if the script derives its steps in any other way than the LIGGGHTS backend.
+The YADE run's plan (:mod:`comparison.yade.plan`, pure) is run here against the
+LIGGGHTS backend's: the test fails if the YADE side derives its steps in any other way.
 """
 
 from __future__ import annotations
 
-import ast
 import json
 from pathlib import Path
 from typing import Any
@@ -22,34 +20,12 @@ from comparison.config.errors import InputError
 from comparison.config.study import load_study
 from comparison.inputs import stepplan
 from comparison.liggghts.plan import plan as liggghts_plan
+from comparison.yade import plan as yade_plan
+from comparison.yade.exits import InputProblem
 
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "yade_scripts" / "compaction.py"
 STUDY = ROOT / "configs" / "study_2018.yaml"
-
-
-class InputProblem(Exception):
-    """Stands in for the script's exception of the same name."""
-
-
-def script_functions(*names: str) -> dict[str, Any]:
-    """Functions ``names`` of the YADE script, defined from its source."""
-    tree = ast.parse(SCRIPT.read_text())
-    found = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name in names]
-    assert sorted(n.name for n in found) == sorted(names)
-    namespace: dict[str, Any] = {
-        "Any": Any,
-        "InputProblem": InputProblem,
-        "SNAPSHOTS": formats.SNAPSHOTS,
-        "StepPlanError": stepplan.StepPlanError,
-        "step_plan_of": stepplan.step_plan_of,
-    }
-    module = ast.Module(body=found, type_ignores=[])
-    exec(compile(module, str(SCRIPT), "exec"), namespace)  # the repo's own script
-    return namespace
-
-
-YADE = script_functions("plan", "stage_at")
+YADE = {"plan": yade_plan.plan, "stage_at": yade_plan.stage_at}
 
 
 def table2_setups() -> list[dict[str, Any]]:

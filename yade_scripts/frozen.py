@@ -4,142 +4,22 @@ Run by :mod:`comparison.measure.frozen`::
 
     yade -n -x yade_scripts/frozen.py JOBDIR --state FILE --gap G --out DIR [--steps N]
 
-The scene is the job's compaction scene (:class:`compaction.Compaction` in mode
-``from_settled`` with ``--state`` as the initial state: the same particles, materials,
-contact model, callback and die), with the upper punch moved to the gap ``G`` and
-the ``NewtonIntegrator`` taken out, so that nothing moves: ``N`` steps (default 1) of
-the job's timestep then evaluate the contact forces of exactly that state, each step
-adding v_t·dt to every contact's tangential history (the ``ForceResetter`` runs first,
-so the forces read after the last step are that step's). The same is done a second
-time without the die (``Compaction.remove_matrix``): the difference of the two is
-each particle's die-wall force, whatever the die's contact model.
-
-Output in DIR: ``yade_forces.csv`` and ``yade_forces_nodie.csv`` (id, fx, fy, fz, tx,
-ty, tz: the total force and torque on each particle, exact floats) and
-``yade_frozen.json`` (punch and lower-punch z forces of both passes, the punch
-position, interaction counts, the contact model). Exit codes as compaction.py's.
+What it does and writes: :mod:`comparison.yade.frozen`. Exit codes as compaction.py's.
 """
 
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 from pathlib import Path
-from typing import Any
 
 sys.path.insert(0, str(Path(sys.argv[0]).resolve().parent))
 
-import compaction  # (closes YADE's servers at import time)
-from yade import O, Vector3
-
-FORCE_COLUMNS = ["id", "fx", "fy", "fz", "tx", "ty", "tz"]
-
-
-def parse(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="frozen.py", description=__doc__.split("\n")[0])
-    p.add_argument("jobdir")
-    p.add_argument("--state", required=True, help="state CSV (comparison.formats.SETTLED_COLUMNS)")
-    p.add_argument("--gap", required=True, type=float, help="upper punch face height [m]")
-    p.add_argument("--out", required=True)
-    p.add_argument("--steps", type=int, default=1, help="frozen steps (histories build up)")
-    args = p.parse_args(argv)
-    if args.steps < 1:
-        raise compaction.InputProblem(f"--steps must be >= 1 (got {args.steps})")
-    if not (math.isfinite(args.gap) and args.gap > 0.0):
-        raise compaction.InputProblem(f"--gap must be a positive length (got {args.gap!r})")
-    return args
-
-
-def face_z(job: Any) -> float:
-    """Height of the upper punch face the particles touch.
-
-    Mesh walls (the default) read the STL text in double precision and follow the
-    punch facets' displacement: ``job.punch_z()``. YADE's own facets (``--surfaces stl``)
-    come from ``ymport.stl``, which reads single precision (0.01 becomes
-    0.009999999776482582): their vertices.
-    """
-    if job.opts.surfaces == "mesh":
-        return float(job.punch_z())
-    z = []
-    for i in job.stl["upper_punch"]:
-        b = O.bodies[i]
-        z += [b.state.pos[2] + (b.state.ori * v)[2] for v in b.shape.vertices]
-    if max(z) - min(z) > 1e-12:
-        raise compaction.InputProblem(f"the upper punch face is not flat ({min(z)!r}..{max(z)!r})")
-    return math.fsum(z) / len(z)
-
-
-def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], dict[str, Any]]:
-    """Build the scene, freeze it, run the steps; per-particle forces and the punch forces."""
-    opts = compaction.parse_options(
-        [args.jobdir, "--mode", "from_settled", "--initial-state", args.state]
-    )
-    job = compaction.Compaction(opts)
-    job.build()
-    # the face the particles touch goes to the gap exactly (see face_z)
-    dz = args.gap - face_z(job)
-    for i in job.punch.ids:
-        O.bodies[i].state.pos += Vector3(0.0, 0.0, dz)
-    if abs(face_z(job) - args.gap) > 1e-14 * args.gap:
-        raise RuntimeError(f"punch face at {face_z(job)!r}, expected {args.gap!r}")
-    if not die:
-        job.remove_matrix()
-    # nothing moves: no NewtonIntegrator (then the collider needs exact bounds, verletDist
-    # 0: it cannot see motion); the callback reads the bodies' velocities
-    O.engines = [e for e in O.engines if type(e).__name__ != "NewtonIntegrator"]
-    job.collider.verletDist = 0.0
-    if job.callback is not None:
-        job.callback.positions_frozen = True
-    O.dt = job.plan["dt"]
-    x0 = [Vector3(O.bodies[i].state.pos) for i in range(len(job.particle_ids))]
-    for _ in range(args.steps):
-        O.step()
-        # the NewtonIntegrator syncs the per-thread forces; without it the ForceResetter
-        # does not clear what was never synced and the forces add up over the steps
-        O.forces.f(0, sync=True)
-    rows = []
-    for i, pid in enumerate(job.particle_ids):
-        f, t = O.forces.f(i), O.forces.t(i)
-        rows.append([pid, f[0], f[1], f[2], t[0], t[1], t[2]])
-        if O.bodies[i].state.pos != x0[i]:
-            raise RuntimeError(f"particle {pid} moved during the frozen steps")
-    info = {
-        "punch_force": job.wall_force_z("upper_punch"),
-        "lower_punch_force": 0.0 - job.wall_force_z("lower_punch"),
-        "punch_z": face_z(job),
-        "steps": args.steps,
-        "dt": O.dt,
-        "interaction_counts": job.interaction_counts(),
-        "contact_model": job.model.describe(),
-        "surfaces": opts.surfaces,
-    }
-    return rows, info
-
-
-def main(argv: list[str]) -> None:
-    args = parse(argv)
-    args.jobdir = str(Path(args.jobdir).resolve())
-    args.state = str(Path(args.state).resolve())
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    result: dict[str, Any] = {}
-    for die, name in ((True, "yade_forces.csv"), (False, "yade_forces_nodie.csv")):
-        rows, info = evaluate(args, die=die)
-        compaction.write_csv(out / name, FORCE_COLUMNS, rows)
-        result["with_die" if die else "without_die"] = info
-    compaction.write_json(out / "yade_frozen.json", result)
-    print(f"[frozen] {len(rows)} particles, {args.steps} frozen step(s): {out}", flush=True)
-
+import compaction  # noqa: F401  (closes YADE's servers, puts the package on sys.path)
 
 if __name__ == "__main__":
-    try:
-        main(sys.argv[1:])
-        # exit here: falling back into yade's own start-up script after the frozen steps
-        # ends in an AttributeError there (its `opts` is gone), i.e. exit status 1
-        sys.exit(0)
-    except compaction.InputProblem as err:
-        print(f"[frozen] ERROR (input): {err}", flush=True)
-        sys.exit(compaction.EXIT_INPUT)
-    finally:
-        compaction._remove_yade_tmpdir()
+    from comparison.yade import exits, frozen
+
+    exits.run_script("frozen", frozen.main, sys.argv[1:])
+    # exit here: falling back into yade's own start-up script after the frozen steps
+    # ends in an AttributeError there (its `opts` is gone), i.e. exit status 1
+    sys.exit(0)

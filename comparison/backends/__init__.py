@@ -1,7 +1,7 @@
 """Simulator backends for die-compaction jobs, and the one way to run a job.
 
 A backend is a module (:data:`BACKENDS`: ``comparison.liggghts.compaction``,
-``comparison.backends.yade``) satisfying :class:`Backend`, one function::
+``comparison.yade.compaction``) satisfying :class:`Backend`, one function::
 
     run(jobdir: Path, setup: dict, options: RunOptions) -> dict
 
@@ -78,7 +78,7 @@ class Backend(Protocol):
 
 
 #: The backend module of each simulator.
-BACKENDS = {"liggghts": "comparison.liggghts.compaction", "yade": "comparison.backends.yade"}
+BACKENDS = {"liggghts": "comparison.liggghts.compaction", "yade": "comparison.yade.compaction"}
 
 
 def backend(simulator: str) -> Backend:

@@ -3,7 +3,7 @@
 :func:`write_batch_table` writes a parameter table for prepared YADE job
 directories; each line runs ``yade_scripts/compaction.py`` on one job, which
 reads its line with ``readParamsFromTable`` and leaves the same raw output as
-:mod:`comparison.backends.yade` (``JOBDIR/raw/...``). Run it with Debian's
+:mod:`comparison.yade.compaction` (``JOBDIR/raw/...``). Run it with Debian's
 ``yade-batch`` (2023.02a)::
 
     yade-batch --executable='/usr/bin/yade -L comparison.yade.loopback' \\
@@ -279,15 +279,17 @@ def collect(jobdir: Path) -> dict[str, Any]:
     "failed" results.json with the reason, as with run_job.
     """
     from comparison import backends
-    from comparison.backends import yade as yade_backend
     from comparison.campaigns.integrity import write_results
     from comparison.config.errors import ReadError, SimulationFailed
     from comparison.measure import results
     from comparison.simulators import version
+    from comparison.yade import compaction as yade_backend
+    from comparison.yade.exits import failure_reason
+    from comparison.yade.io import LOG_FILE, RUN_FILE
 
     jobdir = Path(jobdir)
     setup = backends.load_setup(jobdir)
-    log = jobdir / yade_backend.LOG_FILE
+    log = jobdir / LOG_FILE
     info: dict[str, Any] = {
         "simulator_version": version("yade"),
         "log": str(log),
@@ -303,11 +305,11 @@ def collect(jobdir: Path) -> dict[str, Any]:
             )
         rc = int(status[-1])
         if rc != 0:
-            raise SimulationFailed(yade_backend.failure_reason(log, rc >> 8 or rc), log=str(log))
+            raise SimulationFailed(failure_reason(log, rc >> 8 or rc), log=str(log))
         missing = [f for f in yade_backend.expected_outputs("full") if not (jobdir / f).is_file()]
         if missing:
             raise SimulationFailed(f"no {', '.join(missing)}", log=str(log))
-        run = json.loads((jobdir / results.RAW_DIR / yade_backend.RUN_FILE).read_text())
+        run = json.loads((jobdir / results.RAW_DIR / RUN_FILE).read_text())
         info.update(
             wall_time=run["loop_wall_time"],
             n_steps=run["n_steps"],

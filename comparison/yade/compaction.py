@@ -1,40 +1,38 @@
-"""The YADE backend: runs ``yade_scripts/compaction.py`` on a prepared job.
+"""The YADE backend (harness side): runs ``yade_scripts/compaction.py`` on a prepared job.
 
-:func:`run` follows the backend contract of :mod:`comparison.backends`: it
-runs ``yade -n -j THREADS -x yade_scripts/compaction.py JOBDIR --mode MODE
-[--initial-state FILE] [--vtk]`` through :func:`comparison.simulators.run_yade`
-inside the job directory (log ``JOBDIR/yade.log``), checks that the raw output
-of :mod:`comparison.measure.results` is there, and returns the run info. Everything
-the scene needs is in the job directory; this module decides nothing about
-physics. The script's own account of the run (``raw/yade_run.json``: steps,
-loop wall time, engine timings, collider and callback statistics) is merged
-into the run info with a ``yade_`` prefix.
+:func:`run` follows the backend contract of :mod:`comparison.backends`, as
+:mod:`comparison.liggghts.compaction` does for LIGGGHTS: it runs ``yade -n -j THREADS
+-x yade_scripts/compaction.py JOBDIR --mode MODE [--initial-state FILE] [--vtk]``
+through :func:`comparison.simulators.run_yade` inside the job directory (log
+``JOBDIR/yade.log``), checks that the raw output of :mod:`comparison.measure.results`
+is there, and returns the run info. Everything the scene needs is in the job
+directory; this module decides nothing about physics. The script's own account of the
+run (``raw/yade_run.json``: steps, loop wall time, engine timings, collider and
+callback statistics) is merged into the run info with a ``yade_`` prefix.
 
 Failures raise :class:`comparison.config.errors.SimulationFailed` with the reason
-and the log: a nonzero exit (the script's ``[compaction] ERROR`` line or the
-last Python exception of the log is quoted), a timeout, a non-finite state
-(the script exits 3), or missing output files.
+(:func:`comparison.yade.exits.failure_reason`) and the log: a nonzero exit (the
+script's ``[compaction] ERROR`` line or the last Python exception of the log is
+quoted), a timeout, a non-finite state (the script exits
+:data:`comparison.formats.EXIT_NAN`), or missing output files.
 """
 
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 from typing import Any
 
 from comparison import simulators
-from comparison.backends import SETTLED_FILE
 from comparison.config.errors import SimulationFailed
 from comparison.formats import SETTLING_FILE
+from comparison.layout import SETTLED_FILE
 from comparison.measure import results
+from comparison.yade.exits import failure_reason
+from comparison.yade.io import LOG_FILE, RUN_FILE
 
 #: The YADE-side script.
 SCRIPT = simulators.YADE_SCRIPTS / "compaction.py"
-LOG_FILE = "yade.log"
-RUN_FILE = "yade_run.json"
-#: Exit codes of the script.
-EXIT_INPUT, EXIT_NAN = 2, 3
 
 
 def command_args(jobdir: Path, options: Any) -> list[str]:
@@ -59,21 +57,6 @@ def expected_outputs(mode: str) -> list[str]:
     else:
         files += [f"{raw}/snapshot_{name}.csv" for name in results.SNAPSHOTS]
     return files
-
-
-def failure_reason(log: Path, returncode: int) -> str:
-    """A one-line reason from the script's log."""
-    text = log.read_text(errors="replace") if log.exists() else ""
-    m = re.findall(r"\[compaction\] ERROR(?: \([^)]*\))?: ([^\n]*)", text)
-    if m:
-        detail = m[-1]
-    else:
-        exc = re.findall(r"^(?:\w+\.)*\w*(?:Error|Exception|Interrupt)\b[^\n]*", text, re.M)
-        detail = exc[-1] if exc else "no error message in the log"
-    kind = {EXIT_NAN: "non-finite state (NaN)", EXIT_INPUT: "bad input"}.get(
-        returncode, f"yade exited with status {returncode}"
-    )
-    return f"{kind}: {detail}"
 
 
 def run(jobdir: Path, setup: dict[str, Any], options: Any) -> dict[str, Any]:
