@@ -86,11 +86,11 @@ import pytest
 import yaml
 
 from comparison import laws
-from comparison.contact import yade_backend
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import Scenario, SphereBody, load_scenario
 from comparison.liggghts import contact as liggghts_contact
 from comparison.simulators import run_yade
+from comparison.yade import contact as yade_backend
 
 pytestmark = [pytest.mark.yade, pytest.mark.liggghts]
 

@@ -19,9 +19,9 @@ from analytic import impact
 
 from comparison import laws
 from comparison.config.errors import ReadError, SimulationFailed
-from comparison.contact import yade_backend
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import load_scenario
+from comparison.yade import contact as yade_backend
 
 pytestmark = pytest.mark.yade
 

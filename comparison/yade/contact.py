@@ -1,6 +1,6 @@
-"""Run a contact scenario in YADE 2023.02a: render, run, parse.
+"""The YADE contact-scenario backend (harness side): render, run, parse.
 
-Three stateless steps, as the LIGGGHTS backend:
+Three stateless steps, as the LIGGGHTS backend (:mod:`comparison.liggghts.contact`):
 
 * :func:`render` — ``scenario.json``: the resolved scenario (the friction cap
   resolved by :func:`comparison.laws.resolve_cap`) and the derived run numbers
@@ -11,7 +11,8 @@ Three stateless steps, as the LIGGGHTS backend:
   (-> the ``contact.csv`` history), both pure.
 
 The model is :mod:`comparison.yade` (``docs/yade-cohesion.md``): YADE's Hertz–Mindlin with
-LIGGGHTS's damping and a Python cohesion callback.
+LIGGGHTS's damping and a Python cohesion callback; the scene inside YADE is
+:mod:`comparison.yade.contact_scene`.
 
 Output timing. YADE integrates with leapfrog: at step ``n`` the
 InteractionLoop and the cohesion callback see x(n) and v(n-1/2), the
@@ -60,13 +61,14 @@ from comparison.contact.scenario import Scenario
 from comparison.io import write_text_atomic
 from comparison.liggghts import deck as lr
 from comparison.simulators import YADE_SCRIPTS, run_yade
+from comparison.yade.exits import failure_reason
+from comparison.yade.io import LOG_FILE
 
 SCRIPT = YADE_SCRIPTS / "contact.py"
 INPUT = "scenario.json"
 RAW = "yade_contact.csv"
 SUMMARY = "yade_summary.json"
-LOG = "yade.log"
-#: Half side of the wall square in sphere radii (at least), as the LIGGGHTS backend.
+LOG = LOG_FILE
 #: Diagnostic columns of the raw output that the frame keeps.
 DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
 
@@ -206,19 +208,6 @@ def _log_tail(log: Path, lines: int = 15) -> str:
     return "\n".join(text[-lines:])
 
 
-def _log_reason(log: Path) -> str | None:
-    """The last exception line of a Python traceback in the log, if any."""
-    try:
-        text = log.read_text(errors="replace").splitlines()
-    except OSError:
-        return None
-    for line in reversed(text):
-        s = line.strip()
-        if s and ("Error" in s.split(":")[0] or "Exception" in s.split(":")[0]):
-            return s
-    return None
-
-
 def simulate(
     scenario: Scenario,
     workdir: str | Path,
@@ -250,7 +239,7 @@ def simulate(
         SCRIPT, [str(workdir / INPUT), str(workdir)], workdir, log=log, timeout=timeout
     )
     if outcome.returncode != 0:
-        reason = _log_reason(log) or f"yade exited with code {outcome.returncode}"
+        reason = failure_reason(log, outcome.returncode)
         raise SimulationFailed(
             f"YADE failed: {reason}\n--- {log} (tail) ---\n{_log_tail(log)}", log=str(log)
         )

@@ -1,0 +1,330 @@
+"""One two-body contact scenario inside YADE (``yade_scripts/contact.py SCENARIO.json WORKDIR``).
+
+SCENARIO.json is written by :mod:`comparison.yade.contact` (the
+resolved scenario plus the derived run numbers: output schedule, wall facets).
+Writes ``WORKDIR/<raw_output>`` (one row per output step: step, sphere states
+at that step, the contact force on each sphere, and diagnostics of YADE's
+Hertz–Mindlin interaction) and ``WORKDIR/<summary>`` (callback cost, wall
+time). Any error, or a non-finite value, ends the run with a non-zero code.
+
+Timing (YADE's leapfrog, see :mod:`comparison.yade.contact`): the recorder runs at step n
+between the cohesion callback and the NewtonIntegrator, so it sees x(n), the
+complete contact force F(n) computed from x(n), and v(n-1/2); it writes
+v(n) = v(n-1/2) + (F(n)/m + g) dt/2 (and omega likewise). At step 0 the
+initial velocity is v(0); after recording, the recorder sets the stored
+velocity to v(0) - a(0) dt/2, so that the integrator's v(1/2) = v(0) +
+a(0) dt/2 is velocity Verlet's (LIGGGHTS's) first half-step. At step 0 it also
+takes back the shear increment Mindlin made for a contact that exists at t = 0
+(:func:`_undo_first_shear_increment`).
+
+Private test hooks, keys of the document's ``run`` section that the backend
+never writes: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
+kinematics, a negative control) and ``liggghts_shear_history``
+(:class:`LiggghtsShearHistory`, a positive control).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from comparison.io import write_json_atomic
+from comparison.yade import engines as yc
+from comparison.yade.io import write_csv
+from comparison.yade.model import ContactModel
+
+BODY = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz")
+DIAG = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
+
+
+class Recorder:
+    """Writes one row every ``every`` steps; converts v(0) to v(-1/2) at step 0."""
+
+    def __init__(
+        self, sphere_ids: Sequence[int], every: int, dt: float, gravity: Sequence[float]
+    ) -> None:
+        from yade import Vector3
+
+        self.ids = list(sphere_ids)
+        self.every = int(every)
+        self.dt = float(dt)
+        self.g = Vector3(*gravity)
+        self.rows: list[list[Any]] = []
+
+    def __call__(self) -> None:
+        from yade import O
+
+        step = O.iter
+        if step == 0:
+            _undo_first_shear_increment()
+        if step % self.every == 0:
+            self.rows.append(self.row(step))
+        if step == 0:
+            for i in self.ids:
+                b = O.bodies[i]
+                st = b.state
+                st.vel = st.vel - (O.forces.f(i) / st.mass + self.g) * (0.5 * self.dt)
+                st.angVel = st.angVel - _div(O.forces.t(i), st.inertia) * (0.5 * self.dt)
+
+    def row(self, step: int) -> list[Any]:
+        """Step, then position, v, omega, force, torque of each sphere, then diagnostics."""
+        from yade import O
+
+        out: list[Any] = [step]
+        half = 0.0 if step == 0 else 0.5 * self.dt
+        for i in self.ids:
+            st = O.bodies[i].state
+            f = O.forces.f(i)
+            t = O.forces.t(i)
+            v = st.vel + (f / st.mass + self.g) * half
+            w = st.angVel + _div(t, st.inertia) * half
+            for vec in (st.pos, v, w, f, t):
+                out.extend((vec[0], vec[1], vec[2]))
+        out.extend(_diagnostics(self.ids[0]))
+        return out
+
+
+class LiggghtsShearHistory:
+    """Test hook: LIGGGHTS's tangential history in place of Mindlin's (a positive control).
+
+    ``tangential_model_history.h``: s += v_t dt with the normal part projected out,
+    elastic force k_t(δ_n)·s (secant), cap on the elastic part, rescaled with
+    s = F/k_t when sliding, tangential damping added while sticking. YADE's Mindlin
+    increments the force instead (tangent). Runs after the InteractionLoop and the
+    cohesion callback, keeps s per interaction, and replaces the shear force YADE
+    applied (force and torque at the contact point) by this one. The cap is YADE's,
+    tan(phi)·|F_n| of the interaction: exact with YADE's own cap and the callback's
+    "tan" mode, with the clipped normal force (``clip_normal_force: true``).
+    """
+
+    def __init__(self, beta: float) -> None:
+        self.beta = float(beta)
+        self.shear: dict[tuple[int, int], Any] = {}
+
+    def __call__(self) -> None:
+        from yade import O, Vector3
+
+        dt = O.dt
+        live = {}
+        for inter in O.interactions:
+            if not inter.isReal:
+                continue
+            key = (inter.id1, inter.id2)
+            geom, phys = inter.geom, inter.phys
+            n = geom.normal
+            inc = geom.shearInc  # (v2 - v1)_t dt at the contact point
+            s = self.shear.get(key)
+            if s is None:  # LIGGGHTS's step-0 force does not advance the history
+                s = Vector3(0, 0, 0) if O.iter == 0 else -inc
+            else:
+                s = s - inc
+            s = s - n * s.dot(n)
+            ks = phys.ks
+            elastic = s * ks  # YADE's sign: the force on id1 is -shearForce
+            cap = phys.normalForce.norm() * phys.tangensOfFrictionAngle
+            if elastic.norm() > cap:
+                elastic = elastic * (cap / elastic.norm())
+                s = elastic / ks
+                force = Vector3(elastic)
+                sliding = True
+            else:
+                m = [O.bodies[i].state.mass if O.bodies[i].dynamic else 0.0 for i in key]
+                mbar = m[0] * m[1] / (m[0] + m[1]) if min(m) > 0.0 else max(m)
+                force = elastic - inc * (2.0 * math.sqrt(mbar * ks) * self.beta / dt)
+                sliding = False
+            live[key] = s
+            change = Vector3(phys.shearForce) - force  # on id1: -shearForce -> -force
+            cp = geom.contactPoint
+            for body_id, sign in ((inter.id1, 1.0), (inter.id2, -1.0)):
+                O.forces.addF(body_id, change * sign)
+                O.forces.addT(body_id, (cp - O.bodies[body_id].state.pos).cross(change * sign))
+            phys.shearElastic = elastic
+            phys.shearForce = force
+            phys.isSliding = sliding
+        self.shear = live
+
+
+def _undo_first_shear_increment() -> None:
+    """At step 0: take back the shear increment YADE's Mindlin made (LIGGGHTS makes none).
+
+    A contact that exists at t = 0 gets its first elastic shear increment
+    -k_s(δ) v(0) dt in YADE's step 0; LIGGGHTS's setup force at step 0 does not
+    advance the shear history (its first increment, with v(1/2), comes at step
+    1, as YADE's second). So here, after YADE's InteractionLoop of step 0, the
+    elastic part is removed from the force and torque YADE applied (at the
+    contact point) and the shear history is zeroed: the damping part of the
+    force, the step-0 force LIGGGHTS applies, stays. A contact YADE slid at
+    step 0 (cap below |k_s v(0) dt|) is left alone.
+    """
+    from yade import O, Vector3
+
+    zero = Vector3(0, 0, 0)
+    for inter in O.interactions:
+        if not inter.isReal:
+            continue
+        p = inter.phys
+        if p.isSliding:
+            continue
+        se = Vector3(p.shearElastic)
+        cp = inter.geom.contactPoint
+        # YADE applied -shearForce on id1 and +shearForce on id2 at the contact point
+        for body_id, sign in ((inter.id1, 1.0), (inter.id2, -1.0)):
+            body = O.bodies[body_id]
+            O.forces.addF(body_id, se * sign)
+            O.forces.addT(body_id, (cp - body.state.pos).cross(se * sign))
+        p.shearForce = p.shearForce - se
+        p.shearElastic = zero
+        p.usElastic = zero
+        p.usTotal = zero
+
+
+def _div(a: Any, b: Any) -> Any:
+    """Component-wise a / b of two Vector3."""
+    from yade import Vector3
+
+    return Vector3(a[0] / b[0], a[1] / b[1], a[2] / b[2])
+
+
+def _diagnostics(body_id: int) -> list[Any]:
+    """YADE's Hertz–Mindlin state of sphere 1's contacts (one contact in these scenarios)."""
+    from yade import O, Vector3
+
+    inters = O.interactions.withBody(body_id)
+    fn = 0.0
+    se = Vector3(0, 0, 0)
+    sf = Vector3(0, 0, 0)
+    sliding = 0
+    for inter in inters:
+        p = inter.phys
+        fn += p.normalForce.norm()
+        se += p.shearElastic
+        sf += p.shearForce
+        sliding = max(sliding, int(p.isSliding))
+    return [len(inters), fn, se.norm(), sf.norm(), sliding]
+
+
+def main(argv: list[str]) -> None:
+    """Run the scenario of ``argv`` = [script, SCENARIO.json, WORKDIR]; write its output."""
+    from yade import O, PyRunner, Vector3, utils
+
+    import __main__
+
+    if len(argv) != 3:
+        raise SystemExit("usage: yade -n -x contact.py SCENARIO.json WORKDIR")
+    cfg = json.loads(Path(argv[1]).read_text())
+    workdir = Path(argv[2])
+    sc = cfg["scenario"]
+    run = cfg["run"]
+    model = ContactModel(
+        law=sc["law"],
+        cohesion_energy_density=sc["cohesion_energy_density"],
+        friction=sc["friction"],
+        restitution=sc["restitution"],
+        friction_cap=sc["friction_cap"],
+        wall_cohesion=run["wall_cohesion"],
+        unclip_normal=run["unclip_normal"],
+        callback_cap=run["callback_cap"],
+        # private test hook: the callback's LIGGGHTS shear history (the compaction
+        # jobs' yade_secant_shear); not in the scenario schema
+        secant_shear=bool(run.get("secant_shear", False)),
+    )
+    mats = {}
+
+    def material(name: str, wall: bool) -> Any:
+        key = (name, wall)
+        if key not in mats:
+            m = sc["materials"][name]
+            mat = yc.frict_mat(
+                model,
+                m["young"],
+                m["poisson"],
+                m["density"],
+                wall=wall,
+                label=f"{name}-{'wall' if wall else 'particle'}",
+            )
+            O.materials.append(mat)
+            mats[key] = mat
+        return mats[key]
+
+    spheres = [b for b in sc["bodies"] if b["shape"] == "sphere"]
+    ids = []
+    for b in spheres:
+        body = utils.sphere(
+            tuple(b["position"]), b["radius"], material=material(b["material"], False)
+        )
+        body.state.vel = Vector3(*b["velocity"])
+        body.state.angVel = Vector3(*b["angular_velocity"])
+        ids.append(O.bodies.append(body))
+    facet_ids = []
+    wall = run["wall"]
+    if wall is not None:
+        wmat = material(sc["bodies"][1]["material"], True)
+        verts = wall["vertices"]
+        for face in wall["faces"]:
+            tri = [tuple(verts[k]) for k in face]
+            facet_ids.append(O.bodies.append(utils.facet(tri, fixed=True, material=wmat)))
+
+    recorder = Recorder(ids, run["every"], sc["dt"], sc["gravity"])
+    __main__._contact_recorder = recorder
+    extra = [PyRunner(command="_contact_recorder()", iterPeriod=1, initRun=True, label="recorder")]
+    if run.get("liggghts_shear_history"):  # private test hook, not in the scenario schema
+        __main__._contact_shear = LiggghtsShearHistory(model.beta)
+        extra.insert(0, PyRunner(command="_contact_shear()", iterPeriod=1, initRun=True))
+    engines, callback = yc.install(
+        model,
+        [b["radius"] for b in spheres],
+        facet_ids=facet_ids,
+        gravity=sc["gravity"],
+        extra_engines=extra,
+    )
+    # private test hook (the agreement tests' negative control): YADE's default sphere-sphere
+    # kinematics instead of LIGGGHTS's; not in the scenario schema
+    ratcheting = run.get("avoid_granular_ratcheting")
+    if ratcheting is not None:
+        loop = next(e for e in engines if type(e).__name__ == "InteractionLoop")
+        for functor in loop.geomDispatcher.functors:
+            if type(functor).__name__ == "Ig2_Sphere_Sphere_ScGeom":
+                functor.avoidGranularRatcheting = bool(ratcheting)
+    O.engines = engines
+    O.dt = sc["dt"]
+    steps = int(run["steps"])
+    t0 = time.perf_counter()
+    O.run(steps + 1, True)  # the row of step `steps` is written during that step
+    wall_time = time.perf_counter() - t0
+
+    header = ["step"]
+    for k in range(1, len(ids) + 1):
+        header.extend(f"{c}{k}" for c in BODY)
+    header.extend(DIAG)
+    bad = [r[0] for r in recorder.rows if not all(math.isfinite(v) for v in r)]
+    write_csv(workdir / run["raw_output"], header, recorder.rows)
+    if bad:
+        raise RuntimeError(
+            f"non-finite value in the YADE history from step {bad[0]} "
+            f"(t = {bad[0] * sc['dt']!r} s): diverged (timestep too large, or bodies "
+            "starting on top of each other?)"
+        )
+    summary = {
+        "ok": True,
+        "steps": steps,
+        "rows": len(recorder.rows),
+        "wall_time": wall_time,
+        "engines": [type(e).__name__ for e in O.engines],
+        "model": model.describe(),
+        "materials": {
+            f"{k[0]}-{'wall' if k[1] else 'particle'}": {
+                "young": m.young,
+                "poisson": m.poisson,
+                "density": m.density,
+                "frictionAngle": m.frictionAngle,
+            }
+            for k, m in mats.items()
+        },
+        "callback": callback.stats() if callback is not None else None,
+        "facets": len(facet_ids),
+    }
+    write_json_atomic(workdir / run["summary"], summary)
