@@ -2,7 +2,7 @@
 for a mode and a settled step, in the shape the deck and the parsers use.
 
 Every step number comes from ``setup.json``'s ``derived.step_plan``
-(:func:`comparison.inputs.stepplan.step_plan_of`), which ``yade_scripts/compaction.py``
+(:func:`comparison.inputs.stepplan.step_plan_of`), which :mod:`comparison.yade.plan`
 executes too; nothing is rounded here.
 """
 
