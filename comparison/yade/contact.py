@@ -58,9 +58,10 @@ from comparison.config.schema import to_plain
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
-from comparison.io import write_text_atomic
+from comparison.io import write_json_atomic
 from comparison.liggghts import deck as lr
 from comparison.simulators import YADE_SCRIPTS, run_yade
+from comparison.yade.contact_scene import DIAGNOSTICS  # noqa: F401  (the raw output's)
 from comparison.yade.exits import failure_reason
 from comparison.yade.io import LOG_FILE
 
@@ -69,8 +70,6 @@ INPUT = "scenario.json"
 RAW = "yade_contact.csv"
 SUMMARY = "yade_summary.json"
 LOG = LOG_FILE
-#: Diagnostic columns of the raw output that the frame keeps.
-DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
 
 
 def wall_square(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +230,7 @@ def simulate(
         wall_cohesion=wall_cohesion,
         callback_cap=callback_cap,
     )
-    write_text_atomic(workdir / INPUT, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    write_json_atomic(workdir / INPUT, doc)
     for name in (RAW, SUMMARY):
         (workdir / name).unlink(missing_ok=True)
     log = workdir / LOG

@@ -37,8 +37,10 @@ from comparison.yade import engines as yc
 from comparison.yade.io import write_csv
 from comparison.yade.model import ContactModel
 
+#: Columns of each sphere in a raw row (suffixed 1, 2), then the diagnostics of sphere 1's
+#: contacts (YADE's Hertz–Mindlin state).
 BODY = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz")
-DIAG = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
+DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
 
 
 class Recorder:
@@ -299,7 +301,7 @@ def main(argv: list[str]) -> None:
     header = ["step"]
     for k in range(1, len(ids) + 1):
         header.extend(f"{c}{k}" for c in BODY)
-    header.extend(DIAG)
+    header.extend(DIAGNOSTICS)
     bad = [r[0] for r in recorder.rows if not all(math.isfinite(v) for v in r)]
     write_csv(workdir / run["raw_output"], header, recorder.rows)
     if bad:
