@@ -2,7 +2,7 @@
 for a mode and a settled step, in the shape the deck and the parsers use.
 
 Every step number comes from ``setup.json``'s ``derived.step_plan``
-(:func:`comparison.inputs.stepplan.step_plan_of`), which ``yade_scripts/compaction.py``
+(:func:`comparison.inputs.stepplan.step_plan_of`), which :mod:`comparison.yade.plan`
 executes too; nothing is rounded here.
 """
 
@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from comparison.config.errors import InputError
+from comparison.formats import MODES
 from comparison.inputs.schedule import SettlingPlan
-from comparison.inputs.stepplan import MODES, StepPlanError, step_plan_of
+from comparison.inputs.stepplan import StepPlanError, step_plan_of
 
 
 @dataclass(frozen=True)
