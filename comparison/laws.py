@@ -358,7 +358,7 @@ def rayleigh_time_strict(radii: Any, material_names: Iterable[str],
 
     This is the bound LIGGGHTS's ``fix check/timestep/gran`` applies; a timestep
     above it is rejected. ``materials``: name -> an object with ``density``,
-    ``shear_modulus`` and ``poisson`` (:class:`comparison.config.study.Material`).
+    ``shear_modulus`` and ``poisson`` (:class:`comparison.config.sections.Material`).
     """
     r = float(min(radii))
     return min(

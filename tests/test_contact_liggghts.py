@@ -29,7 +29,7 @@ import pytest
 
 from comparison import laws
 from comparison.config.errors import ReadError, SimulationFailed
-from comparison.config.study import Material
+from comparison.config.sections import Material
 from comparison.contact.layout import wall_square
 from comparison.contact.runner import COLUMNS, expected_columns, run_contact
 from comparison.contact.scenario import (

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparison.config.study import Margins
+from comparison.config.sections import Margins
 from comparison.report.data import FACTORS, single_simulator_levels
 from comparison.report.figures import figure_factor, figure_models
 from comparison.report.findings import paper_findings

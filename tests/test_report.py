@@ -18,7 +18,8 @@ from conftest import STUDY
 
 from comparison import jobs as J
 from comparison.campaigns.aggregate import collect
-from comparison.config.study import Margins, load_study
+from comparison.config.sections import Margins
+from comparison.config.study import load_study
 from comparison.report import write_report as report
 from comparison.report.data import ok_jobs
 from comparison.report.findings import paper_findings

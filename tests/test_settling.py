@@ -21,7 +21,8 @@ from tiny import tiny_study
 from comparison import jobs as J
 from comparison.backends import RunOptions, load_setup, run_job, settle_key
 from comparison.config.errors import InputError
-from comparison.config.study import REST_KINETIC_ENERGY_RATIO, load_study
+from comparison.config.sections import REST_KINETIC_ENERGY_RATIO
+from comparison.config.study import load_study
 from comparison.inputs.schedule import (
     SettlingPlan,
     punch_schedule,

@@ -1,3 +1,4 @@
-"""The study file: its schema (keys, types, defaults, units), loading and validation, located
-input errors.
+"""The study file: located YAML (located), schema fields and their checks (fields), conversion
+to frozen dataclasses and back (schema), the study's sections (sections), the whole study and
+its checks across sections (study), graded input errors (errors).
 """

@@ -1,15 +1,17 @@
-"""Typed, validated loading of YAML into frozen dataclasses.
+"""Typed, validated conversion of loaded YAML into frozen dataclasses, and back.
 
-YAML is read with the safe loader; every value remembers the line it came
-from, so an error names ``file:line``, the dotted key and what is allowed.
-
-A schema is a frozen dataclass whose fields carry metadata made by :func:`spec`:
-a documentation string, a unit and an optional check (see :func:`positive`,
-:func:`in_range`, ...). Supported field types: ``bool``, ``int``, ``float``,
+A schema is a frozen dataclass whose fields carry metadata made by
+:func:`comparison.config.fields.spec`: a documentation string, a unit and an optional
+check. :func:`load` reads a file (:func:`comparison.config.located.load_yaml`) and
+:func:`build` converts it. Supported field types: ``bool``, ``int``, ``float``,
 ``str``, ``Literal[...]``, ``X | None``, ``list[X]``, ``tuple[X, ...]``,
 fixed-length ``tuple[X, Y, Z]``, ``dict[str, X]`` and nested schema
 dataclasses. Unknown keys, missing keys and wrong types are errors; nothing is
 filled in silently except a field's declared default.
+
+Back to plain data: :func:`to_plain` (what a job's ``setup.json`` holds),
+:func:`with_defaults` (plain data written before a key existed, resolved with the
+key's declared default on read) and :func:`describe` (the key reference).
 """
 
 from __future__ import annotations
@@ -18,15 +20,13 @@ import dataclasses
 import math
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from comparison.config.errors import InputError
+from comparison.config.located import Located, load_yaml
 
-Check = Callable[[Any], str | None]
 #: A 3-vector in a schema (a YAML list of three numbers).
 Vector = tuple[float, float, float]
 
@@ -42,207 +42,6 @@ class FrozenDict(dict):
 
     __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _readonly  # type: ignore[assignment]
 
-
-class Located:
-    """A loaded YAML document with the line of every key path."""
-
-    def __init__(self, data: Any, lines: dict[tuple[Any, ...], int], file: str) -> None:
-        self.data = data
-        self.lines = lines
-        self.file = file
-
-    def line(self, path: tuple[Any, ...]) -> int | None:
-        """Line of ``path`` or of its nearest ancestor."""
-        while path:
-            if path in self.lines:
-                return self.lines[path]
-            path = path[:-1]
-        return self.lines.get((), None)
-
-    def error(self, path: tuple[Any, ...], message: str, fix: str | None = None) -> InputError:
-        """An :class:`InputError` located at ``path``."""
-        return InputError(
-            message, file=self.file, key=dotted(path) or None, line=self.line(path), fix=fix
-        )
-
-
-def dotted(path: tuple[Any, ...]) -> str:
-    """``('setups', 3, 'tolerance')`` -> ``'setups[3].tolerance'``."""
-    out = ""
-    for part in path:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += ("." if out else "") + str(part)
-    return out
-
-
-def _construct(node: yaml.Node, path: tuple[Any, ...], lines: dict, file: str) -> Any:
-    lines[path] = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        out: dict[Any, Any] = {}
-        for key_node, value_node in node.value:
-            if not isinstance(key_node, yaml.ScalarNode):
-                raise InputError("mapping keys must be plain scalars", file=file,
-                                 line=key_node.start_mark.line + 1)
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                raise InputError("YAML merge keys (<<) are not supported", file=file,
-                                 line=key_node.start_mark.line + 1, fix="write the keys out")
-            key = yaml.SafeLoader.construct_scalar(_LOADER, key_node)
-            key = _resolve_scalar(key_node, key, file)
-            if key in out:
-                raise InputError(f"duplicate key {key!r}", file=file,
-                                 key=dotted((*path, key)), line=key_node.start_mark.line + 1,
-                                 fix="keep one of them")
-            out[key] = _construct(value_node, (*path, key), lines, file)
-            lines[(*path, key)] = key_node.start_mark.line + 1
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, (*path, i), lines, file) for i, v in enumerate(node.value)]
-    value = yaml.SafeLoader.construct_scalar(_LOADER, node)
-    return _resolve_scalar(node, value, file)
-
-
-class _Loader(yaml.SafeLoader):
-    pass
-
-
-_LOADER = _Loader("")
-
-
-def _resolve_scalar(node: yaml.ScalarNode, raw: str, file: str | None = None) -> Any:
-    constructor = _LOADER.yaml_constructors.get(node.tag)
-    if constructor is None:
-        raise InputError(f"unsupported YAML tag {node.tag}", file=file,
-                         line=node.start_mark.line + 1, fix="remove the tag: plain values only")
-    value = constructor(_LOADER, node)
-    # YAML 1.1 reads "1e-5" (no dot) as a string; accept it as a float.
-    if isinstance(value, str) and node.style is None:
-        try:
-            f = float(value)
-        except ValueError:
-            return value
-        if any(c in value for c in "eE") and math.isfinite(f):
-            return f
-    return value
-
-
-def load_yaml(path: str | Path) -> Located:
-    """Read a YAML file safely, recording the line of every key."""
-    path = Path(path)
-    file = str(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputError("file not found", file=file, fix="check the path") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"cannot read file: {err}", file=file) from None
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        problem = getattr(err, "problem", None) or str(err)
-        raise InputError(f"not valid YAML: {problem}", file=file, line=line,
-                         fix="fix the YAML syntax") from None
-    if node is None:
-        raise InputError("file is empty", file=file, fix="write the configuration")
-    lines: dict[tuple[Any, ...], int] = {}
-    data = _construct(node, (), lines, file)
-    return Located(data, lines, file)
-
-
-# ---------------------------------------------------------------- field specs
-
-
-def spec(
-    doc: str,
-    *,
-    unit: str = "",
-    check: Check | None = None,
-    default: Any = dataclasses.MISSING,
-    default_factory: Any = dataclasses.MISSING,
-) -> Any:
-    """A dataclass field with documentation, unit and validation."""
-    meta = {"doc": doc, "unit": unit, "check": check}
-    if default is not dataclasses.MISSING:
-        return dataclasses.field(default=default, metadata=meta)
-    if default_factory is not dataclasses.MISSING:
-        return dataclasses.field(default_factory=default_factory, metadata=meta)
-    return dataclasses.field(metadata=meta)
-
-
-def positive(value: Any) -> str | None:
-    """Check: every number in ``value`` is > 0."""
-    for v in _numbers(value):
-        if not v > 0:
-            return f"must be > 0 (got {v!r})"
-    return None
-
-
-def non_negative(value: Any) -> str | None:
-    """Check: every number in ``value`` is >= 0."""
-    for v in _numbers(value):
-        if not v >= 0:
-            return f"must be >= 0 (got {v!r})"
-    return None
-
-
-def in_range(lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False) -> Check:
-    """Check: ``lo <= value <= hi`` (bounds optionally open)."""
-
-    def check(value: Any) -> str | None:
-        for v in _numbers(value):
-            ok_lo = v > lo if lo_open else v >= lo
-            ok_hi = v < hi if hi_open else v <= hi
-            if not (ok_lo and ok_hi):
-                lb = "(" if lo_open else "["
-                hb = ")" if hi_open else "]"
-                return f"must be in {lb}{lo:g}, {hi:g}{hb} (got {v!r})"
-        return None
-
-    return check
-
-
-def non_empty(value: Any) -> str | None:
-    """Check: a list or mapping with at least one entry."""
-    return None if len(value) > 0 else "must not be empty"
-
-
-def unique(value: Any) -> str | None:
-    """Check: a list without repeated entries."""
-    seen = set()
-    for v in value:
-        if v in seen:
-            return f"must not repeat entries (got {v!r} twice)"
-        seen.add(v)
-    return None
-
-
-def all_of(*checks: Check) -> Check:
-    """Check: every check passes (first failure reported)."""
-
-    def check(value: Any) -> str | None:
-        for c in checks:
-            msg = c(value)
-            if msg:
-                return msg
-        return None
-
-    return check
-
-
-def _numbers(value: Any) -> list[float]:
-    if isinstance(value, int | float) and not isinstance(value, bool):
-        return [value]
-    if isinstance(value, list | tuple):
-        return [x for v in value for x in _numbers(v)]
-    if isinstance(value, dict):
-        return [x for v in value.values() for x in _numbers(v)]
-    return []
-
-
-# ---------------------------------------------------------------- conversion
 
 
 def type_name(tp: Any) -> str:
@@ -430,6 +229,24 @@ def to_plain(obj: Any) -> Any:
     if isinstance(obj, list | tuple):
         return [to_plain(v) for v in obj]
     return obj
+
+
+def with_defaults(cls: type, data: Mapping[str, Any]) -> dict[str, Any]:
+    """Plain data of schema ``cls`` (as :func:`to_plain` wrote it) with the declared
+    default of every key it lacks, as plain data; the keys it has are left as they are.
+
+    A record written before a key existed (a job's ``setup.json``) is read as the
+    schema's default says it ran; the record itself is not changed.
+    """
+    out = dict(data)
+    for f in dataclasses.fields(cls):
+        if not f.init or f.name in out:
+            continue
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = to_plain(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            out[f.name] = to_plain(f.default_factory())
+    return out
 
 
 def describe(cls: type, indent: int = 0) -> str:

@@ -10,17 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from comparison.config.schema import (
-    Located,
-    Vector,
-    in_range,
-    load,
-    non_empty,
-    non_negative,
-    positive,
-    spec,
-)
-from comparison.config.study import Material  # one material type for studies and scenarios
+from comparison.config.fields import in_range, non_empty, non_negative, positive, spec
+from comparison.config.located import Located
+from comparison.config.schema import Vector, load
+from comparison.config.sections import Material  # one material type for studies and scenarios
 from comparison.laws import CapName, LawName
 
 

@@ -28,7 +28,8 @@ import numpy as np
 from comparison.laws import rayleigh_time
 
 if TYPE_CHECKING:
-    from comparison.config.study import PSD, Study
+    from comparison.config.sections import PSD
+    from comparison.config.study import Study
 
 
 def largest_remainder(weights: np.ndarray, total: int) -> np.ndarray:

@@ -18,7 +18,7 @@ import pandas as pd
 
 from comparison.campaigns.aggregate import collect
 from comparison.campaigns.campaign import campaign_study
-from comparison.config.study import Margins
+from comparison.config.sections import Margins
 from comparison.io import write_text_atomic
 from comparison.report import figures, page
 from comparison.report.data import FACTORS, REPORT_DIR, ok_jobs, single_simulator_levels

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison.config.study import Margins
+from comparison.config.sections import Margins
 from comparison.report.data import law_order
 
 #: The metrics tested for equivalence.
