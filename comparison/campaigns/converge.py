@@ -38,7 +38,7 @@ from comparison.config.errors import InputError
 from comparison.inputs.schedule import steps
 from comparison.inputs.stepplan import with_step_plan
 from comparison.io import content_id, write_json_atomic, write_text_atomic
-from comparison.jobs import PARTICLE_FILE, SETUP_FILE, STL_FILES
+from comparison.layout import PARTICLE_FILE, SETUP_FILE, STL_FILES
 from comparison.measure import results
 
 CONVERGE_DIR = "_converge"

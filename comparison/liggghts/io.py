@@ -26,7 +26,7 @@ import pandas as pd
 from comparison.backends import RunOptions
 from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS
-from comparison.jobs import PARTICLE_FILE
+from comparison.layout import PARTICLE_FILE
 from comparison.liggghts.deck import Atom
 from comparison.liggghts.plan import Plan
 from comparison.measure import results

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from comparison.config.errors import InputError
-from comparison.jobs import STL_FILES
+from comparison.layout import STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import (
     SETTLED_DUMP,

@@ -74,7 +74,7 @@ from comparison.backends import load_setup
 from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.formats import SETTLED_COLUMNS, SNAPSHOT_COLUMNS
 from comparison.io import write_json_atomic, write_text_atomic
-from comparison.jobs import PARTICLE_FILE, STL_FILES
+from comparison.layout import PARTICLE_FILE, STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.plan import plan
