@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
 
 from comparison.config.errors import InputError, ReadError, SimulationFailed
+from comparison.config.sections import spec_process
 from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
 from comparison.measure import results
@@ -179,7 +180,7 @@ def provenance(setup: dict[str, Any], options: RunOptions, started: float,
         "host": socket.gethostname(),
         "threads": options.threads,
         "mode": options.mode,
-        "creation": setup["spec"]["process"].get("creation", "per-simulator"),
+        "creation": spec_process(setup["spec"])["creation"],
         "started": _iso(started),
         "finished": _iso(finished),
     }
@@ -212,13 +213,11 @@ def _settled_start(jobdir: Path, setup: dict[str, Any],
     """Options for the job's own run, settling the bed first where the protocol says so."""
     if options.mode != "full":
         return options, {}
-    process = setup["spec"]["process"]
-    creation = process.get("creation", "per-simulator")
-    settling_cohesion = process.get("settling_cohesion", True)
-    if creation == "per-simulator" and settling_cohesion:
+    process = spec_process(setup["spec"])
+    if process["creation"] == "per-simulator" and process["settling_cohesion"]:
         return options, {}
-    if creation == "shared":
-        settle_sim = process.get("settle_simulator", "liggghts")
+    if process["creation"] == "shared":
+        settle_sim = process["settle_simulator"]
         settle_dir = jobdir.parent / SHARED_SETTLE_DIR / settle_key(setup)
     else:
         settle_sim = setup["spec"]["simulator"]
@@ -232,7 +231,7 @@ def _settled_start(jobdir: Path, setup: dict[str, Any],
 def settle_spec(setup: dict[str, Any], simulator: str) -> dict[str, Any]:
     """The spec of the settling run: what the bed depends on, nothing else."""
     spec = dict(setup["spec"])
-    if not spec["process"].get("settling_cohesion", True):
+    if not spec_process(spec)["settling_cohesion"]:
         spec["law"], spec["friction_cap"] = "none", "hertz"
     spec["simulator"] = simulator
     for label in ("setup_id", "punch_speed"):
@@ -242,9 +241,7 @@ def settle_spec(setup: dict[str, Any], simulator: str) -> dict[str, Any]:
 
 def settle_key(setup: dict[str, Any]) -> str:
     """Content hash of the shared settling run."""
-    process = setup["spec"]["process"]
-    spec = settle_spec(setup, process.get("settle_simulator", "liggghts"))
-    return content_id(spec)
+    return content_id(settle_spec(setup, spec_process(setup["spec"])["settle_simulator"]))
 
 
 def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator: str,

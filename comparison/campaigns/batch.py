@@ -311,8 +311,8 @@ def collect(jobdir: Path) -> dict[str, Any]:
         info.update(
             wall_time=run["loop_wall_time"],
             n_steps=run["n_steps"],
-            threads=run.get("threads"),
-            mode=run.get("mode", "full"),
+            threads=run["threads"],
+            mode=run["mode"],
         )
         backends.check_escapes(jobdir, setup)
         res = results.measure(jobdir, setup, info)

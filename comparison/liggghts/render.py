@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from comparison.config.errors import InputError
+from comparison.config.sections import spec_process
 from comparison.layout import STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import (
@@ -62,11 +63,13 @@ def _settling_cohesion(spec: dict[str, Any], mode: str) -> bool:
     """Whether the law acts while the bed settles (``process.settling_cohesion``).
 
     Setups prepared before the key existed settled with cohesion (the paper's
-    process). Without it, :func:`comparison.backends.run_job` settles the bed in a
-    separate ``settle`` run and compacts ``from_settled``; a ``full`` run cannot
-    follow that protocol and is refused.
+    process): the schema's default, resolved on read
+    (:func:`comparison.config.sections.spec_process`). Without it,
+    :func:`comparison.backends.run_job` settles the bed in a separate ``settle`` run
+    and compacts ``from_settled``; a ``full`` run cannot follow that protocol and is
+    refused.
     """
-    on = bool(spec["process"].get("settling_cohesion", True))
+    on = bool(spec_process(spec)["settling_cohesion"])
     if not on and mode == "full":
         raise InputError(
             "process.settling_cohesion is false: the bed settles without "
