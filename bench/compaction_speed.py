@@ -185,7 +185,7 @@ def run_yade_stl(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
         }
         return results.measure(jobdir, setup, info)
     except (SimulationFailed, ReadError, ValueError, KeyError, OSError) as err:
-        return {"status": "failed", "failure_reason": str(err)}
+        return results.failed_results(jobdir, setup, str(err))
 
 
 def main(argv: list[str] | None = None) -> int:

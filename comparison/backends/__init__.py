@@ -28,7 +28,6 @@ import fcntl
 import functools
 import importlib
 import json
-import math
 import shutil
 import socket
 import subprocess
@@ -155,10 +154,10 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
         check_escapes(jobdir, setup)
         res = results.measure(jobdir, setup, info)
     except SimulationFailed as err:
-        res = _failure(jobdir, setup, err.reason, info, err.log)
+        res = results.failed_results(jobdir, setup, err.reason, info=info, log=err.log)
     except (ReadError, ValueError, KeyError, OSError) as err:
-        res = _failure(jobdir, setup, f"unusable output: {type(err).__name__}: {err}", info,
-                       None)
+        res = results.failed_results(jobdir, setup,
+                                     f"unusable output: {type(err).__name__}: {err}", info=info)
     # what the backend reports (the mode it really ran, its threads) wins
     res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
                 if res.get(k) is None})
@@ -285,28 +284,3 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
         write_json_atomic(status_file, {"status": "ok", "simulator": simulator,
                                         "wall_time": seconds, "settling": record})
         return state, seconds
-
-
-def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, Any],
-             log: str | None) -> dict[str, Any]:
-    spec = setup["spec"]
-    extra = {k: v for k, v in info.items() if isinstance(v, str | int | float)}
-    res = results.failed_results(setup["job_id"], spec["simulator"], spec["law"], reason,
-                                 friction_cap=spec["friction_cap"], **extra)
-    from comparison.campaigns.aggregate import (
-        stability_of,  # whether it went unstable before failing
-    )
-
-    res.update(stability_of(jobdir, setup))
-    try:
-        res.update(results.settling_results(results.read_settling(jobdir)))
-    except (OSError, ValueError):
-        pass  # no usable settling record: the keys stay None
-    if log:
-        res["log"] = str(Path(log).relative_to(jobdir)) if Path(log).is_relative_to(jobdir) \
-            else str(log)
-    for key in ("wall_time", "n_steps"):
-        value = info.get(key)
-        if isinstance(value, float) and not math.isfinite(value):
-            res[key] = None
-    return res

@@ -17,7 +17,7 @@ import pandas as pd
 
 from comparison.io import write_text_atomic
 from comparison.layout import SETUP_FILE
-from comparison.measure import results, stability
+from comparison.measure import results
 
 TABLE_FILE = "results.csv"
 #: Columns taken from setup.json (definition and derived numbers).
@@ -60,25 +60,9 @@ def job_row(jobdir: Path) -> dict[str, Any] | None:
         res = None
     if res:
         if res.get("status") == "ok" and "stable" not in res:
-            res = {**res, **stability_of(jobdir, setup)}  # a job finished before the keys
+            res = {**res, **results.stability_of(jobdir, setup)}  # a job finished before the keys
         row.update({k: res.get(k) for k in MEASURED})
     return row
-
-
-def stability_of(jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
-    """The stability keys of a finished job, evaluated from its timeseries (None if absent)."""
-    raw = jobdir / results.RAW_DIR / results.RAW_TIMESERIES
-    try:
-        setup = results.settled_setup(jobdir, setup)  # stages after the real settling
-    except (OSError, ValueError, KeyError):
-        pass
-    for path in (raw, jobdir / results.TIMESERIES_FILE):  # raw: exact, as measure reads it
-        try:
-            return stability.of_timeseries(pd.read_csv(path), setup).as_dict()
-        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, KeyError,
-                ValueError, StopIteration):
-            continue  # no usable series here: the keys stay None
-    return dict.fromkeys(stability.RESULT_KEYS)
 
 
 def collect(out: Path, *, write: bool = True) -> pd.DataFrame:

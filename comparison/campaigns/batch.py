@@ -317,21 +317,10 @@ def collect(jobdir: Path) -> dict[str, Any]:
         backends.check_escapes(jobdir, setup)
         res = results.measure(jobdir, setup, info)
     except SimulationFailed as err:
-        res = results.failed_results(
-            setup["job_id"],
-            "yade",
-            setup["spec"]["law"],
-            err.reason,
-            friction_cap=setup["spec"]["friction_cap"],
-            log=err.log,
-        )
+        res = results.failed_results(jobdir, setup, err.reason, info=info, log=err.log)
     except (ReadError, ValueError, KeyError, OSError) as err:
         res = results.failed_results(
-            setup["job_id"],
-            "yade",
-            setup["spec"]["law"],
-            f"unusable output: {type(err).__name__}: {err}",
-            friction_cap=setup["spec"]["friction_cap"],
+            jobdir, setup, f"unusable output: {type(err).__name__}: {err}", info=info
         )
     write_results(jobdir, res)
     return res

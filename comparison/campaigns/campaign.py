@@ -270,12 +270,9 @@ def _record_crash(jobdir: Path, err: BaseException) -> None:
     from comparison.backends import load_setup
     from comparison.campaigns.integrity import write_results
 
+    reason = f"worker crashed: {type(err).__name__}: {err}"
     try:
-        setup = load_setup(jobdir)
-        spec = setup["spec"]
-        res = results.failed_results(setup["job_id"], spec["simulator"], spec["law"],
-                                     f"worker crashed: {type(err).__name__}: {err}")
-    except Exception:
-        res = results.failed_results(jobdir.name, "unknown", "unknown",
-                                     f"worker crashed: {type(err).__name__}: {err}")
+        res = results.failed_results(jobdir, load_setup(jobdir), reason)
+    except Exception:  # no usable setup.json: the record names the directory
+        res = results.failed_results(jobdir, None, reason)
     write_results(jobdir, res)

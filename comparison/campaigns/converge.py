@@ -105,14 +105,12 @@ def prepare_level(jobdir: Path, out: Path, factor: int) -> Path:
 
 def _results(jobdir: Path) -> dict[str, Any] | None:
     """A finished job's results (stability evaluated if they predate it), else None."""
-    from comparison.campaigns.aggregate import stability_of
-
     try:
         res = json.loads((Path(jobdir) / results.RESULTS_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         return None
     if res.get("status") == "ok" and "stable" not in res:
-        res = {**res, **stability_of(Path(jobdir), load_setup(jobdir))}
+        res = {**res, **results.stability_of(Path(jobdir), load_setup(jobdir))}
     return res
 
 
