@@ -14,7 +14,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="forces of one frozen state in both simulators, and their differences",
         description="Compute one step of contact forces of one state (the job's snapshot "
         "at the gap, or --state FILE) in YADE and in LIGGGHTS, nothing moving, and write "
-        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/measure/frozen.py). Exit 0 "
+        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/measure/frozen/). Exit 0 "
         "when every difference is within issue 8's tolerances, 1 when not (or a simulator "
         "failed), 2 on bad input.",
     )
@@ -34,8 +34,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--histories",
         action="store_true",
-        help="run HISTORY_STEPS (comparison/measure/frozen.py) frozen steps: each contact builds "
-        "a tangential history at its "
+        help="run HISTORY_STEPS (comparison/measure/frozen/command.py) frozen steps: each "
+        "contact builds a tangential history at its "
         "frozen relative velocity (histories cannot be given to LIGGGHTS 3.8)",
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")

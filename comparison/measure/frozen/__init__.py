@@ -1,0 +1,54 @@
+"""Frozen-state force parity: one state, one step of forces in both codes, the differences.
+
+``cohesion-study frozen`` (:mod:`~comparison.measure.frozen.command`); the state it
+evaluates (:mod:`~comparison.measure.frozen.state`); each code's frozen run
+(:mod:`~comparison.measure.frozen.runs`); what is compared, against which tolerances
+(:mod:`~comparison.measure.frozen.parity`). The names below are the package's face, with
+the columns of the state it reads (:data:`comparison.formats.SETTLED_COLUMNS`).
+"""
+
+from comparison.formats import SETTLED_COLUMNS
+from comparison.measure.frozen.command import (
+    FROZEN_JSON,
+    HISTORY_STEPS,
+    PARTICLES_CSV,
+    Options,
+    run,
+)
+from comparison.measure.frozen.parity import (
+    FORCE_COLUMNS,
+    TOLERANCES,
+    ContactScale,
+    compare,
+    mean_contact_force,
+    radial_die_force,
+)
+from comparison.measure.frozen.runs import liggghts_files
+from comparison.measure.frozen.state import (
+    check_gap,
+    frozen_state,
+    read_state,
+    snapshot_state,
+    state_csv,
+)
+
+__all__ = [
+    "FORCE_COLUMNS",
+    "FROZEN_JSON",
+    "HISTORY_STEPS",
+    "PARTICLES_CSV",
+    "SETTLED_COLUMNS",
+    "TOLERANCES",
+    "ContactScale",
+    "Options",
+    "check_gap",
+    "compare",
+    "frozen_state",
+    "liggghts_files",
+    "mean_contact_force",
+    "radial_die_force",
+    "read_state",
+    "run",
+    "snapshot_state",
+    "state_csv",
+]

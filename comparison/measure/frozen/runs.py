@@ -1,0 +1,158 @@
+"""Each code's frozen run: the LIGGGHTS compaction deck without integration, and
+``yade_scripts/frozen.py``; both leave the forces of the state by particle id.
+
+Why histories are built in place and not transferred: LIGGGHTS 3.8 has no input
+command that sets a contact's shear history. ``fix contacthistory`` (and
+``contacthistory/mesh`` for walls) fills it only from the pair/wall force loop or
+from a binary restart file (``fix_contact_history.cpp``: ``restart_peratom = 1``,
+``unpack_restart``); the ``set`` command knows no history. It can be read out:
+``compute pair/gran/local id force history`` with ``dump local`` gives id1, id2, a
+periodic flag, the force and the three shear-displacement components per pair
+(checked; ``wall/gran/local`` does the same per mesh triangle). A history taken from a
+run could therefore go LIGGGHTS → YADE only (``MindlinPhys.shearElastic = −k_t·shear``
+after a first vanishing step has created YADE's interactions, the punch triangles'
+histories summed onto YADE's one punch facet), with LIGGGHTS evaluated inside the run
+that made the history (the job's deck cut at the snapshot step); the reverse needs a
+restart file written by hand or a LIGGGHTS built with a fix that sets histories.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from comparison import simulators
+from comparison.config.errors import ReadError, SimulationFailed
+from comparison.layout import STL_FILES
+from comparison.liggghts import deck as lr
+from comparison.liggghts import io as lio
+from comparison.liggghts.plan import plan
+from comparison.liggghts.render import DECK, Block, mapping, render
+from comparison.measure.frozen.parity import FORCE_COLUMNS
+
+YADE_SCRIPT = simulators.YADE_SCRIPTS / "frozen.py"
+LIGGGHTS_FORCE_DUMP = "frozen_forces.dump"
+LIGGGHTS_DUMP_COLUMNS = ("id", "fx", "fy", "fz", "tqx", "tqy", "tqz")
+
+
+def liggghts_files(
+    setup: dict[str, Any], atoms: list[lr.Atom], gap: float, steps: int, *, die: bool
+) -> dict[str, str]:
+    """The job's compaction deck, frozen: punch at ``gap``, no integration, ``steps`` steps."""
+    spec = setup["spec"]
+    initial = float(spec["geometry"]["initial_gap"])
+    model = mapping(setup)
+    wall_cohesion = bool(spec["interactions"]["wall_cohesion"])
+    cols = " ".join(LIGGGHTS_DUMP_COLUMNS)
+    fmt = " ".join("%d" if c == "id" else "%.17g" for c in LIGGGHTS_DUMP_COLUMNS)
+
+    def edit(ctx: dict[str, Any]) -> None:
+        meshes = list(ctx["meshes"])
+        k = [i for i, m in enumerate(meshes) if m.split()[1:2] == ["upper_punch"]]
+        end = f" reference_point 0.0 0.0 {lr.fmt(initial)}"
+        if len(k) != 1 or not meshes[k[0]].endswith(end):
+            raise RuntimeError(f"unexpected upper punch mesh line(s) in the deck: {meshes}")
+        line = meshes[k[0]][: -len(end)]
+        meshes[k[0]] = re.sub(
+            r"( type \d+)", rf"\1 move 0.0 0.0 {lr.fmt(gap - initial)}", line, count=1
+        ) + f" reference_point 0.0 0.0 {lr.fmt(gap)}"
+        ctx["meshes"] = meshes
+        if not die:
+            ctx["wall_gran"] = model.wall_gran(
+                "walls", ["lower_punch", "upper_punch"], cohesion=wall_cohesion
+            )
+        ctx["body_forces"] = []  # gravity adds m·g to f: left out (YADE's is not in O.forces)
+        ctx["reset_timestep"] = []
+        ctx["vtk"] = []
+        ctx["title"] = f"frozen state, law {spec['law']}, gap {lr.fmt(gap)} m" + (
+            "" if die else ", without the die"
+        )
+        ctx["notes"] = [
+            "cohesion-study frozen: the compaction deck with the upper punch at the gap,",
+            f"no integration (nothing moves) and {steps} step(s) of the timestep; forces dumped",
+        ]
+        ctx["blocks"] = [
+            Block(
+                0,
+                "0",
+                "frozen state: nothing moves",
+                (
+                    "unfix           integrate",
+                    f"run             {steps}",
+                    f"write_dump      all custom {LIGGGHTS_FORCE_DUMP} {cols} modify sort id "
+                    f'format "{fmt}"',
+                ),
+            )
+        ]
+
+    return render(setup, plan(setup, "from_settled"), atoms, model=model, edit=edit)
+
+
+def run_liggghts_frozen(
+    jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Path, *, gap: float,
+    steps: int, timeout: float, die: bool,
+) -> tuple[pd.DataFrame, dict[str, float]]:
+    """Run the frozen deck in ``workdir``: (forces by id, punch forces)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    for name in STL_FILES.values():
+        shutil.copyfile(Path(jobdir) / name, workdir / name)
+    atoms = lio.atoms_from_settled(state_file, setup)
+    lr.write_files(liggghts_files(setup, atoms, gap, steps, die=die), workdir)
+    for name in (LIGGGHTS_FORCE_DUMP, lio.THERMO_FILE):
+        (workdir / name).unlink(missing_ok=True)
+    log = workdir / lio.LOG
+    outcome = simulators.run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
+    lio.check_run(outcome.returncode, log)
+    try:
+        dump = lio.parse_dump(workdir / LIGGGHTS_FORCE_DUMP)
+        thermo = pd.concat(lio.parse_thermo(workdir / lio.THERMO_FILE), ignore_index=True)
+    except ReadError as err:
+        raise SimulationFailed(f"unusable LIGGGHTS output: {err}", log=str(log)) from None
+    last = thermo[thermo["step"] == steps]
+    if last.empty:
+        raise SimulationFailed(f"no thermo row at step {steps}", log=str(log))
+    row = last.iloc[-1]
+    forces = dump.rename(columns={"tqx": "tx", "tqy": "ty", "tqz": "tz"}).set_index("id")
+    walls = {
+        "punch_force": float(row["upper_punch_fz"]),
+        "lower_punch_force": -float(row["lower_punch_fz"]),
+        "punch_z": float(row["upper_punch_z"]),
+    }
+    return forces[FORCE_COLUMNS], walls
+
+
+# ------------------------------------------------------------------ YADE
+
+
+def run_yade_frozen(
+    jobdir: Path, state_file: Path, workdir: Path, *, gap: float, steps: int, timeout: float
+) -> tuple[dict[str, pd.DataFrame], dict[str, Any]]:
+    """Run ``yade_scripts/frozen.py``: ({"yade": forces, "yade_nodie": forces}, info)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    log = workdir / "yade.log"
+    args = [str(Path(jobdir).resolve()), "--state", str(state_file.resolve()),
+            "--gap", repr(float(gap)), "--out", str(workdir.resolve()),
+            "--steps", str(steps)]
+    outcome = simulators.run_yade(YADE_SCRIPT, args, workdir, log=log, timeout=timeout)
+    if outcome.returncode != 0:
+        text = log.read_text(errors="replace") if log.exists() else ""
+        lines = re.findall(r"^(?:\[frozen\] ERROR.*|\w*(?:Error|Exception)\b.*)$", text, re.M)
+        raise SimulationFailed(
+            f"yade exited with status {outcome.returncode}: "
+            f"{lines[-1] if lines else 'no error message in the log'}",
+            log=str(log),
+        )
+    try:
+        out = {
+            key: pd.read_csv(workdir / f"{name}.csv").set_index("id")[FORCE_COLUMNS]
+            for key, name in (("yade", "yade_forces"), ("yade_nodie", "yade_forces_nodie"))
+        }
+        info = json.loads((workdir / "yade_frozen.json").read_text())
+    except (OSError, ValueError, KeyError) as err:
+        raise SimulationFailed(f"unusable YADE output: {err}", log=str(log)) from None
+    return out, info
