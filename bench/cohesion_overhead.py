@@ -10,7 +10,7 @@ For each PSD the outer process builds the bed input with the project's own
 modules — the particle list (:func:`comparison.inputs.particles.make_particles`),
 the initial packing (:func:`comparison.inputs.packing.pack_cylinder`) and the die
 facets (:func:`comparison.inputs.geometry.die_meshes`, setup 1's tolerance) — and
-runs ONE yade process with this same file (``--inner``). That process builds
+runs ONE yade process with ``bench/cohesion_overhead_yade.py`` (``--inner``), which builds
 the bed in the 22 mm die, settles it under gravity without cohesion, saves
 it, then times ``--steps`` steps of each variant, every variant starting from
 the saved bed: plain Hertz–Mindlin (no callback), plain + an empty PyRunner,
@@ -39,11 +39,10 @@ import argparse
 import json
 import statistics
 import sys
-import time
 from pathlib import Path
 
-LAWS = ("sjkr", "sjkr2", "sjkr2_paper", "linear")
-CAPS = ("hertz", "hertz_minus_cohesion")
+#: The script yade runs for the timed variants (its module doc).
+YADE_SIDE = Path(__file__).resolve().with_name("cohesion_overhead_yade.py")
 #: Timestep per PSD: setup 2 of the study (10 % of the Rayleigh time).
 DT = {"MP": 2.0e-6, "UD": 1.0e-6, "ND": 1.0e-6}
 #: Timestep of the settling (no cohesion, numerical damping): 16 % of UD's Rayleigh time.
@@ -135,7 +134,7 @@ def outer(argv: list[str]) -> int:
         res.unlink(missing_ok=True)
         log = args.out / "yade-compacted.log"
         print(f"compacted beds of {doc['jobdir']} (yade log: {log})", flush=True)
-        outcome = run_yade(Path(__file__).resolve(), ["--inner-compacted", str(inp), str(res)],
+        outcome = run_yade(YADE_SIDE, ["--inner-compacted", str(inp), str(res)],
                            args.out, log=log, timeout=7200)  # fmt: skip
         if outcome.returncode != 0 or not res.exists():
             print(f"yade failed (code {outcome.returncode}); see {log}", file=sys.stderr)
@@ -169,7 +168,7 @@ def outer(argv: list[str]) -> int:
             flush=True,
         )
         outcome = run_yade(
-            Path(__file__).resolve(),
+            YADE_SIDE,
             ["--inner", str(inp), str(res)],
             args.out,
             log=log,
@@ -282,269 +281,5 @@ def report(res: dict) -> None:
         )
 
 
-def _measure(r: dict, cb: object, steps: int, warmup: int) -> None:
-    """Time ``steps`` steps after ``warmup`` into ``r`` (wall and thread CPU per step)."""
-    from yade import O
-
-    for _ in range(warmup):
-        O.step()
-    s0 = cb.stats() if cb else None
-    # O.step() runs the engines in this thread: its CPU time is the step's cost,
-    # whatever else the machine is doing (the wall time is reported too)
-    t, c, pc = time.perf_counter(), time.thread_time(), time.process_time()
-    for _ in range(steps):
-        O.step()
-    wall, cpu = time.perf_counter() - t, time.thread_time() - c
-    if cpu < 0.5 * (time.process_time() - pc):  # the steps ran in another thread
-        cpu = time.process_time() - pc
-    r["ms"].append(wall / steps * 1e3)
-    r["cpu_ms"].append(cpu / steps * 1e3)
-    if cb is not None:
-        s1 = cb.stats()
-        calls = s1["calls"] - s0["calls"]
-        r.setdefault("cb_us", []).append(1e6 * (s1["seconds"] - s0["seconds"]) / calls)
-        r.setdefault("split", []).append(
-            {k: 1e6 * (v - s0["split_seconds"][k]) / calls for k, v in s1["split_seconds"].items()}
-        )
-        r.setdefault("rebuild_list", []).append(s1["verlet_rebuilds"] - s0["verlet_rebuilds"])
-        r.setdefault("slides", []).append((s1["cap_corrections"] - s0["cap_corrections"]) / steps)
-        r["contacts"] = s1["cohesive_contacts_last"]
-
-
-def _summarise(results: dict) -> None:
-    """Medians over the rounds of the callback's numbers."""
-    for r in results.values():
-        if "cb_us" in r:
-            r["callback_us"] = statistics.median(r.pop("cb_us"))
-            splits = r.pop("split")
-            r["split_us"] = {k: statistics.median(x[k] for x in splits) for k in splits[0]}
-            r["rebuilds"] = max(r.pop("rebuild_list"))
-            r["slides_per_step"] = round(statistics.median(r.pop("slides")), 1)
-
-
-def inner_compacted(inp: Path, out: Path) -> None:
-    """Variants on the compaction job's bed at each gap (see the module doc)."""
-    from yade import O
-
-    import comparison
-    from comparison.yade import engines as yc
-    from comparison.yade.model import ContactModel
-
-    # (inside yade, __file__ is yade's own: find the scripts from the package)
-    sys.path.insert(0, str(Path(comparison.__file__).resolve().parent.parent / "yade_scripts"))
-    import compaction as scene  # the job's own scene (yade_scripts/compaction.py)
-
-    cfg = json.loads(inp.read_text())
-    opts = scene.parse_options(
-        [cfg["jobdir"], "--mode", "from_settled", "--initial-state", cfg["state"]]
-    )
-    job = scene.Compaction(opts)
-    job.build()
-    default_model = job.model
-    mu, e, k = cfg["friction"], cfg["restitution"], cfg["cohesion_energy_density"]
-    # compact once with the job's own model, keeping the state at each gap
-    job.punch.velocity = -float(cfg["punch_speed"])
-    states = {}
-    for gap in sorted(cfg["gaps"], reverse=True):
-        # cached per job (its id is the content hash of everything the bed depends on)
-        path = Path(cfg["cache"]) / f"gap-{Path(cfg['jobdir']).name}-{gap * 1e3:.1f}mm.yade.gz"
-        if not path.exists():
-            while job.punch_z() > gap:
-                O.step()
-            O.save(str(path))
-        states[gap] = path
-    plain = ContactModel("none", 0.0, mu, e)
-
-    def model(law: str, cap: str | None, **kw: bool) -> ContactModel:
-        base = {"unclip_normal": default_model.unclip_normal,
-                "secant_shear": default_model.secant_shear}  # fmt: skip
-        return ContactModel(law, k, mu, e, friction_cap=cap, **{**base, **kw})
-
-    variants: dict[str, tuple[ContactModel, str]] = {
-        "plain (YADE facets, no callback)": (plain, "stl"),
-        "none + mesh walls": (plain, "mesh"),
-    }
-    for law in ("sjkr", "sjkr2", "linear"):
-        for cap in CAPS:
-            variants[f"{law} / {cap}"] = (model(law, cap), "mesh")
-    variants["linear / hertz, no secant"] = (model("linear", "hertz", secant_shear=False), "mesh")
-    variants["sjkr2 / hertz_minus_cohesion, no secant"] = (
-        model("sjkr2", "hertz_minus_cohesion", secant_shear=False), "mesh",
-    )  # fmt: skip
-    steps, warmup, reps = int(cfg["steps"]), int(cfg["warmup"]), int(cfg["reps"])
-    names = list(variants)
-    pmats = [m for m in O.materials if m.label != "wall"]
-    wmats = [m for m in O.materials if m.label == "wall"]
-    report_rows = []
-    for gap, path in states.items():
-        results: dict[str, dict] = {name: {"ms": [], "cpu_ms": []} for name in names}
-        info = {}
-        for rep in range(reps):
-            for name in names[rep % len(names) :] + names[: rep % len(names)]:
-                O.load(str(path))
-                job.model, job.opts.surfaces = variants[name]
-                job.punch.velocity = 0.0
-                job.install()
-                yc.set_friction_angles(job.model, pmats, wmats)
-                _measure(results[name], job.callback, steps, warmup)
-                if name.startswith("plain"):
-                    n = len(job.radius)
-                    ss = sum(1 for i in O.interactions if i.id1 < n and i.id2 < n and i.isReal)
-                    info = {"interactions": O.interactions.countReal(), "sphere_sphere": ss}
-        _summarise(results)
-        report_rows.append({
-            "psd": "MP", "gap": gap, "spheres": len(job.radius), "steps": steps,
-            "reps": reps, **info, "variants": results,
-        })  # fmt: skip
-    out.write_text(json.dumps(report_rows, indent=2))
-
-
-# ------------------------------------------------------------------ inner (yade)
-
-
-def inner(inp: Path, out: Path) -> None:
-    from yade import O, PyRunner, utils
-
-    import __main__
-    from comparison.yade import engines as yc
-    from comparison.yade.model import ContactModel
-
-    cfg = json.loads(inp.read_text())
-    mu, e, k = cfg["friction"], cfg["restitution"], cfg["cohesion_energy_density"]
-    plain = ContactModel("none", 0.0, mu, e)
-    mats = {}
-    for name, m in cfg["materials"].items():
-        wall = name == cfg["wall_material"]
-        mat = yc.frict_mat(
-            plain,
-            m["young"],
-            m["poisson"],
-            m["density"],
-            wall=wall,
-            label=("wall-" if wall else "particle-") + name,
-        )
-        O.materials.append(mat)
-        mats[name] = mat
-    radius = cfg["radius"]
-    for x, r, mname in zip(cfg["position"], radius, cfg["material"], strict=True):
-        O.bodies.append(utils.sphere(tuple(x), r, material=mats[mname]))
-    facet_ids = []
-    groups = []
-    wmat = mats[cfg["wall_material"]]
-    for tris in cfg["facets"].values():
-        groups.append([])
-        for tri in tris:
-            fid = O.bodies.append(utils.facet([tuple(v) for v in tri], fixed=True, material=wmat))
-            facet_ids.append(fid)
-            groups[-1].append(fid)
-    g = cfg["gravity"]
-
-    # settle: gravity, no cohesion, numerical damping to speed it up; cached on disk
-    engines, _ = yc.install(plain, radius, facet_ids=facet_ids, gravity=g)
-    O.engines = engines
-    O.dt = cfg["dt"]
-    bed = Path(cfg["bed_file"])
-    t0 = time.perf_counter()
-    info_file = Path(str(bed) + ".json")
-    if bed.exists() and info_file.exists():
-        O.load(str(bed))
-        settle_steps = -1
-        unbalanced = json.loads(info_file.read_text())["unbalanced_force"]
-    else:
-        O.engines[-1].damping = 0.4
-        O.dt = cfg["settle_dt"]
-        for _ in range(int(cfg["settle_max_steps"]) // 1000):
-            O.run(1000, True)
-            if O.iter >= 20000 and utils.unbalancedForce() < cfg["settle_unbalanced"]:
-                break
-        O.engines[-1].damping = 0.0
-        O.dt = cfg["dt"]
-        settle_steps = O.iter
-        unbalanced = utils.unbalancedForce()
-        O.save(str(bed))
-        info_file.write_text(json.dumps({"unbalanced_force": unbalanced, "steps": settle_steps}))
-    settle_s = time.perf_counter() - t0
-    O.saveTmp("bed")
-
-    def particle_mats() -> list:
-        return [m for m in O.materials if m.label.startswith("particle-")]
-
-    def wall_mats() -> list:
-        return [m for m in O.materials if m.label.startswith("wall-")]
-
-    variants: dict[str, ContactModel | None] = {"plain": plain, "plain+PyRunner": None}
-    for law in LAWS:
-        for cap in CAPS:
-            variants[f"{law} / {cap}"] = ContactModel(law, k, mu, e, friction_cap=cap)
-    # LIGGGHTS's unclipped normal force (optional): alone, and with a law and each cap
-    variants["none + unclip"] = ContactModel("none", 0.0, mu, e, unclip_normal=True)
-    for cap in CAPS:
-        variants[f"sjkr2 / {cap} + unclip"] = ContactModel(
-            "sjkr2", k, mu, e, friction_cap=cap, unclip_normal=True
-        )
-    # LIGGGHTS's shear history (yade_secant_shear), on top of the unclipped default
-    for law, cap in (("linear", "hertz"), ("sjkr2", "hertz_minus_cohesion")):
-        variants[f"{law} / {cap} + unclip + secant"] = ContactModel(
-            law, k, mu, e, friction_cap=cap, unclip_normal=True, secant_shear=True
-        )
-    __main__._bench_noop = lambda: None
-    results: dict[str, dict] = {name: {"ms": [], "cpu_ms": []} for name in variants}
-    names = list(variants)
-    steps, warmup = int(cfg["steps"]), int(cfg["warmup"])
-    info = {}
-    for rep in range(int(cfg["reps"])):
-        order = names[rep % len(names) :] + names[: rep % len(names)]
-        for name in order:
-            O.loadTmp("bed")
-            model = variants[name]
-            extra = []
-            if model is None:
-                model = plain
-                extra = [PyRunner(command="_bench_noop()", iterPeriod=1)]
-            engines, cb = yc.install(
-                model,
-                radius,
-                facet_ids=facet_ids,
-                rigid_groups=groups,
-                gravity=g,
-                extra_engines=extra,
-            )
-            O.engines = engines
-            yc.set_friction_angles(model, particle_mats(), wall_mats())
-            _measure(results[name], cb, steps, warmup)
-            if name == "plain":
-                n = len(radius)
-                ss = sum(1 for i in O.interactions if i.id1 < n and i.id2 < n)
-                info = {"interactions": O.interactions.countReal(), "sphere_sphere": ss}
-    _summarise(results)
-    out.write_text(
-        json.dumps(
-            {
-                "psd": cfg["psd"],
-                "spheres": len(radius),
-                "facets": len(facet_ids),
-                "dt": cfg["dt"],
-                "steps": steps,
-                "reps": int(cfg["reps"]),
-                "settle_s": settle_s,
-                "settle_steps": settle_steps,
-                "unbalanced_force": unbalanced,
-                **info,
-                "variants": results,
-            },
-            indent=2,
-        )
-    )
-
-
 if __name__ == "__main__":
-    if "--inner" in sys.argv:
-        i = sys.argv.index("--inner")
-        inner(Path(sys.argv[i + 1]), Path(sys.argv[i + 2]))
-        sys.exit(0)  # (yade's own end of script can fail after a long run: exit here)
-    elif "--inner-compacted" in sys.argv:
-        i = sys.argv.index("--inner-compacted")
-        inner_compacted(Path(sys.argv[i + 1]), Path(sys.argv[i + 2]))
-        sys.exit(0)
-    else:
-        sys.exit(outer(sys.argv[1:]))
+    sys.exit(outer(sys.argv[1:]))
