@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 from comparison import jobs, simulators  # noqa: E402
 from comparison.backends import RunOptions, run_job  # noqa: E402
 from comparison.backends import yade as yade_backend  # noqa: E402
-from comparison.config.errors import ReadError, SimulationFailed  # noqa: E402
+from comparison.config.errors import SimulationFailed  # noqa: E402
 from comparison.config.study import load_study  # noqa: E402
 from comparison.inputs.stepplan import step_plan_of  # noqa: E402
 from comparison.liggghts import io as liggghts_io  # noqa: E402
@@ -165,7 +165,9 @@ def run_yade_stl(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
     shutil.rmtree(raw, ignore_errors=True)
     raw.mkdir()
     log = jobdir / yade_backend.LOG_FILE
-    try:
+    info: dict[str, Any] = {}
+
+    def measured() -> dict[str, Any]:
         out = simulators.run_yade(
             yade_backend.SCRIPT,
             [str(jobdir), "--surfaces", "stl"],
@@ -175,17 +177,17 @@ def run_yade_stl(jobdir: Path, threads: int, reuse: bool) -> dict[str, Any]:
             threads=threads,
         )
         if out.returncode != 0:
-            raise SimulationFailed(yade_backend.failure_reason(log, out.returncode))
+            raise SimulationFailed(yade_backend.failure_reason(log, out.returncode), log=str(log))
         run = json.loads((raw / yade_backend.RUN_FILE).read_text())
-        info = {
+        info.update({
             "simulator_version": simulators.version("yade"),
             "wall_time": out.wall_time,
             "n_steps": run["n_steps"],
             "surfaces": "stl",
-        }
+        })
         return results.measure(jobdir, setup, info)
-    except (SimulationFailed, ReadError, ValueError, KeyError, OSError) as err:
-        return results.failed_results(jobdir, setup, str(err))
+
+    return results.results_or_failure(jobdir, setup, info, measured)
 
 
 def main(argv: list[str] | None = None) -> int:

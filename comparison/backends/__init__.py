@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
 
-from comparison.config.errors import InputError, ReadError, SimulationFailed
+from comparison.config.errors import InputError, SimulationFailed
 from comparison.config.sections import spec_process
 from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
@@ -146,18 +146,16 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
         shutil.rmtree(raw)
     raw.mkdir()
     started = time.time()
-    info: dict[str, Any] = {}
-    try:
+    info: dict[str, Any] = {}  # the run info, as far as the run gets
+
+    def measured() -> dict[str, Any]:
         run_options, settle_info = _settled_start(jobdir, setup, options)
-        info = dict(backend(sim).run(jobdir, setup, run_options))
+        info.update(backend(sim).run(jobdir, setup, run_options))
         info.update(settle_info)
         check_escapes(jobdir, setup)
-        res = results.measure(jobdir, setup, info)
-    except SimulationFailed as err:
-        res = results.failed_results(jobdir, setup, err.reason, info=info, log=err.log)
-    except (ReadError, ValueError, KeyError, OSError) as err:
-        res = results.failed_results(jobdir, setup,
-                                     f"unusable output: {type(err).__name__}: {err}", info=info)
+        return results.measure(jobdir, setup, info)
+
+    res = results.results_or_failure(jobdir, setup, info, measured)
     # what the backend reports (the mode it really ran, its threads) wins
     res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
                 if res.get(k) is None})

@@ -281,7 +281,7 @@ def collect(jobdir: Path) -> dict[str, Any]:
     from comparison import backends
     from comparison.backends import yade as yade_backend
     from comparison.campaigns.integrity import write_results
-    from comparison.config.errors import ReadError, SimulationFailed
+    from comparison.config.errors import SimulationFailed
     from comparison.measure import results
     from comparison.simulators import version
 
@@ -294,7 +294,8 @@ def collect(jobdir: Path) -> dict[str, Any]:
         "mode": "full",
         "runner": "yade-batch",
     }
-    try:
+
+    def measured() -> dict[str, Any]:
         text = log.read_text(errors="replace") if log.exists() else ""
         status = re.findall(r"^status\s*:\s*(-?\d+)", text, re.M)
         if not status:
@@ -315,13 +316,9 @@ def collect(jobdir: Path) -> dict[str, Any]:
             mode=run["mode"],
         )
         backends.check_escapes(jobdir, setup)
-        res = results.measure(jobdir, setup, info)
-    except SimulationFailed as err:
-        res = results.failed_results(jobdir, setup, err.reason, info=info, log=err.log)
-    except (ReadError, ValueError, KeyError, OSError) as err:
-        res = results.failed_results(
-            jobdir, setup, f"unusable output: {type(err).__name__}: {err}", info=info
-        )
+        return results.measure(jobdir, setup, info)
+
+    res = results.results_or_failure(jobdir, setup, info, measured)
     write_results(jobdir, res)
     return res
 

@@ -10,7 +10,12 @@ face, with the file and format names a caller of :func:`measure` needs.
 from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS
 from comparison.layout import RAW_DIR, RAW_TIMESERIES, RESULTS_FILE, TIMESERIES_FILE
 from comparison.measure.results.raw import measure, read_snapshot, snapshot_path
-from comparison.measure.results.record import RESULT_KEYS, failed_results, stability_of
+from comparison.measure.results.record import (
+    RESULT_KEYS,
+    failed_results,
+    results_or_failure,
+    stability_of,
+)
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
 from comparison.measure.results.spheres import (
     bed_top,
@@ -34,6 +39,6 @@ __all__ = [
     "TIMESERIES_COLUMNS", "TIMESERIES_FILE", "bed_top", "cap_volume", "compact_envelope",
     "contact_pairs", "count_contacts", "die_wall_caps", "eliminated_percent", "failed_results",
     "largest_cluster", "lens_volume", "measure", "nominal_porosity", "particles_lost", "porosity",
-    "read_settling", "read_snapshot", "settled_setup", "settling_results", "snapshot_path",
-    "solid_volume", "sphere_volume", "stability_of",
+    "read_settling", "read_snapshot", "results_or_failure", "settled_setup", "settling_results",
+    "snapshot_path", "solid_volume", "sphere_volume", "stability_of",
 ]

@@ -4,18 +4,19 @@
 measurements (:func:`comparison.backends.run_job`, yade-batch's
 :func:`comparison.campaigns.batch.collect`, a worker that crashed in a campaign):
 every key of :data:`RESULT_KEYS`, status ``failed`` and the reason, and what is known
-of the job filled in.
+of the job filled in. :func:`results_or_failure` tells a failed run from a measured one.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from comparison.config.errors import ReadError, SimulationFailed
 from comparison.layout import RAW_DIR, RAW_TIMESERIES, TIMESERIES_FILE
 from comparison.measure import stability
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
@@ -89,3 +90,21 @@ def failed_results(jobdir: Path, setup: dict[str, Any] | None, reason: str, *,
         if isinstance(value, float) and not math.isfinite(value):
             out[key] = None
     return out
+
+
+def results_or_failure(jobdir: Path, setup: dict[str, Any], info: Mapping[str, Any],
+                       run: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """``run()``'s results, or the failure record when the run failed.
+
+    A run fails when its simulator did (:class:`SimulationFailed`: its reason and log)
+    or what it left cannot be used (a :class:`ReadError`, ``ValueError``, ``KeyError``
+    or ``OSError`` while reading or measuring it). ``info`` is the run info as far as
+    ``run`` filled it in.
+    """
+    try:
+        return run()
+    except SimulationFailed as err:
+        return failed_results(jobdir, setup, err.reason, info=info, log=err.log)
+    except (ReadError, ValueError, KeyError, OSError) as err:
+        return failed_results(jobdir, setup, f"unusable output: {type(err).__name__}: {err}",
+                              info=info)
