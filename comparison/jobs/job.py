@@ -129,7 +129,8 @@ def nominal_settling_time(study: Study) -> float:
 
 
 def process_spec(study: Study) -> dict[str, Any]:
-    """The process as spec data; the settling key not given is left out.
+    """The process as spec data: every key of the schema, defaults included, but the
+    settling key not given (read back with :func:`comparison.config.sections.spec_process`).
 
     A study gives one of ``settling_time`` (fixed) and ``settling`` (until rest).
     Leaving the other out (rather than writing null) keeps the ids of jobs
