@@ -28,7 +28,6 @@ import fcntl
 import functools
 import importlib
 import json
-import math
 import shutil
 import socket
 import subprocess
@@ -37,7 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from comparison.config.errors import InputError, ReadError, SimulationFailed
+from comparison.config.errors import InputError, SimulationFailed
+from comparison.config.sections import spec_process
 from comparison.formats import Mode
 from comparison.io import content_id, write_json_atomic
 from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
@@ -146,18 +146,16 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
         shutil.rmtree(raw)
     raw.mkdir()
     started = time.time()
-    info: dict[str, Any] = {}
-    try:
+    info: dict[str, Any] = {}  # the run info, as far as the run gets
+
+    def measured() -> dict[str, Any]:
         run_options, settle_info = _settled_start(jobdir, setup, options)
-        info = dict(backend(sim).run(jobdir, setup, run_options))
+        info.update(backend(sim).run(jobdir, setup, run_options))
         info.update(settle_info)
         check_escapes(jobdir, setup)
-        res = results.measure(jobdir, setup, info)
-    except SimulationFailed as err:
-        res = _failure(jobdir, setup, err.reason, info, err.log)
-    except (ReadError, ValueError, KeyError, OSError) as err:
-        res = _failure(jobdir, setup, f"unusable output: {type(err).__name__}: {err}", info,
-                       None)
+        return results.measure(jobdir, setup, info)
+
+    res = results.results_or_failure(jobdir, setup, info, measured)
     # what the backend reports (the mode it really ran, its threads) wins
     res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
                 if res.get(k) is None})
@@ -179,7 +177,7 @@ def provenance(setup: dict[str, Any], options: RunOptions, started: float,
         "host": socket.gethostname(),
         "threads": options.threads,
         "mode": options.mode,
-        "creation": setup["spec"]["process"].get("creation", "per-simulator"),
+        "creation": spec_process(setup["spec"])["creation"],
         "started": _iso(started),
         "finished": _iso(finished),
     }
@@ -212,13 +210,11 @@ def _settled_start(jobdir: Path, setup: dict[str, Any],
     """Options for the job's own run, settling the bed first where the protocol says so."""
     if options.mode != "full":
         return options, {}
-    process = setup["spec"]["process"]
-    creation = process.get("creation", "per-simulator")
-    settling_cohesion = process.get("settling_cohesion", True)
-    if creation == "per-simulator" and settling_cohesion:
+    process = spec_process(setup["spec"])
+    if process["creation"] == "per-simulator" and process["settling_cohesion"]:
         return options, {}
-    if creation == "shared":
-        settle_sim = process.get("settle_simulator", "liggghts")
+    if process["creation"] == "shared":
+        settle_sim = process["settle_simulator"]
         settle_dir = jobdir.parent / SHARED_SETTLE_DIR / settle_key(setup)
     else:
         settle_sim = setup["spec"]["simulator"]
@@ -232,7 +228,7 @@ def _settled_start(jobdir: Path, setup: dict[str, Any],
 def settle_spec(setup: dict[str, Any], simulator: str) -> dict[str, Any]:
     """The spec of the settling run: what the bed depends on, nothing else."""
     spec = dict(setup["spec"])
-    if not spec["process"].get("settling_cohesion", True):
+    if not spec_process(spec)["settling_cohesion"]:
         spec["law"], spec["friction_cap"] = "none", "hertz"
     spec["simulator"] = simulator
     for label in ("setup_id", "punch_speed"):
@@ -242,9 +238,7 @@ def settle_spec(setup: dict[str, Any], simulator: str) -> dict[str, Any]:
 
 def settle_key(setup: dict[str, Any]) -> str:
     """Content hash of the shared settling run."""
-    process = setup["spec"]["process"]
-    spec = settle_spec(setup, process.get("settle_simulator", "liggghts"))
-    return content_id(spec)
+    return content_id(settle_spec(setup, spec_process(setup["spec"])["settle_simulator"]))
 
 
 def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator: str,
@@ -288,28 +282,3 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
         write_json_atomic(status_file, {"status": "ok", "simulator": simulator,
                                         "wall_time": seconds, "settling": record})
         return state, seconds
-
-
-def _failure(jobdir: Path, setup: dict[str, Any], reason: str, info: dict[str, Any],
-             log: str | None) -> dict[str, Any]:
-    spec = setup["spec"]
-    extra = {k: v for k, v in info.items() if isinstance(v, str | int | float)}
-    res = results.failed_results(setup["job_id"], spec["simulator"], spec["law"], reason,
-                                 friction_cap=spec["friction_cap"], **extra)
-    from comparison.campaigns.aggregate import (
-        stability_of,  # whether it went unstable before failing
-    )
-
-    res.update(stability_of(jobdir, setup))
-    try:
-        res.update(results.settling_results(results.read_settling(jobdir)))
-    except (OSError, ValueError):
-        pass  # no usable settling record: the keys stay None
-    if log:
-        res["log"] = str(Path(log).relative_to(jobdir)) if Path(log).is_relative_to(jobdir) \
-            else str(log)
-    for key in ("wall_time", "n_steps"):
-        value = info.get(key)
-        if isinstance(value, float) and not math.isfinite(value):
-            res[key] = None
-    return res

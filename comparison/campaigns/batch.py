@@ -280,7 +280,7 @@ def collect(jobdir: Path) -> dict[str, Any]:
     """
     from comparison import backends
     from comparison.campaigns.integrity import write_results
-    from comparison.config.errors import ReadError, SimulationFailed
+    from comparison.config.errors import SimulationFailed
     from comparison.measure import results
     from comparison.simulators import version
     from comparison.yade import compaction as yade_backend
@@ -296,7 +296,8 @@ def collect(jobdir: Path) -> dict[str, Any]:
         "mode": "full",
         "runner": "yade-batch",
     }
-    try:
+
+    def measured() -> dict[str, Any]:
         text = log.read_text(errors="replace") if log.exists() else ""
         status = re.findall(r"^status\s*:\s*(-?\d+)", text, re.M)
         if not status:
@@ -313,28 +314,13 @@ def collect(jobdir: Path) -> dict[str, Any]:
         info.update(
             wall_time=run["loop_wall_time"],
             n_steps=run["n_steps"],
-            threads=run.get("threads"),
-            mode=run.get("mode", "full"),
+            threads=run["threads"],
+            mode=run["mode"],
         )
         backends.check_escapes(jobdir, setup)
-        res = results.measure(jobdir, setup, info)
-    except SimulationFailed as err:
-        res = results.failed_results(
-            setup["job_id"],
-            "yade",
-            setup["spec"]["law"],
-            err.reason,
-            friction_cap=setup["spec"]["friction_cap"],
-            log=err.log,
-        )
-    except (ReadError, ValueError, KeyError, OSError) as err:
-        res = results.failed_results(
-            setup["job_id"],
-            "yade",
-            setup["spec"]["law"],
-            f"unusable output: {type(err).__name__}: {err}",
-            friction_cap=setup["spec"]["friction_cap"],
-        )
+        return results.measure(jobdir, setup, info)
+
+    res = results.results_or_failure(jobdir, setup, info, measured)
     write_results(jobdir, res)
     return res
 

@@ -38,7 +38,7 @@ from comparison.config.errors import InputError
 from comparison.inputs.schedule import steps
 from comparison.inputs.stepplan import with_step_plan
 from comparison.io import content_id, write_json_atomic, write_text_atomic
-from comparison.jobs import PARTICLE_FILE, SETUP_FILE, STL_FILES
+from comparison.layout import PARTICLE_FILE, SETUP_FILE, STL_FILES
 from comparison.measure import results
 
 CONVERGE_DIR = "_converge"
@@ -105,14 +105,12 @@ def prepare_level(jobdir: Path, out: Path, factor: int) -> Path:
 
 def _results(jobdir: Path) -> dict[str, Any] | None:
     """A finished job's results (stability evaluated if they predate it), else None."""
-    from comparison.campaigns.aggregate import stability_of
-
     try:
         res = json.loads((Path(jobdir) / results.RESULTS_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         return None
     if res.get("status") == "ok" and "stable" not in res:
-        res = {**res, **stability_of(Path(jobdir), load_setup(jobdir))}
+        res = {**res, **results.stability_of(Path(jobdir), load_setup(jobdir))}
     return res
 
 
