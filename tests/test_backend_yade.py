@@ -458,7 +458,7 @@ def test_yade_batch_runs_a_table(tmp_path):
     assert bad["status"] == "failed"
     assert bad["failure_reason"].startswith("bad input") and "matrix.stl" in bad["failure_reason"]
     # the same job through run_job gives the same numbers, bit for bit
-    from comparison.campaigns.reproduce import INPUTS, compare
+    from comparison.diagnostics.reproduce import INPUTS, compare
 
     again = tmp_path / "again" / dirs["linear"].name
     again.mkdir(parents=True)

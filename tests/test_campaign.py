@@ -102,7 +102,7 @@ def test_reproduce_bitwise_and_mismatch(finished, tmp_path):
     assert res.returncode == 2 and "results.json was edited" in res.stderr
     assert "Traceback" not in res.stderr
     # a forger who also re-computes the digest is caught by the re-run itself
-    from comparison.campaigns.integrity import write_results
+    from comparison.integrity import write_results
 
     write_results(fake, rec)
     res = cli("reproduce", fake)
@@ -119,7 +119,7 @@ def test_failing_job_leaves_the_others_and_the_report_intact(tmp_path):
     broken = dirs[0]
     (broken / "matrix.stl").write_text("solid broken\nthis is not an STL\n")
     # re-seal, as if prepare had written it: a job whose simulator fails, not a tampered one
-    from comparison.campaigns.integrity import INPUT_FILES, seal_setup
+    from comparison.integrity import INPUT_FILES, seal_setup
 
     setup = json.loads((broken / "setup.json").read_text())
     files = {name: (broken / name).read_text() for name in INPUT_FILES}

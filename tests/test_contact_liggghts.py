@@ -38,6 +38,7 @@ from comparison.contact.scenario import (
     WallBody,
     load_scenario,
 )
+from comparison.inputs.geometry import planes
 from comparison.liggghts import contact as lb
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as LIO
@@ -241,7 +242,7 @@ def test_material_lines_cover_every_type_pair():
 def test_wall_square_keeps_contact_inside_one_triangle():
     s = load_scenario(ROOT / "configs" / "contact" / "oblique_spin_sphere_wall.yaml")
     centre, half = wall_square(s)
-    n, u, w = lr.plane_basis(s.bodies[1].normal)
+    n, u, w = planes.plane_basis(s.bodies[1].normal)
     rel = np.asarray(s.bodies[0].position) - centre
     a, b = rel @ u, rel @ w
     assert abs(rel @ n - s.bodies[0].position[2]) < 1e-15

@@ -11,10 +11,10 @@ import pytest
 from tiny import tiny_study
 
 from comparison import jobs
-from comparison.campaigns import converge as C
 from comparison.cli import main as cli
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
+from comparison.diagnostics import converge as C
 
 LIGGGHTS_ONLY = ("simulators: [yade, liggghts]", "simulators: [liggghts]")
 SETUP_17 = "{id: 17, timestep: {MP: 2.0e-6}"

@@ -16,9 +16,9 @@ from test_cli import cli
 from tiny import tiny_study
 
 from comparison.campaigns import campaign, cost
-from comparison.campaigns.integrity import TamperedJob, write_results
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
+from comparison.integrity import TamperedJob, write_results
 from comparison.jobs import expand, prepare, select
 
 PARITY = ROOT / "configs" / "parity.yaml"

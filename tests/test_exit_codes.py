@@ -12,7 +12,7 @@ import pytest
 from conftest import ROOT
 from tiny import tiny_study
 
-from comparison.campaigns.integrity import write_results
+from comparison.integrity import write_results
 
 SELECT = ["--setup", "17", "--law", "linear", "--seed", "1", "--simulator", "liggghts"]
 SCENARIO = ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml"

@@ -1,9 +1,9 @@
-"""Frozen-state force parity (``cohesion-study frozen``, :mod:`comparison.measure.frozen`).
+"""Frozen-state force parity (``cohesion-study frozen``, :mod:`comparison.diagnostics.frozen`).
 
 Pure parts directly; then real runs on a small bed: the tiny study (24 spheres of
 2.1 mm in an 8 mm die) compacted in LIGGGHTS to a 3.2 mm gap (about 70 % solid:
 overlaps up to a tenth of a radius, 14 spheres at the die wall, 18 at the punches),
-whose ``max_compaction`` snapshot is the frozen state. Issue 8's tolerances: per
+whose ``max_compaction`` snapshot is the frozen state. The parity tolerances: per
 particle |ΔF| ≤ 1e-5 of the mean contact force at rest, ≤ 1e-4 with velocities and
 histories; punch, lower-punch and die forces ≤ 1e-4 relative.
 
@@ -29,7 +29,7 @@ from comparison.backends import RunOptions, load_setup, run_job
 from comparison.cli import main as cli
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
-from comparison.measure import frozen as F
+from comparison.diagnostics import frozen as F
 
 GAP = 0.0032
 LAWS = ("sjkr", "sjkr2", "linear")

@@ -12,14 +12,14 @@ import pytest
 from conftest import DEMO, ROOT
 
 from comparison import jobs as J
-from comparison.campaigns.integrity import (
+from comparison.config.study import load_study
+from comparison.integrity import (
     TamperedJob,
     verify_inputs,
     verify_jobdir,
     verify_results,
     write_results,
 )
-from comparison.config.study import load_study
 from comparison.io import content_id
 
 #: setup 17, MP, linear, LIGGGHTS, seed 1 of the demo (its id is in README.md's plan table)

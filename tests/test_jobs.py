@@ -142,7 +142,7 @@ def test_same_seed_gives_byte_identical_files(prepared, tmp_path):
 
 def test_prepare_is_idempotent(prepared):
     sel, out, _ = prepared
-    from comparison.campaigns.integrity import write_results
+    from comparison.integrity import write_results
 
     marker = out / sel[0].job_id / "results.json"
     write_results(marker.parent, {"job_id": sel[0].job_id, "status": "ok"})

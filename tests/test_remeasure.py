@@ -10,8 +10,8 @@ import pytest
 from conftest import STUDY
 from test_metrics import RAD, lattice, snap
 
+from comparison import integrity
 from comparison import jobs as J
-from comparison.campaigns import integrity
 from comparison.config.study import load_study
 from comparison.formats import SNAPSHOTS, TIMESERIES_COLUMNS
 from comparison.measure import remeasure, results

@@ -25,7 +25,7 @@ def timestep_campaign(tmp_path_factory):
     """Setups 1, 2, 4, 5, 6 (MP, linear, LIGGGHTS, seed 1): 5 and 6 unstable, 4 failed after
     going unstable; setup 6 rerun at dt/2 (converge.json), losing force; setup 1 rerun and
     converged."""
-    from comparison.campaigns import converge as C
+    from comparison.diagnostics import converge as C
 
     out = tmp_path_factory.mktemp("timestep")
     study = load_study(STUDY)

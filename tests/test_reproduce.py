@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from comparison.campaigns.reproduce import COMPARED, Verdict, compare
+from comparison.diagnostics.reproduce import COMPARED, Verdict, compare
 
 STORED = {"status": "ok", "max_punch_force": 4000.0, "eliminated_contacts_percent": -3.2,
           "contacts_t1": 1200, "contacts_t2": 1240, "porosity_initial": 0.58,
@@ -92,7 +92,7 @@ def test_verdict_render():
 
 
 def test_sample_finished_takes_ok_jobs_only_and_survives_garbage(tmp_path):
-    from comparison.campaigns.reproduce import sample_finished
+    from comparison.diagnostics.reproduce import sample_finished
 
     for name, text in [("a", '{"status": "ok"}'), ("b", '{"status": "failed"}'),
                        ("c", "{not json"), ("d", None), ("e", '{"status": "ok"}')]:

@@ -354,7 +354,7 @@ def check_schedule_follows_from_settled(d: Path, bed: dict) -> None:
 def test_converge_refines_the_settling_plan_to_the_finer_timestep(tmp_path):
     """dt/2 (``cohesion-study converge``): the same check times and threshold in twice the
     steps, exactly the settling plan a study with that timestep gives."""
-    from comparison.campaigns import converge as C
+    from comparison.diagnostics import converge as C
 
     (d,) = rest_jobs(tmp_path / "a", "liggghts", **REACHABLE)
     (tmp_path / "b").mkdir()

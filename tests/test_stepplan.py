@@ -15,9 +15,9 @@ import pytest
 from comparison import formats
 from comparison import jobs as J
 from comparison.backends import BACKENDS, Backend, backend
-from comparison.campaigns.converge import refined_setup
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
+from comparison.diagnostics.converge import refined_setup
 from comparison.inputs import stepplan
 from comparison.liggghts.plan import plan as liggghts_plan
 from comparison.yade import plan as yade_plan

@@ -1,6 +1,6 @@
 """Forces of one frozen state in YADE 2023.02a (the YADE side of ``cohesion-study frozen``).
 
-Run by :mod:`comparison.measure.frozen`::
+Run by :mod:`comparison.diagnostics.frozen`::
 
     yade -n -x yade_scripts/frozen.py JOBDIR --state FILE --gap G --out DIR [--steps N]
 

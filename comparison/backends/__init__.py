@@ -159,7 +159,7 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
     # what the backend reports (the mode it really ran, its threads) wins
     res.update({k: v for k, v in provenance(setup, options, started, time.time()).items()
                 if res.get(k) is None})
-    from comparison.campaigns.integrity import write_results
+    from comparison.integrity import write_results
 
     write_results(jobdir, res)  # sealed: reproduce and run check its digest
     return res

@@ -279,8 +279,8 @@ def collect(jobdir: Path) -> dict[str, Any]:
     "failed" results.json with the reason, as with run_job.
     """
     from comparison import backends
-    from comparison.campaigns.integrity import write_results
     from comparison.config.errors import SimulationFailed
+    from comparison.integrity import write_results
     from comparison.measure import results
     from comparison.simulators import version
     from comparison.yade import compaction as yade_backend

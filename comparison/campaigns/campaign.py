@@ -268,7 +268,7 @@ def _run_dask(todo: list[Path], workers: int, scheduler: str | None, options: Ru
 def _record_crash(jobdir: Path, err: BaseException) -> None:
     """A worker that died without writing results: record why, keep going."""
     from comparison.backends import load_setup
-    from comparison.campaigns.integrity import write_results
+    from comparison.integrity import write_results
 
     reason = f"worker crashed: {type(err).__name__}: {err}"
     try:

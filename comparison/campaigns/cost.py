@@ -9,7 +9,7 @@ calibrated simulator, default (simulator, law), default simulator.
 
 Calibration (:func:`calibrate`) reads the finished jobs of campaign
 directories (the ``--out`` of ``run``), each through the integrity-checked
-readers of :mod:`comparison.campaigns.integrity`: the rate of a job is its backend's
+readers of :mod:`comparison.integrity`: the rate of a job is its backend's
 ``wall_time`` (times its ``threads``: core-seconds) / (``n_steps`` it ran ×
 ``derived.n_particles``), and the rate of a group is the median over its jobs.
 Wall time stands for CPU time: on a loaded machine it includes the waits.
@@ -129,9 +129,9 @@ def finished_samples(directory: Path) -> list[Sample]:
 
     Sub-directories starting with ``_`` (shared settling runs, convergence
     levels) are skipped. A job directory that fails its integrity check raises
-    :class:`comparison.campaigns.integrity.TamperedJob` (exit 2).
+    :class:`comparison.integrity.TamperedJob` (exit 2).
     """
-    from comparison.campaigns.integrity import SETUP_FILE
+    from comparison.integrity import SETUP_FILE
 
     directory = Path(directory)
     if (directory / SETUP_FILE).is_file():
@@ -145,7 +145,7 @@ def samples_of(job_dirs: Iterable[Path]) -> list[Sample]:
 
     A job run with ``threads`` > 1 counts ``wall_time × threads`` core-seconds.
     """
-    from comparison.campaigns.integrity import (
+    from comparison.integrity import (
         RESULTS_FILE,
         SETUP_FILE,
         verify_inputs,

@@ -159,7 +159,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
     """One line per failed and per unstable job among ``job_ids`` (results.json verified)."""
-    from comparison.campaigns.integrity import verify_results
+    from comparison.integrity import verify_results
 
     failed, unstable = [], []
     for job_id in job_ids:
@@ -178,8 +178,8 @@ def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
 
 
 def _check(out: Path, n: int) -> int:
-    from comparison.campaigns.reproduce import reproduce, sample_finished
     from comparison.commands.common import EXIT_FAILED
+    from comparison.diagnostics.reproduce import reproduce, sample_finished
 
     code = 0
     for d in sample_finished(out, n):
@@ -191,8 +191,8 @@ def _check(out: Path, n: int) -> int:
 
 def _run_job(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions, run_job
-    from comparison.campaigns.integrity import verify_inputs
     from comparison.commands.common import EXIT_FAILED
+    from comparison.integrity import verify_inputs
 
     if args.threads < 1 or args.timeout <= 0:
         raise InputError("--threads must be >= 1 and --timeout > 0")
@@ -278,7 +278,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from comparison.campaigns.reproduce import reproduce
+    from comparison.diagnostics.reproduce import reproduce
 
     _need_dir(args.jobdir, "a finished job directory, DIR/<job_id>")
     verdict = reproduce(args.jobdir, rtol=args.rtol)
@@ -288,7 +288,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 def _verify_campaign(out: Path) -> None:
     """Every job directory of a campaign against its id and hashes (TamperedJob: exit 2)."""
-    from comparison.campaigns.integrity import verify_jobdir
+    from comparison.integrity import verify_jobdir
 
     for d in sorted(Path(out).iterdir()):
         if d.is_dir() and not d.name.startswith("_") and (d / SETUP_FILE).exists():

@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions
-    from comparison.campaigns.converge import converge, render
+    from comparison.diagnostics.converge import converge, render
 
     record = converge(args.jobdir, args.levels, args.out,
                       RunOptions(timeout=args.timeout, threads=args.threads))

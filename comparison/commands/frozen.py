@@ -14,7 +14,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="forces of one frozen state in both simulators, and their differences",
         description="Compute one step of contact forces of one state (the job's snapshot "
         "at the gap, or --state FILE) in YADE and in LIGGGHTS, nothing moving, and write "
-        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/measure/frozen/). Exit 0 "
+        "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/diagnostics/frozen/). Exit 0 "
         "when every difference is within the parity tolerances (per particle |ΔF| <= 1e-5 of "
         "the mean contact force at rest, 1e-4 moving; punch and die forces 1e-4 relative), "
         "1 when not (or a simulator failed), 2 on bad input.",
@@ -35,7 +35,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--histories",
         action="store_true",
-        help="run HISTORY_STEPS (comparison/measure/frozen/command.py) frozen steps: each "
+        help="run HISTORY_STEPS (comparison/diagnostics/frozen/command.py) frozen steps: each "
         "contact builds a tangential history at its "
         "frozen relative velocity (histories cannot be given to LIGGGHTS 3.8)",
     )
@@ -45,7 +45,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from comparison.config.errors import SimulationFailed
-    from comparison.measure.frozen import FROZEN_JSON, Options, run
+    from comparison.diagnostics.frozen import FROZEN_JSON, Options, run
 
     options = Options(
         gap=args.gap, velocities=args.velocities, histories=args.histories, state=args.state

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from comparison.contact.scenario import Scenario, SphereBody, WallBody
-from comparison.liggghts import deck as lr
+from comparison.inputs.geometry import planes
 
 #: Half side of the wall square in sphere radii (at least).
 WALL_HALF_SIZE_RADII = 10.0
@@ -91,7 +91,7 @@ def wall_square(scenario: Scenario) -> tuple[np.ndarray, float]:
     if w is None:
         raise ValueError("the scenario has no wall")
     s1 = scenario.bodies[0]
-    n, u, v = lr.plane_basis(w.normal)
+    n, u, v = planes.plane_basis(w.normal)
     p0 = np.asarray(s1.position, float)
     proj = p0 - float(np.dot(p0 - np.asarray(w.point, float), n)) * n
     travel = speed_bound(scenario) * scenario.duration

@@ -3,10 +3,11 @@
 Both simulators execute the same plan: :func:`step_plan` computes it once from a
 job's ``setup.json`` (``spec`` and ``derived``), :mod:`comparison.jobs` writes it
 into ``setup.json`` as ``derived.step_plan`` (sealed with the rest of the file), and
-the LIGGGHTS deck (:mod:`comparison.liggghts`) and
-``yade_scripts/compaction.py`` read it back with :func:`step_plan_of`, which refuses a
+the LIGGGHTS deck (:mod:`comparison.liggghts`) and the YADE run
+(:mod:`comparison.yade.plan`) read it back with :func:`step_plan_of`, which refuses a
 stored plan the setup does not give. This module imports nothing outside the
-standard library and :mod:`comparison.inputs.schedule`, so it loads inside YADE.
+standard library, :mod:`comparison.formats` and :mod:`comparison.inputs.schedule`, so it
+loads inside YADE.
 
 Rounding rule
 -------------
@@ -28,12 +29,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from comparison.formats import MODES
 from comparison.inputs.schedule import SettlingPlan, settling_of, steps
 
 #: The stages of a die-compaction job, in order.
 STAGES = ("settling", "compaction", "retraction", "rest")
-#: Run modes (:data:`comparison.formats.MODES`).
-MODES = ("full", "settle", "from_settled")
 #: Relative tolerance on save_interval / dt being a whole number.
 WHOLE_TOLERANCE = 1e-6
 

@@ -74,10 +74,10 @@ def render_job(job: Job) -> dict[str, str]:
     """All input files of a job, in memory: ``{filename: text}``; setup.json last.
 
     setup.json records the SHA-256 of the other files and of itself
-    (:func:`comparison.campaigns.integrity.seal_setup`); that block is not part of the spec,
+    (:func:`comparison.integrity.seal_setup`); that block is not part of the spec,
     so it leaves the job id alone.
     """
-    from comparison.campaigns.integrity import seal_setup
+    from comparison.integrity import seal_setup
 
     files = {PARTICLE_FILE: particle_text(job)}
     for name, text in stl_texts(job.die).items():
@@ -101,7 +101,7 @@ def _existing(job: Job, directory: Path) -> bool:
     prepared and is written again. One prepared by an older version (no input
     hashes) gets them once its files match a fresh render.
     """
-    from comparison.campaigns.integrity import (
+    from comparison.integrity import (
         INPUT_FILES,
         TamperedJob,
         verify_inputs,
@@ -133,7 +133,7 @@ def prepare(jobs: Iterable[Job], out: Path) -> Iterator[tuple[Job, Path, bool]]:
     left there. Every existing directory is verified first (its spec against
     its name, its files against the hashes in setup.json, a results.json
     against its digest): a tampered one raises
-    :class:`comparison.campaigns.integrity.TamperedJob` before anything is written.
+    :class:`comparison.integrity.TamperedJob` before anything is written.
     """
     jobs = list(jobs)
     done = {job.job_id: _existing(job, out / job.job_id) for job in jobs}

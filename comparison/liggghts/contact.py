@@ -43,6 +43,7 @@ from comparison.config.errors import ReadError, SimulationFailed
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
+from comparison.inputs.geometry import planes
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import check_run, parse_dump
 from comparison.simulators import run_liggghts
@@ -79,7 +80,7 @@ def check_runnable(scenario: Scenario) -> None:
     s1 = scenario.bodies[0]
     wall = layout.wall(scenario)
     if wall is not None:
-        n, _, _ = lr.plane_basis(wall.normal)
+        n, _, _ = planes.plane_basis(wall.normal)
         dist = float(np.dot(np.subtract(s1.position, wall.point), n))
         if not dist > 0.0:
             raise SimulationFailed(
@@ -137,8 +138,8 @@ def render(scenario: Scenario, *, wall_cohesion: bool = False) -> dict[str, str]
     mesh_points = None
     if wall is not None:
         centre, half = layout.wall_square(scenario)
-        files[WALL_STL] = lr.square_mesh_stl(tuple(centre), wall.normal, half, name="wall")
-        mesh_points, _ = lr.square_mesh_vertices(tuple(centre), wall.normal, half)
+        files[WALL_STL] = planes.square_mesh_stl(tuple(centre), wall.normal, half, name="wall")
+        mesh_points, _ = planes.square_mesh_vertices(tuple(centre), wall.normal, half)
         walls = [
             f"fix             wall all mesh/surface file {WALL_STL} type 2",
             model.wall_gran("wall_contact", ["wall"], cohesion=wall_cohesion),
@@ -229,7 +230,7 @@ def contact_frame(dump: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
         normal = d / dist[:, None]
         overlap = r1 + spheres[1].radius - dist
     else:
-        n, _, _ = lr.plane_basis(wall.normal)
+        n, _, _ = planes.plane_basis(wall.normal)
         normal = np.broadcast_to(n, x1.shape)
         overlap = r1 - (x1 - np.asarray(wall.point, float)) @ n
     touching = overlap > 0.0

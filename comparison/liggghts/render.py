@@ -239,7 +239,7 @@ def render(
     where a from_settled run starts); ``model`` the job's contact model (None:
     :func:`mapping`). ``edit``, if given, may change the template context
     (``compaction.in.j2``'s names: ``meshes``, ``wall_gran``, ``body_forces``,
-    ``blocks``, ...) before the deck is rendered: other tools (:mod:`comparison.measure.frozen`)
+    ``blocks``, ...) before the deck is rendered: other tools (:mod:`comparison.diagnostics.frozen`)
     reuse the deck this way.
     """
     spec = setup["spec"]

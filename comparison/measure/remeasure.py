@@ -1,7 +1,7 @@
 """Re-measure finished jobs from their raw output with this version's metrics.
 
 ``python -m comparison.measure.remeasure DIR`` checks every finished job directory under
-``DIR`` against its record (:mod:`comparison.campaigns.integrity`), then recomputes its
+``DIR`` against its record (:mod:`comparison.integrity`), then recomputes its
 ``results.json`` and ``timeseries.csv`` from ``raw/`` with
 :func:`comparison.measure.results.measure` — nothing is simulated — keeping what only the run
 knew (simulator version, wall time, steps, provenance, the backend's extras). It
@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from comparison.campaigns import integrity
+from comparison import integrity
 
 #: Keys of a results.json that measure computes (everything else came from the run).
 from comparison.measure import results

@@ -43,7 +43,7 @@ def unstable_sentence(ok: pd.DataFrame) -> str:
 def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
     """The timestep setups' finished and failed jobs with stability and dt convergence
     (from converge.json where ``cohesion-study converge`` ran)."""
-    from comparison.campaigns import converge
+    from comparison.diagnostics import converge
 
     sel = df[df["setup"].isin(FACTORS["timestep"][0]) & df["status"].isin(["ok", "failed"])]
     sel = sel.assign(_unstable=flagged_unstable(sel), model=[
@@ -72,7 +72,7 @@ def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
 
 def figure5_paragraph(tc: pd.DataFrame) -> str:
     """What stability and dt convergence say about the paper's Figure 5 finding."""
-    from comparison.campaigns import converge
+    from comparison.diagnostics import converge
     lead = ("The paper's Figure 5 finds that the max punch force falls as the timestep grows "
             "beyond ~15 % of the Rayleigh time. ")
     if tc.empty:

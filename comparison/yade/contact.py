@@ -58,8 +58,8 @@ from comparison.config.schema import to_plain
 from comparison.contact import layout
 from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
+from comparison.inputs.geometry import planes
 from comparison.io import write_json_atomic
-from comparison.liggghts import deck as lr
 from comparison.simulators import YADE_SCRIPTS, run_yade
 from comparison.yade.contact_scene import DIAGNOSTICS  # noqa: F401  (the raw output's)
 from comparison.yade.exits import failure_reason
@@ -79,7 +79,7 @@ def wall_square(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     if w is None:
         raise ValueError("the scenario has no wall")
     centre, half = layout.wall_square(scenario)
-    return lr.square_mesh_vertices(tuple(centre), w.normal, half)
+    return planes.square_mesh_vertices(tuple(centre), w.normal, half)
 
 
 def render(
@@ -105,7 +105,7 @@ def render(
     if layout.wall(scenario) is not None:
         wall_body = layout.wall(scenario)
         assert wall_body is not None
-        n, _, _ = lr.plane_basis(wall_body.normal)
+        n, _, _ = planes.plane_basis(wall_body.normal)
         dist = float(np.dot(np.subtract(scenario.bodies[0].position, wall_body.point), n))
         if not dist > 0.0:
             raise SimulationFailed(
@@ -171,7 +171,7 @@ def contact_frame(
         k = scenario.cohesion_energy_density
     else:
         r2 = None
-        n, _, _ = lr.plane_basis(wall.normal)
+        n, _, _ = planes.plane_basis(wall.normal)
         normal = np.broadcast_to(n, x1.shape)
         overlap = r1 - (x1 - np.asarray(wall.point, float)) @ n
         k = scenario.cohesion_energy_density if wall_cohesion else 0.0

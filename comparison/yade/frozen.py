@@ -1,6 +1,6 @@
 """Forces of one frozen state in YADE 2023.02a (the YADE side of ``cohesion-study frozen``).
 
-Run by :mod:`comparison.measure.frozen` through ``yade_scripts/frozen.py``::
+Run by :mod:`comparison.diagnostics.frozen` through ``yade_scripts/frozen.py``::
 
     yade -n -x yade_scripts/frozen.py JOBDIR --state FILE --gap G --out DIR [--steps N]
 

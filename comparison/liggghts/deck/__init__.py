@@ -2,19 +2,13 @@
 
 Exact number formatting, templates and writing the rendered files
 (:mod:`~comparison.liggghts.deck.text`); the contact model of a law and the material
-lines (:mod:`~comparison.liggghts.deck.model`); ``read_data`` files and square wall meshes
-(:mod:`~comparison.liggghts.deck.bodies`). What a run leaves (logs, thermo output, dumps)
+lines (:mod:`~comparison.liggghts.deck.model`); ``read_data`` files
+(:mod:`~comparison.liggghts.deck.bodies`). Square walls come from
+:mod:`comparison.inputs.geometry.planes`; what a run leaves (logs, thermo output, dumps)
 is read by :mod:`comparison.liggghts.io`. The names below are the package's face.
 """
 
-from comparison.liggghts.deck.bodies import (
-    Atom,
-    Box,
-    data_file,
-    plane_basis,
-    square_mesh_stl,
-    square_mesh_vertices,
-)
+from comparison.liggghts.deck.bodies import Atom, Box, data_file
 from comparison.liggghts.deck.model import (
     GranularModel,
     granular_model,
@@ -35,9 +29,6 @@ __all__ = [
     "hardness_lines",
     "material_lines",
     "pair_matrix",
-    "plane_basis",
     "render_template",
-    "square_mesh_stl",
-    "square_mesh_vertices",
     "write_files",
 ]

@@ -141,7 +141,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
               *(c for c in TIMESERIES_COLUMNS if c.startswith("kinetic_energy") and c in ts),
               "n_particles", *(c for c in ("n_contacts", "bed_top") if c in ts)]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
-    from comparison.campaigns.integrity import write_results
+    from comparison.integrity import write_results
 
     write_results(jobdir, results)
     return results

@@ -1,21 +1,20 @@
 """Frozen-state force parity: one state, one step of forces in both codes, the differences.
 
-``cohesion-study frozen`` (:mod:`~comparison.measure.frozen.command`); the state it
-evaluates (:mod:`~comparison.measure.frozen.state`); each code's frozen run
-(:mod:`~comparison.measure.frozen.runs`); what is compared, against which tolerances
-(:mod:`~comparison.measure.frozen.parity`). The names below are the package's face, with
+``cohesion-study frozen`` (:mod:`~comparison.diagnostics.frozen.command`); the state it
+evaluates (:mod:`~comparison.diagnostics.frozen.state`); each code's frozen run
+(:mod:`~comparison.diagnostics.frozen.runs`); what is compared, against which tolerances
+(:mod:`~comparison.diagnostics.frozen.parity`). The names below are the package's face, with
 the columns of the state it reads (:data:`comparison.formats.SETTLED_COLUMNS`).
 """
 
-from comparison.formats import SETTLED_COLUMNS
-from comparison.measure.frozen.command import (
+from comparison.diagnostics.frozen.command import (
     FROZEN_JSON,
     HISTORY_STEPS,
     PARTICLES_CSV,
     Options,
     run,
 )
-from comparison.measure.frozen.parity import (
+from comparison.diagnostics.frozen.parity import (
     FORCE_COLUMNS,
     TOLERANCES,
     ContactScale,
@@ -23,14 +22,15 @@ from comparison.measure.frozen.parity import (
     mean_contact_force,
     radial_die_force,
 )
-from comparison.measure.frozen.runs import liggghts_files
-from comparison.measure.frozen.state import (
+from comparison.diagnostics.frozen.runs import liggghts_files
+from comparison.diagnostics.frozen.state import (
     check_gap,
     frozen_state,
     read_state,
     snapshot_state,
     state_csv,
 )
+from comparison.formats import SETTLED_COLUMNS
 
 __all__ = [
     "FORCE_COLUMNS",

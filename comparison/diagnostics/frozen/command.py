@@ -15,9 +15,9 @@ history about its normal by dt·n·(ω1 + ω2)/2 every step (``ScGeom::rotate``)
 3.8 only projects it onto the tangent plane (``tangential_model_history.h``), a
 difference linear in the spin (measured in ``tests/test_frozen.py``).
 
-The state is :mod:`~comparison.measure.frozen.state`, each code's run
-:mod:`~comparison.measure.frozen.runs`, what is compared and its tolerances
-:mod:`~comparison.measure.frozen.parity`. The command writes ``DIR/frozen.json`` and
+The state is :mod:`~comparison.diagnostics.frozen.state`, each code's run
+:mod:`~comparison.diagnostics.frozen.runs`, what is compared and its tolerances
+:mod:`~comparison.diagnostics.frozen.parity`. The command writes ``DIR/frozen.json`` and
 ``DIR/frozen_particles.csv`` and exits 0 when every check passes, 1 when one does not or
 a simulator fails, 2 on bad input.
 """
@@ -32,16 +32,16 @@ from typing import Any
 from comparison import simulators
 from comparison.backends import load_setup
 from comparison.config.errors import InputError, SimulationFailed
-from comparison.io import write_json_atomic, write_text_atomic
-from comparison.measure.frozen.parity import TOLERANCES, compare, mean_contact_force
-from comparison.measure.frozen.runs import run_liggghts_frozen, run_yade_frozen
-from comparison.measure.frozen.state import (
+from comparison.diagnostics.frozen.parity import TOLERANCES, compare, mean_contact_force
+from comparison.diagnostics.frozen.runs import run_liggghts_frozen, run_yade_frozen
+from comparison.diagnostics.frozen.state import (
     check_gap,
     frozen_state,
     read_state,
     snapshot_state,
     state_csv,
 )
+from comparison.io import write_json_atomic, write_text_atomic
 
 FROZEN_JSON = "frozen.json"
 PARTICLES_CSV = "frozen_particles.csv"
@@ -68,7 +68,8 @@ class Options:
 
 def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     """Compare the forces of one frozen state in both codes; write frozen.json + CSV."""
-    jobdir, out = Path(jobdir), Path(out)
+    # absolute: each code runs in its own directory below ``out``
+    jobdir, out = Path(jobdir).resolve(), Path(out).resolve()
     setup = load_setup(jobdir)
     spec = setup["spec"]
     if options.state is not None:

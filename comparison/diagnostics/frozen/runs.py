@@ -28,12 +28,12 @@ import pandas as pd
 
 from comparison import simulators
 from comparison.config.errors import ReadError, SimulationFailed
+from comparison.diagnostics.frozen.parity import FORCE_COLUMNS
 from comparison.layout import STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.plan import plan
 from comparison.liggghts.render import DECK, Block, mapping, render
-from comparison.measure.frozen.parity import FORCE_COLUMNS
 
 YADE_SCRIPT = simulators.YADE_SCRIPTS / "frozen.py"
 LIGGGHTS_FORCE_DUMP = "frozen_forces.dump"

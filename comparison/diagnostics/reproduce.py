@@ -1,9 +1,9 @@
 """Re-run a finished job from its record and compare with the stored results.
 
-The job directory is verified first (:mod:`comparison.campaigns.integrity`): its spec
+The job directory is verified first (:mod:`comparison.integrity`): its spec
 must hash to its name and to the recorded ``setup_hash``, its input files and
 ``results.json`` must match their recorded SHA-256; a directory that does not
-is refused with :class:`comparison.campaigns.integrity.TamperedJob` (exit 2). The inputs
+is refused with :class:`comparison.integrity.TamperedJob` (exit 2). The inputs
 (setup.json, particles.txt, the STL files) are then copied into a scratch
 directory and run again with the recorded thread count. The verdict:
 
@@ -56,7 +56,7 @@ class Verdict:
 
 def _load(jobdir: Path) -> dict[str, Any]:
     """The verified record of a finished job (TamperedJob when it does not match)."""
-    from comparison.campaigns.integrity import TamperedJob, verify_inputs, verify_results
+    from comparison.integrity import TamperedJob, verify_inputs, verify_results
 
     setup = verify_inputs(jobdir)
     if not (jobdir / results.RESULTS_FILE).exists():

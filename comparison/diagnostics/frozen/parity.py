@@ -14,7 +14,7 @@ What is compared (``DIR/frozen.json``, ``DIR/frozen_particles.csv``):
   particle: the force pushing the die outwards, measured the same way in both codes
   whatever the wall's contact model.
 
-The tolerances (:data:`TOLERANCES`) are issue 8's: per-particle |ΔF| ≤ 1e-5 of the
+The tolerances (:data:`TOLERANCES`): per-particle |ΔF| ≤ 1e-5 of the
 mean contact force at rest, ≤ 1e-4 with velocities; punch, lower-punch and die forces
 ≤ 1e-4 relative (:func:`compare`'s ``checks`` and ``passed``, in ``frozen.json``).
 """
@@ -31,7 +31,7 @@ import pandas as pd
 from comparison import laws
 
 FORCE_COLUMNS = ["fx", "fy", "fz", "tx", "ty", "tz"]
-#: issue 8: per-particle |ΔF| / mean contact force at rest and moving; walls relative.
+#: per-particle |ΔF| / mean contact force at rest and moving; walls relative.
 TOLERANCES = {"particles_at_rest": 1e-5, "particles_moving": 1e-4, "walls": 1e-4}
 #: A particle whose die force exceeds this fraction of the mean contact force touches
 #: the die (in either code); below it the difference of two evaluations is round-off.
