@@ -25,3 +25,8 @@ RAW_TIMESERIES = "timeseries.csv"
 #: The settled state a "settle" run leaves under RAW_DIR (columns: id radius density
 #: material x y z vx vy vz wx wy wz) and a "from_settled" run starts from.
 SETTLED_FILE = "settled.csv"
+
+
+def snapshot_file(name: str) -> str:
+    """The raw snapshot ``name`` (``compaction_start``, ``max_compaction``, ...) under RAW_DIR."""
+    return f"snapshot_{name}.csv"

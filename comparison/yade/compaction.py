@@ -26,7 +26,7 @@ from typing import Any
 from comparison import simulators
 from comparison.config.errors import SimulationFailed
 from comparison.formats import SETTLING_FILE
-from comparison.layout import SETTLED_FILE
+from comparison.layout import SETTLED_FILE, snapshot_file
 from comparison.measure import results
 from comparison.yade.exits import failure_reason
 from comparison.yade.io import LOG_FILE, RUN_FILE
@@ -55,7 +55,7 @@ def expected_outputs(mode: str) -> list[str]:
         files.append(f"{raw}/{SETTLED_FILE}")
         files.append(f"{raw}/snapshot_compaction_start.csv")
     else:
-        files += [f"{raw}/snapshot_{name}.csv" for name in results.SNAPSHOTS]
+        files += [f"{raw}/{snapshot_file(name)}" for name in results.SNAPSHOTS]
     return files
 
 

@@ -43,7 +43,7 @@ import numpy as np
 from comparison.formats import SETTLED_COLUMNS, SETTLING_FILE, SNAPSHOT_COLUMNS, TIMESERIES_COLUMNS
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
 from comparison.io import write_json_atomic
-from comparison.layout import RAW_TIMESERIES, SETTLED_FILE
+from comparison.layout import RAW_TIMESERIES, SETTLED_FILE, snapshot_file
 from comparison.yade.exits import NonFinite
 from comparison.yade.io import RUN_FILE, write_csv
 from comparison.yade.options import parse_options
@@ -112,7 +112,7 @@ class CompactionRun(Scene):
             rows.append(
                 [self.particle_ids[i], float(self.radius[i]), p[0], p[1], p[2], v[0], v[1], v[2]]
             )
-        write_csv(self.raw / f"snapshot_{name}.csv", SNAPSHOT_COLUMNS, rows)
+        write_csv(self.raw / snapshot_file(name), SNAPSHOT_COLUMNS, rows)
 
     def settled(self) -> None:
         """``raw/settled.csv``: the state a from_settled run starts from (SETTLED_COLUMNS)."""

@@ -34,6 +34,7 @@ from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.plan import plan
 from comparison.liggghts.render import DECK, Block, mapping, render
+from comparison.yade.exits import failure_reason
 
 YADE_SCRIPT = simulators.YADE_SCRIPTS / "frozen.py"
 LIGGGHTS_FORCE_DUMP = "frozen_forces.dump"
@@ -140,13 +141,7 @@ def run_yade_frozen(
             "--steps", str(steps)]
     outcome = simulators.run_yade(YADE_SCRIPT, args, workdir, log=log, timeout=timeout)
     if outcome.returncode != 0:
-        text = log.read_text(errors="replace") if log.exists() else ""
-        lines = re.findall(r"^(?:\[frozen\] ERROR.*|\w*(?:Error|Exception)\b.*)$", text, re.M)
-        raise SimulationFailed(
-            f"yade exited with status {outcome.returncode}: "
-            f"{lines[-1] if lines else 'no error message in the log'}",
-            log=str(log),
-        )
+        raise SimulationFailed(failure_reason(log, outcome.returncode), log=str(log))
     try:
         out = {
             key: pd.read_csv(workdir / f"{name}.csv").set_index("id")[FORCE_COLUMNS]

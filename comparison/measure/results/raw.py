@@ -36,7 +36,7 @@ import pandas as pd
 
 from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS, TIMESERIES_OPTIONAL
 from comparison.io import write_text_atomic
-from comparison.layout import RAW_DIR, RAW_TIMESERIES, TIMESERIES_FILE
+from comparison.layout import RAW_DIR, RAW_TIMESERIES, TIMESERIES_FILE, snapshot_file
 from comparison.measure import stability
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
 from comparison.measure.results.spheres import (
@@ -55,7 +55,7 @@ def snapshot_path(jobdir: Path, name: str) -> Path:
     """Where a backend writes snapshot ``name``."""
     if name not in SNAPSHOTS:
         raise ValueError(f"unknown snapshot {name!r}; allowed: {', '.join(SNAPSHOTS)}")
-    return jobdir / RAW_DIR / f"snapshot_{name}.csv"
+    return jobdir / RAW_DIR / snapshot_file(name)
 
 
 def read_snapshot(path: Path) -> pd.DataFrame:
