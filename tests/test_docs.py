@@ -63,3 +63,17 @@ def test_stability_page_states_the_module_constants():
     documented = {"LOADED", "SUSTAIN_ROWS", "ETA_FLOOR", "GROWTH", "ETA_MIN", "RISE",
                   "ETA_MAX", "ETA_EXPLODE", "ONSET"}
     assert set(rows) == documented
+
+
+#: repository paths a page names in backticks or links: comparison/…, yade_scripts/…, …
+NAMED_PATH = re.compile(r"\b((?:comparison|yade_scripts|bench|tests|configs|docs)/[\w/.-]*\w)")
+
+
+@pytest.mark.parametrize("page", ["README.md", *(p for p in _markdown() if p.startswith("docs/")
+                                                if not p.startswith("docs/gallery/"))])
+def test_paths_a_page_names_exist(page):
+    """A page that names a module, script or config names one that exists (layouts move)."""
+    text = (ROOT / page).read_text()
+    missing = sorted({p for p in NAMED_PATH.findall(text)
+                      if "*" not in p and not (ROOT / p).exists()})
+    assert not missing, f"{page} names paths that do not exist: {missing}"
