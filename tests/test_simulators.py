@@ -12,6 +12,7 @@ from comparison import simulators
 @pytest.mark.yade
 @pytest.mark.liggghts
 def test_versions():
+    simulators.version.cache_clear()  # ask the simulators, whatever asked before
     assert simulators.version("yade") == "2023.02a"
     assert simulators.version("liggghts") == "3.8.0"
 

@@ -11,6 +11,7 @@ from comparison.diagnostics.frozen.command import (
     FROZEN_JSON,
     HISTORY_STEPS,
     PARTICLES_CSV,
+    STATE_FILE,
     Options,
     run,
 )
@@ -38,6 +39,7 @@ __all__ = [
     "HISTORY_STEPS",
     "PARTICLES_CSV",
     "SETTLED_COLUMNS",
+    "STATE_FILE",
     "TOLERANCES",
     "ContactScale",
     "Options",
