@@ -113,13 +113,13 @@ class TinyCampaign:
         raise AssertionError(f"no {simulator} {law} seed-{seed} job in {self.out}")
 
 
-def _watched(args: list[str], cwd: Path, timeout: float
-             ) -> tuple[subprocess.CompletedProcess[str], object]:
+def watched(*args: object, cwd: Path = ROOT, timeout: float = 900
+            ) -> tuple[subprocess.CompletedProcess[str], object]:
     """``cohesion-study ARGS`` in ``cwd`` under a :class:`listeners.Watch`; on a timeout
     its whole process group (pool workers, simulators) is killed before it re-raises."""
     from listeners import Watch
 
-    cmd = [sys.executable, "-m", "comparison", *args]
+    cmd = [sys.executable, "-m", "comparison", *map(str, args)]
     proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     with Watch(proc.pid) as watch:
@@ -149,8 +149,8 @@ def tiny_campaign(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TinyCamp
     tmp = tmp_path_factory.mktemp("tiny_campaign")
     study = tiny_study(tmp)
     out = tmp / "out"
-    res, watch = _watched(["run", str(study), "--out", str(out), "--jobs", "2",
-                           *TINY_CAMPAIGN_SELECT, "--report", "--no-progress"], ROOT, 1800)
+    res, watch = watched("run", study, "--out", out, "--jobs", "2",
+                         *TINY_CAMPAIGN_SELECT, "--report", "--no-progress", timeout=1800)
     assert res.returncode == 0, res.stdout + res.stderr
     before = _tree_state(out)
     yield TinyCampaign(study, out, res, watch)
@@ -184,6 +184,6 @@ def tiny_run_job(tiny_campaign: TinyCampaign,
         (out / shared.name).mkdir()
         for name in (SETUP_FILE, *INPUT_FILES):
             shutil.copy(shared / name, out / shared.name / name)
-        res, watch = _watched(["run-job", shared.name], out, 900)
+        res, watch = watched("run-job", shared.name, cwd=out)
         done[simulator] = RunJob(out / shared.name, res, watch)
     return done

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, TINY_CAMPAIGN_MARKS
+from conftest import ROOT, TINY_CAMPAIGN_MARKS, watched
 from listeners import Watch
 from tiny import tiny_study
 
@@ -32,17 +32,6 @@ BOTH = [pytest.param("liggghts", marks=pytest.mark.liggghts),
 #: The same, for tests that also read the shared tiny campaign (which runs both).
 BOTH_ON_THE_CAMPAIGN = [pytest.param(sim, marks=TINY_CAMPAIGN_MARKS)
                         for sim in ("liggghts", "yade")]
-
-
-def watched(*args: object, cwd: Path = ROOT, timeout: float = 900) -> tuple[
-        subprocess.CompletedProcess, Watch]:
-    """Run ``cohesion-study ARGS`` while watching its process tree."""
-    cmd = [sys.executable, "-m", "comparison", *map(str, args)]
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    with Watch(proc.pid) as watch:
-        out, err = proc.communicate(timeout=timeout)
-    return subprocess.CompletedProcess(cmd, proc.returncode, out, err), watch
 
 
 def assert_loopback_only(watch: Watch, *simulator: str) -> None:
