@@ -245,8 +245,13 @@ def _job(tmp_path, n: int, s: float):
                 {"name": "rest", "start": 0.3, "end": 0.4, "punch_velocity": 0.0}]
     setup = {"job_id": "0123456789abcdef",
              "spec": {"simulator": "yade", "law": "linear", "friction_cap": "hertz",
-                      "geometry": {"die_diameter": 2.0},
-                      "materials": {"material1": {"density": 1000.0}},
+                      "geometry": {"die_diameter": 2.0}, "timestep": 1e-6,
+                      "materials": {"material1": {"density": 1000.0, "young": 2.5e8,
+                                                  "poisson": 0.25},
+                                    "wall": {"density": 8000.0, "young": 2e8,
+                                             "poisson": 0.25}},
+                      "wall_material": "wall",
+                      "interactions": {"restitution": 0.2, "cohesion_energy_density": 3e6},
                       "process": {"compaction_gap": gap, "retraction_gap": retraction}},
              "derived": {"schedule": schedule, "cross_section_area": (n * s) ** 2,
                          "n_particles": n**3 + 2, "n_segments": 4,
@@ -261,6 +266,8 @@ def _job(tmp_path, n: int, s: float):
     ts["kinetic_energy"] = ts["kinetic_energy_translational"] = 1e-9
     ts["n_particles"] = n**3 + 2
     ts.to_csv(raw / R.RAW_TIMESERIES, index=False)
+    (jobdir / "particles.txt").write_text("".join(
+        f"{k} {RAD} 1000.0 material1 0 0 0\n" for k in range(1, n**3 + 3)))
     pos = lattice(n, s)
     for name in SNAPSHOTS:
         p = pos.copy()
@@ -295,6 +302,9 @@ def test_measure_reports_the_hand_counted_metrics(tmp_path):
     assert res["porosity_nominal_initial"] == pytest.approx(
         1 - n**3 * sphere(RAD) / ((n * s) ** 2 * top))
     assert res["porosity_factory"] == pytest.approx(0.75)
+    # the lattice at maximum compaction limits the timestep (measure.results.limit)
+    assert 0.0 < res["timestep_limit"] <= res["timestep_limit_modal"] * 1.01
+    assert res["timestep_limit_ratio"] == pytest.approx(1e-6 / res["timestep_limit"])
     assert res["compact_particles"] == n**3
     assert res["compact_height"] == pytest.approx((n - 1) * s + 2 * RAD)
     stored = json.loads((jobdir / R.RESULTS_FILE).read_text())

@@ -34,10 +34,23 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comparison.formats import SNAPSHOT_COLUMNS, SNAPSHOTS, TIMESERIES_COLUMNS, TIMESERIES_OPTIONAL
+from comparison.formats import (
+    PARTICLE_COLUMNS,
+    SNAPSHOT_COLUMNS,
+    SNAPSHOTS,
+    TIMESERIES_COLUMNS,
+    TIMESERIES_OPTIONAL,
+)
 from comparison.io import write_text_atomic
-from comparison.layout import RAW_DIR, RAW_TIMESERIES, TIMESERIES_FILE, snapshot_file
+from comparison.layout import (
+    PARTICLE_FILE,
+    RAW_DIR,
+    RAW_TIMESERIES,
+    TIMESERIES_FILE,
+    snapshot_file,
+)
 from comparison.measure import stability
+from comparison.measure.results import limit as timestep_limit
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
 from comparison.measure.results.spheres import (
     bed_top,
@@ -65,6 +78,32 @@ def read_snapshot(path: Path) -> pd.DataFrame:
     if missing:
         raise ValueError(f"{path}: missing columns {missing}")
     return df
+
+
+def particle_table(jobdir: Path) -> pd.DataFrame:
+    """The job's particles.txt (:data:`PARTICLE_COLUMNS`): each id's density and material."""
+    return pd.read_csv(Path(jobdir) / PARTICLE_FILE, sep=r"\s+", comment="#", header=None,
+                       names=list(PARTICLE_COLUMNS))
+
+
+def limit_of(snapshot: pd.DataFrame, jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
+    """The ``timestep_limit*`` keys of a snapshot at the compaction gap, die in place
+    (:mod:`comparison.measure.results.limit`; None where no contact limits the step)."""
+    spec, derived = setup["spec"], setup["derived"]
+    state = snapshot.merge(particle_table(jobdir)[["id", "density", "material"]], on="id",
+                           how="left")
+    if state["material"].isna().any():
+        raise ValueError(f"snapshot ids not in {PARTICLE_FILE}")
+    net = timestep_limit.network(
+        state, spec["materials"], spec["wall_material"], spec["interactions"], spec["law"],
+        float(spec["process"]["compaction_gap"]),
+        (0.5 * float(spec["geometry"]["die_diameter"]), int(derived["n_segments"])))
+    limit = timestep_limit.timestep_limit(net)
+    keys = dict.fromkeys(timestep_limit.RESULT_KEYS)
+    if limit is not None:
+        keys.update(limit.as_dict(), timestep_limit_ratio=float(spec["timestep"])
+                    / limit.timestep_limit)
+    return keys
 
 
 def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> dict[str, Any]:
@@ -131,6 +170,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
         "particles_lost": lost,
         "kinetic_energy_final": float(ts["kinetic_energy"].iloc[-1]),
         **stability.of_timeseries(ts, setup).as_dict(),
+        **limit_of(snaps["max_compaction"], jobdir, setup),
         **settling_results(read_settling(jobdir)),
         "wall_time": wall_time,
         "n_steps": n_steps,

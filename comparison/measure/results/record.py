@@ -19,6 +19,7 @@ import pandas as pd
 from comparison.config.errors import ReadError, SimulationFailed
 from comparison.layout import RAW_DIR, RAW_TIMESERIES, TIMESERIES_FILE
 from comparison.measure import stability
+from comparison.measure.results import limit as timestep_limit
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
 
 #: Keys every results.json has, whatever the status.
@@ -32,7 +33,7 @@ RESULT_KEYS = (
         "porosity_nominal_retraction", "porosity_nominal_compact", "porosity_factory"),
     "particles_lost",
     "kinetic_energy_final", "wall_time", "n_steps", "steps_per_second",
-    *stability.RESULT_KEYS,
+    *stability.RESULT_KEYS, *timestep_limit.RESULT_KEYS,
     "settling_until", "settling_time_taken", "settling_steps", "settling_at_rest",
     "settling_kinetic_energy", "settling_kinetic_energy_threshold",
 )
