@@ -19,6 +19,9 @@ from comparison.config.study import load_study
 from comparison.report import write_report as report
 from comparison.report.data import ok_jobs
 
+#: dt over the bed's timestep limit at maximum compaction, per setup of the fixture.
+RATIO = {1: 0.6, 2: 0.8, 5: 1.2, 6: 1.5}
+
 
 @pytest.fixture(scope="module")
 def timestep_campaign(tmp_path_factory):
@@ -44,7 +47,8 @@ def timestep_campaign(tmp_path_factory):
         unstable = job.setup.id >= 5
         res.update(stable=not unstable, instability_gap=0.012 if unstable else None,
                    peak_kinetic_energy=0.05 if unstable else 1e-4,
-                   peak_kinetic_energy_rotational=0.03 if unstable else 1e-5)
+                   peak_kinetic_energy_rotational=0.03 if unstable else 1e-5,
+                   timestep_limit_ratio=RATIO[job.setup.id], timestep_limit=1e-6)
         (d / "results.json").write_text(json.dumps(res))
         if job.setup.id in (1, 6):
             fine = {**res, "max_punch_force": 3860.0 if job.setup.id == 6 else 3861.0,
@@ -73,6 +77,24 @@ def test_unstable_jobs_are_listed(timestep_campaign):
     assert not flagged_unstable(legacy).any()
 
 
+def test_jobs_beyond_their_timestep_limit_are_listed(timestep_campaign):
+    from comparison.report.stability import beyond_limit, limit_sentence, unstable_sentence
+
+    out, _ = timestep_campaign
+    ok = ok_jobs(collect(out))
+    assert sorted(ok.loc[beyond_limit(ok), "setup"]) == [5, 6]
+    text = limit_sentence(ok)
+    assert text.startswith("2 of 4 finished jobs ran beyond their bed's timestep limit")
+    assert "setup 5 (1 jobs, dt / limit 1.20–1.20); setup 6 (1 jobs, dt / limit 1.50–1.50)" in text
+    assert text in unstable_sentence(ok)
+    below = limit_sentence(ok[ok["setup"] <= 2])
+    assert below.startswith("Every one of the 2 finished jobs") and "0.80" in below
+    legacy = pd.DataFrame({"status": ["ok"]})
+    assert limit_sentence(legacy) == "" and not beyond_limit(legacy).any()
+    unmeasured = ok.assign(timestep_limit_ratio=None)
+    assert limit_sentence(unmeasured) == ""
+
+
 def test_timestep_convergence_table_and_figure5_paragraph(timestep_campaign):
     from comparison.report.stability import figure5_paragraph, timestep_convergence
 
@@ -86,9 +108,13 @@ def test_timestep_convergence_table_and_figure5_paragraph(timestep_campaign):
     assert tc.loc[1, "all metrics dt-converged"] == "converged"
     assert tc.loc[2, "max force dt-converged"] == "not measured"
     assert list(tc["stable"]) == ["stable", "stable", "unstable", "unstable", "unstable"]
+    assert tc.loc[5, "dt / limit"] == 1.2 and pd.isna(tc.loc[4, "dt / limit"])
     text = figure5_paragraph(tc.reset_index())
+    assert ("2 of the 4 with a measured timestep limit ran beyond their bed's limit at "
+            "maximum compaction (setups 5, 6; dt / limit 0.60–1.50)") in text
     assert ("3 of 5 of our timestep-setup jobs are flagged unstable (at 18.8, 23.5, 29.4 % "
-            "Rayleigh). 1 failed outright (at 18.8 % Rayleigh") in text
+            "Rayleigh). 2 of the 4") in text
+    assert "spin modes. 1 failed outright (at 18.8 % Rayleigh" in text
     assert "Of 2 jobs rerun at dt/2, 1 has a max force that is not dt-converged" in text
     assert "stable jobs: 3850–3860 N; of the unstable ones: 2000–2600 N" in text
     assert "numerical artifact of the instability" in text

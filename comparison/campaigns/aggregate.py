@@ -33,7 +33,7 @@ MEASURED = ["status", "failure_reason", "max_punch_force", "max_punch_force_time
             "porosity_nominal_retraction", "porosity_nominal_compact", "porosity_factory",
             "particles_lost", "kinetic_energy_final", "stable",
             "instability_gap", "peak_kinetic_energy", "peak_kinetic_energy_rotational",
-            "wall_time", "n_steps",
+            "timestep_limit", "timestep_limit_ratio", "wall_time", "n_steps",
             "steps_per_second", "simulator_version", "package_version", "git_commit", "host",
             "threads", "creation", "started", "finished", "settled_by", "settle_wall_time",
             "settling_until", "settling_time_taken", "settling_at_rest",

@@ -1,8 +1,11 @@
 """Stability of every job and timestep convergence of the timestep setups 1–6.
 
 A job is flagged unstable when its kinetic energy grew without a matching punch
-work (:mod:`comparison.measure.stability`); ``cohesion-study converge`` reruns a job at
-dt/2 and records whether each metric is dt-converged.
+work (:mod:`comparison.measure.stability`); it ran *beyond its timestep limit* when its
+timestep exceeds the largest stable one of its bed at maximum compaction
+(:mod:`comparison.measure.results.limit`, ``results.json`` ``timestep_limit_ratio`` > 1).
+``cohesion-study converge`` reruns a job at dt/2 and records whether each metric is
+dt-converged.
 """
 
 from __future__ import annotations
@@ -22,8 +25,48 @@ def flagged_unstable(df: pd.DataFrame) -> pd.Series:
     return df["stable"].map(lambda x: x is not None and not pd.isna(x) and not bool(x))
 
 
+def beyond_limit(df: pd.DataFrame) -> pd.Series:
+    """Per job: True when its timestep exceeds its bed's limit at maximum compaction
+    (``timestep_limit_ratio`` > 1; None/missing: False)."""
+    if "timestep_limit_ratio" not in df:
+        return pd.Series(False, index=df.index)
+    return pd.to_numeric(df["timestep_limit_ratio"], errors="coerce").fillna(0.0) > 1.0
+
+
+def limit_sentence(ok: pd.DataFrame) -> str:
+    """Which finished jobs ran beyond their bed's timestep limit, by setup, and why it
+    matters (empty when the limit was not measured)."""
+    if "timestep_limit_ratio" not in ok:
+        return ""
+    ratio = pd.to_numeric(ok["timestep_limit_ratio"], errors="coerce")
+    if ratio.isna().all():
+        return ""
+    measured = ok[ratio.notna()]
+    over = ok[beyond_limit(ok)]
+    if over.empty:
+        return (f"Every one of the {len(measured)} finished jobs with a measured limit ran below "
+                "its bed's timestep limit at maximum compaction (largest dt / limit "
+                f"{ratio.max():.2f}; comparison.measure.results.limit).")
+    by_setup = [f"setup {k} ({len(g)} jobs, dt / limit {g['timestep_limit_ratio'].min():.2f}"
+                f"–{g['timestep_limit_ratio'].max():.2f})"
+                for k, g in over.assign(timestep_limit_ratio=ratio[over.index]).groupby("setup")]
+    return (f"{len(over)} of {len(measured)} finished jobs ran beyond their bed's timestep "
+            "limit at maximum compaction: " + "; ".join(by_setup) + ". There the compacted "
+            "bed's heavily damped spin modes grow under the explicit scheme in every DEM code "
+            "alike (comparison.measure.results.limit); how far they grow depends on each "
+            "code's nonlinearities, so what these jobs measure after maximum compaction "
+            "(eliminated contacts, final porosity) is partly numerical and differs between "
+            "the codes more than the laws do.")
+
+
 def unstable_sentence(ok: pd.DataFrame) -> str:
-    """One sentence listing the finished jobs flagged unstable (or saying there are none)."""
+    """The finished jobs flagged unstable (or that there are none), then
+    :func:`limit_sentence`."""
+    limit = limit_sentence(ok)
+    return _unstable(ok) + (" " + limit if limit else "")
+
+
+def _unstable(ok: pd.DataFrame) -> str:
     bad = ok[flagged_unstable(ok)]
     if bad.empty:
         return ("No finished job is flagged unstable (kinetic energy against the punch's "
@@ -61,6 +104,7 @@ def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
             "status": r["status"], "max_punch_force": pd.to_numeric(
                 r["max_punch_force"], errors="coerce"),
             "stable": "unstable" if r["_unstable"] else "stable",
+            "dt / limit": pd.to_numeric(r.get("timestep_limit_ratio"), errors="coerce"),
             "force change at dt/2": force["changes"][0] if force and force["changes"][0]
             is not None else math.nan,
             "max force dt-converged": verdicts.get("max_punch_force", "not measured"),
@@ -93,6 +137,14 @@ def figure5_paragraph(tc: pd.DataFrame) -> str:
                      f"unstable (at {', '.join(f'{x:g}' for x in pct)} % Rayleigh). ")
     else:
         parts.append(f"None of our {len(tc)} timestep-setup jobs is flagged unstable. ")
+    ratio = tc["dt / limit"].dropna() if "dt / limit" in tc else pd.Series(dtype=float)
+    if len(ratio):
+        over = tc.loc[ratio.index][ratio > 1.0]
+        setups = ", ".join(map(str, sorted(set(over["setup"])))) or "none"
+        parts.append(f"{len(over)} of the {len(ratio)} with a measured timestep limit ran beyond "
+                     f"their bed's limit at maximum compaction (setups {setups}; dt / limit "
+                     f"{ratio.min():.2f}–{ratio.max():.2f}): there the explicit scheme "
+                     "amplifies the compacted bed's damped spin modes. ")
     if len(failed):
         pct = sorted({round(float(x), 1) for x in failed["rayleigh_percent"]})
         parts.append(f"{len(failed)} failed outright (at {', '.join(f'{x:g}' for x in pct)} % "
