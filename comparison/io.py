@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -53,3 +54,15 @@ def content_id(obj: Any) -> str:
 def write_json_atomic(path: str | Path, obj: Any) -> None:
     """Pretty, sorted JSON written atomically, newline-terminated."""
     write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float (in dicts, lists, tuples) replaced by None:
+    strict JSON, which has no NaN or infinity."""
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

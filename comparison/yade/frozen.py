@@ -20,6 +20,14 @@ ty, tz: the total force and torque on each particle, exact floats) and
 ``yade_frozen.json`` (punch and lower-punch z forces of both passes, the punch
 position, interaction counts, the contact model). Exit codes as the compaction
 script's (:mod:`comparison.yade.exits`).
+
+With ``--hold N`` (the YADE side of ``cohesion-study hold``, :mod:`comparison.diagnostics.hold`)
+the same scene integrates instead, the punches held at the gap: ``--rest-steps M`` steps
+at ``--rest-timestep`` (the state comes to rest and builds its contact histories), then
+``N`` steps at ``--timestep``. Output: ``yade_rest.csv`` (the state after the rest
+steps, :data:`~comparison.formats.SNAPSHOT_COLUMNS`), ``yade_hold.csv`` (step,
+kinetic_energy_translational, kinetic_energy_rotational every :data:`HOLD_EVERY` steps
+of the hold, from its start) and ``yade_hold.json`` (the punch force at the end).
 """
 
 from __future__ import annotations
@@ -36,6 +44,9 @@ from comparison.yade.options import parse_options
 from comparison.yade.scene import Scene
 
 FORCE_COLUMNS = ["id", "fx", "fy", "fz", "tx", "ty", "tz"]
+#: Steps between two kinetic-energy rows of a hold.
+HOLD_EVERY = 10
+HOLD_COLUMNS = ["step", "kinetic_energy_translational", "kinetic_energy_rotational"]
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
@@ -48,9 +59,19 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--gap", required=True, type=float, help="upper punch face height [m]")
     p.add_argument("--out", required=True)
     p.add_argument("--steps", type=int, default=1, help="frozen steps (histories build up)")
+    p.add_argument("--hold", type=int, default=0, help="integrate N steps, punches held")
+    p.add_argument("--rest-steps", dest="rest_steps", type=int, default=0)
+    p.add_argument("--rest-timestep", dest="rest_timestep", type=float, default=None)
+    p.add_argument("--timestep", type=float, default=None, help="the hold's timestep [s]")
     args = p.parse_args(argv)
     if args.steps < 1:
         raise InputProblem(f"--steps must be >= 1 (got {args.steps})")
+    if args.hold < 0 or args.rest_steps < 0:
+        raise InputProblem("--hold and --rest-steps must be >= 0")
+    for key in ("rest_timestep", "timestep"):
+        value = getattr(args, key)
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise InputProblem(f"--{key.replace('_', '-')} must be a positive time (got {value!r})")
     if not (math.isfinite(args.gap) and args.gap > 0.0):
         raise InputProblem(f"--gap must be a positive length (got {args.gap!r})")
     return args
@@ -77,8 +98,8 @@ def face_z(job: Scene) -> float:
     return math.fsum(z) / len(z)
 
 
-def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], dict[str, Any]]:
-    """Build the scene, freeze it, run the steps; per-particle forces and the punch forces."""
+def _scene_at_gap(args: argparse.Namespace) -> Scene:
+    """The job's scene from the state, the upper punch face at the gap, at rest."""
     from yade import O, Vector3
 
     opts = parse_options([args.jobdir, "--mode", "from_settled", "--initial-state", args.state])
@@ -90,6 +111,41 @@ def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], d
         O.bodies[i].state.pos += Vector3(0.0, 0.0, dz)
     if abs(face_z(job) - args.gap) > 1e-14 * args.gap:
         raise RuntimeError(f"punch face at {face_z(job)!r}, expected {args.gap!r}")
+    job.punch.velocity = 0.0
+    return job
+
+
+def hold(args: argparse.Namespace, out: Path) -> None:
+    """The rest steps, then the hold; write the rest state, the energies, the punch force."""
+    from yade import O
+
+    job = _scene_at_gap(args)
+    O.dt = args.rest_timestep or job.plan["dt"]
+    if args.rest_steps:
+        O.run(args.rest_steps, True)
+    rest = []
+    for i, pid in enumerate(job.particle_ids):
+        st = O.bodies[i].state
+        rest.append([pid, O.bodies[i].shape.radius, *st.pos, *st.vel])
+    write_csv(out / "yade_rest.csv", ["id", "radius", "x", "y", "z", "vx", "vy", "vz"], rest)
+    O.dt = args.timestep or job.plan["dt"]
+    rows = [[0, *job.kinetic_energies()]]
+    for step in range(HOLD_EVERY, args.hold + 1, HOLD_EVERY):
+        O.run(HOLD_EVERY, True)
+        job.check_and_park(step)
+        rows.append([step, *job.kinetic_energies()])
+    write_csv(out / "yade_hold.csv", HOLD_COLUMNS, rows)
+    write_json_atomic(out / "yade_hold.json", {
+        "punch_force": job.wall_force_z("upper_punch"), "rest_timestep": args.rest_timestep,
+        "rest_steps": args.rest_steps, "timestep": O.dt, "steps": rows[-1][0],
+        "escaped": job.escaped})
+
+
+def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], dict[str, Any]]:
+    """Build the scene, freeze it, run the steps; per-particle forces and the punch forces."""
+    from yade import O, Vector3
+
+    job = _scene_at_gap(args)
     if not die:
         job.remove_matrix()
     # nothing moves: no NewtonIntegrator (then the collider needs exact bounds, verletDist
@@ -119,7 +175,7 @@ def evaluate(args: argparse.Namespace, *, die: bool) -> tuple[list[list[Any]], d
         "dt": O.dt,
         "interaction_counts": job.interaction_counts(),
         "contact_model": job.model.describe(),
-        "surfaces": opts.surfaces,
+        "surfaces": job.opts.surfaces,
     }
     return rows, info
 
@@ -131,6 +187,10 @@ def main(argv: list[str]) -> None:
     args.state = str(Path(args.state).resolve())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.hold:
+        hold(args, out)
+        print(f"[hold] {args.rest_steps} rest step(s), {args.hold} held step(s): {out}", flush=True)
+        return
     result: dict[str, Any] = {}
     rows: list[list[Any]] = []
     for die, name in ((True, "yade_forces.csv"), (False, "yade_forces_nodie.csv")):

@@ -24,7 +24,6 @@ a simulator fails, 2 on bad input.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +40,7 @@ from comparison.diagnostics.frozen.state import (
     snapshot_state,
     state_csv,
 )
-from comparison.io import write_json_atomic, write_text_atomic
+from comparison.io import finite, write_json_atomic, write_text_atomic
 
 FROZEN_JSON = "frozen.json"
 PARTICLES_CSV = "frozen_particles.csv"
@@ -126,19 +125,8 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
                      "liggghts": simulators.version("liggghts")},
         **summary,
     }
-    report = _finite(report)
+    report = finite(report)
     write_text_atomic(out / PARTICLES_CSV, state_csv(frame))
     write_json_atomic(out / FROZEN_JSON, report)
     return report
-
-
-def _finite(obj: Any) -> Any:
-    """``obj`` with every non-finite float replaced by None (strict JSON)."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 

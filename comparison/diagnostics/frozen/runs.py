@@ -45,12 +45,31 @@ def liggghts_files(
     setup: dict[str, Any], atoms: list[lr.Atom], gap: float, steps: int, *, die: bool
 ) -> dict[str, str]:
     """The job's compaction deck, frozen: punch at ``gap``, no integration, ``steps`` steps."""
+    cols = " ".join(LIGGGHTS_DUMP_COLUMNS)
+    fmt = " ".join("%d" if c == "id" else "%.17g" for c in LIGGGHTS_DUMP_COLUMNS)
+    commands = (
+        "unfix           integrate",
+        f"run             {steps}",
+        f"write_dump      all custom {LIGGGHTS_FORCE_DUMP} {cols} modify sort id "
+        f'format "{fmt}"',
+    )
+    notes = ["cohesion-study frozen: the compaction deck with the upper punch at the gap,",
+             f"no integration (nothing moves) and {steps} step(s) of the timestep; forces dumped"]
+    return deck_at_gap(setup, atoms, gap, commands, die=die, gravity=False,
+                       heading="frozen state: nothing moves", title="frozen state", notes=notes)
+
+
+def deck_at_gap(
+    setup: dict[str, Any], atoms: list[lr.Atom], gap: float, commands: tuple[str, ...], *,
+    die: bool, gravity: bool, heading: str, title: str, notes: list[str],
+) -> dict[str, str]:
+    """The job's compaction deck from ``atoms`` with the upper punch at ``gap`` (at rest)
+    and ``commands`` as its only block; without gravity (``fix gravity`` adds m·g to the
+    forces dumped) unless ``gravity``; without the die unless ``die``."""
     spec = setup["spec"]
     initial = float(spec["geometry"]["initial_gap"])
     model = mapping(setup)
     wall_cohesion = bool(spec["interactions"]["wall_cohesion"])
-    cols = " ".join(LIGGGHTS_DUMP_COLUMNS)
-    fmt = " ".join("%d" if c == "id" else "%.17g" for c in LIGGGHTS_DUMP_COLUMNS)
 
     def edit(ctx: dict[str, Any]) -> None:
         meshes = list(ctx["meshes"])
@@ -67,29 +86,15 @@ def liggghts_files(
             ctx["wall_gran"] = model.wall_gran(
                 "walls", ["lower_punch", "upper_punch"], cohesion=wall_cohesion
             )
-        ctx["body_forces"] = []  # gravity adds m·g to f: left out (YADE's is not in O.forces)
+        if not gravity:
+            ctx["body_forces"] = []  # m·g is in f (YADE's is not in O.forces)
         ctx["reset_timestep"] = []
         ctx["vtk"] = []
-        ctx["title"] = f"frozen state, law {spec['law']}, gap {lr.fmt(gap)} m" + (
+        ctx["title"] = f"{title}, law {spec['law']}, gap {lr.fmt(gap)} m" + (
             "" if die else ", without the die"
         )
-        ctx["notes"] = [
-            "cohesion-study frozen: the compaction deck with the upper punch at the gap,",
-            f"no integration (nothing moves) and {steps} step(s) of the timestep; forces dumped",
-        ]
-        ctx["blocks"] = [
-            Block(
-                0,
-                "0",
-                "frozen state: nothing moves",
-                (
-                    "unfix           integrate",
-                    f"run             {steps}",
-                    f"write_dump      all custom {LIGGGHTS_FORCE_DUMP} {cols} modify sort id "
-                    f'format "{fmt}"',
-                ),
-            )
-        ]
+        ctx["notes"] = notes
+        ctx["blocks"] = [Block(0, "0", heading, commands)]
 
     return render(setup, plan(setup, "from_settled"), atoms, model=model, edit=edit)
 
