@@ -155,7 +155,7 @@ def test_raw_output_schema_and_save_grid(ran):
     assert ts["time"].iloc[0] == 0.0
     assert ts["time"].iloc[-1] == pytest.approx(setup["derived"]["simulated_time"])
     assert (ts["n_particles"] <= setup["derived"]["n_particles"]).all()
-    # the parts, summed in numpy, give YADE's utils.kineticEnergy()
+    # the parts sum to the total (each at the full step, as LIGGGHTS reports them)
     parts = ts["kinetic_energy_translational"] + ts["kinetic_energy_rotational"]
     np.testing.assert_allclose(parts, ts["kinetic_energy"], rtol=1e-9, atol=0.0)
     assert (ts["kinetic_energy_rotational"] > 0).any()

@@ -115,6 +115,7 @@ def test_above_the_limit_both_codes_grow_at_the_same_rate(held):
     # ... near the linear model's (measured: 0.27 against 0.20 predicted)
     predicted = r["predicted"]["growth_per_step"]
     assert predicted / H.RATE_FACTOR <= min(rates) <= max(rates) <= predicted * H.RATE_FACTOR
-    # what the nonlinearities make of it differs (measured: YADE's spin saturates ~20x
-    # higher): the report says which jobs ran beyond their limit
-    assert r["liggghts"]["saturation"] > 0.0 and r["yade"]["saturation"] > 0.0
+    # and it saturates at the same level, both energies taken at the full step (YADE's
+    # half-step spins of a mode that flips sign every step read ~20x more)
+    sat = [r[code]["saturation"] for code in ("liggghts", "yade")]
+    assert sat[0] == pytest.approx(sat[1], rel=0.5), sat

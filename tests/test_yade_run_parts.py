@@ -290,3 +290,27 @@ def test_failure_reason_from_the_log(tmp_path):
     reason = exits.failure_reason(log, 1)
     assert reason == "yade exited with status 1: RuntimeError: deliberately broken"
     assert len({0, 1, formats.EXIT_INPUT, formats.EXIT_NAN}) == 4
+
+
+def test_full_step_energies_take_back_half_a_kick():
+    import numpy as np
+
+    from comparison.yade.scene import full_step_energies
+
+    dt, g = 1e-3, (0.0, 0.0, -9.81)
+    mass, inertia = np.array([2.0]), np.array([0.5])
+    # free fall from rest at step n: YADE holds v(n + 1/2) = dt/2 g, no force
+    trans, rot = full_step_energies(mass, inertia, np.array([[0.0, 0.0, -0.5 * dt * 9.81]]),
+                                    np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), g, dt)
+    assert trans == pytest.approx(0.0, abs=1e-30) and rot == 0.0
+    # a mode flipping sign every step: w(n - 1/2) = -3, w(n + 1/2) = +3 after T(n) = 6 I/dt;
+    # the full-step spin is their mean, 0, where YADE's own energy reads 1/2 I 3^2
+    torque = np.array([[0.0, 6.0 * 0.5 / dt, 0.0]])
+    trans, rot = full_step_energies(mass, inertia, np.zeros((1, 3)), np.array([[0.0, 3.0, 0.0]]),
+                                    np.array([[0.0, 0.0, 2.0 * 9.81]]), torque, g, dt)
+    assert rot == pytest.approx(0.0, abs=1e-24) and trans == pytest.approx(0.0, abs=1e-30)
+    # a steady spin and velocity are what they are
+    trans, rot = full_step_energies(mass, inertia, np.array([[1.0, 0.0, 0.0]]),
+                                    np.array([[0.0, 0.0, 4.0]]), np.array([[0.0, 0.0, 19.62]]),
+                                    np.zeros((1, 3)), g, dt)
+    assert trans == pytest.approx(1.0) and rot == pytest.approx(0.5 * 0.5 * 16.0)

@@ -325,16 +325,20 @@ class Scene:
             act[i] = False
 
     def kinetic_energies(self) -> tuple[float, float]:
-        """Translational and rotational kinetic energy of the active spheres [J]."""
+        """Translational and rotational kinetic energy of the active spheres [J] at the
+        last full step, as LIGGGHTS reports them (:func:`full_step_energies`)."""
         from yade import O
 
         ids = np.flatnonzero(self.active).tolist()
-        bodies = O.bodies
-        v = np.array([tuple(bodies[i].state.vel) for i in ids]).reshape(-1, 3)
-        w = np.array([tuple(bodies[i].state.angVel) for i in ids]).reshape(-1, 3)
-        trans = 0.5 * float(self.mass[ids] @ (v * v).sum(axis=1))
-        rot = 0.5 * float(self.inertia[ids] @ (w * w).sum(axis=1))
-        return trans, rot
+        bodies, forces = O.bodies, O.forces
+        rows = []
+        for i in ids:
+            st = bodies[i].state
+            v, w, f, t = st.vel, st.angVel, forces.f(i), forces.t(i)
+            rows.append((v[0], v[1], v[2], w[0], w[1], w[2], f[0], f[1], f[2], t[0], t[1], t[2]))
+        a = np.array(rows, dtype=float).reshape(-1, 12)
+        return full_step_energies(self.mass[ids], self.inertia[ids], a[:, 0:3], a[:, 3:6],
+                                  a[:, 6:9], a[:, 9:12], self.spec["process"]["gravity"], O.dt)
 
     def contact_count(self) -> int:
         """Sphere–sphere contacts (positive overlap) between active spheres."""
@@ -380,3 +384,25 @@ class Scene:
             for name, (wall, _, _) in self.callback.mesh_walls.items():
                 out[f"sphere-{name}"] = [wall.n_contacts, 0]
         return {k: {"real": v[0], "potential": v[1]} for k, v in sorted(out.items())}
+
+
+def full_step_energies(mass: np.ndarray, inertia: np.ndarray, vel: np.ndarray,
+                       spin: np.ndarray, force: np.ndarray, torque: np.ndarray,
+                       gravity: Any, dt: float) -> tuple[float, float]:
+    """Translational and rotational kinetic energy at the full step n [J].
+
+    After a YADE step the bodies hold the half-step velocities v(n + ½) and
+    ω(n + ½) and the forces F(n), T(n) that made them (leapfrog); LIGGGHTS's velocity
+    Verlet reports v(n) = v(n + ½) − ½ dt (F(n)/m + g), ω(n) = ω(n + ½) − ½ dt T(n)/I.
+    The two differ by half a kick, negligible in a stable run but not in an unstable
+    one: its growing mode flips sign every step, so v(n ± ½) are large and opposite
+    while v(n) is small, and YADE's own energies (``utils.kineticEnergy``) would read
+    many times LIGGGHTS's for the same motion. Arrays (k, 3) per sphere.
+    """
+    g = np.asarray(gravity, dtype=float).reshape(1, 3)
+    m = np.asarray(mass, dtype=float)
+    i = np.asarray(inertia, dtype=float)
+    v = np.asarray(vel, dtype=float) - 0.5 * dt * (np.asarray(force, dtype=float) / m[:, None] + g)
+    w = np.asarray(spin, dtype=float) - 0.5 * dt * np.asarray(torque, dtype=float) / i[:, None]
+    return 0.5 * float(m @ (v * v).sum(axis=1)), 0.5 * float(i @ (w * w).sum(axis=1))
+

@@ -80,10 +80,8 @@ class CompactionRun(Scene):
 
     def record(self, step: int) -> None:
         """One timeseries row (TIMESERIES_COLUMNS); a non-finite value raises NonFinite."""
-        from yade import utils
-
-        ke = utils.kineticEnergy()  # YADE's total, = trans + rot (a test checks)
-        ke_trans, ke_rot = self.kinetic_energies()
+        ke_trans, ke_rot = self.kinetic_energies()  # at the full step, as LIGGGHTS's
+        ke = ke_trans + ke_rot
         p = self.plan
         row = [
             step // p["save_every"] * p["save_interval"],  # = step * dt within an ulp
