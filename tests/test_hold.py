@@ -29,6 +29,12 @@ def test_growth_fit_takes_the_exponential_stretch() -> None:
     assert H.growth_fit(steps, np.full(len(steps), 1e-30)) is None  # nothing grows
     assert H.growth_fit(steps, 1e-20 * np.exp(-0.01 * steps)) is None  # decays
     assert H.growth_fit(steps[:2], energy[:2]) is None
+    # a plateau that dips and peaks late does not enter the fit: only the first rise does
+    longer = np.arange(0, 800, 10)
+    noisy = np.minimum(1e-30 * np.exp(2 * 0.1 * np.maximum(longer - 50, 0)), 1e-3)
+    noisy[-20::2] *= 1e-4  # the plateau (from step 370 on) dips ...
+    noisy[-1] *= 2.0  # ... and peaks at the end
+    assert H.growth_fit(longer, noisy) == pytest.approx(0.1, rel=1e-9)
 
 
 def test_summary_says_whether_the_spin_grew() -> None:
@@ -42,6 +48,9 @@ def test_summary_says_whether_the_spin_grew() -> None:
     rest = grow.assign(kinetic_energy_rotational=1e-30 * np.exp(-0.01 * steps))
     r = H.summary(rest)
     assert not r["grew"] and r["growth_per_step"] is None
+    # round-off near zero jumps by orders of magnitude without growing
+    noise = grow.assign(kinetic_energy_rotational=np.where(steps % 40 == 0, 1e-60, 1e-45))
+    assert not H.summary(noise)["grew"]
     assert r["rotational_end"] < r["rotational_start"]
 
 

@@ -42,7 +42,6 @@ from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.render import DECK
 from comparison.measure.results import limit as lim
-from comparison.measure.results.raw import particle_table
 from comparison.yade.exits import failure_reason
 from comparison.yade.frozen import HOLD_COLUMNS, HOLD_EVERY
 
@@ -73,9 +72,9 @@ class Options:
 
 
 def growth_fit(steps: np.ndarray, energy: np.ndarray) -> float | None:
-    """Growth of the amplitude per step (half that of the energy) over the stretch where
-    the energy rises from 1e3 above its floor to 1e3 below its peak; None when it does
-    not rise that far."""
+    """Growth of the amplitude per step (half that of the energy) over the first stretch
+    where the energy rises from 1e3 above its floor to 1e3 below its peak; None when it
+    does not rise that far."""
     steps, energy = np.asarray(steps, float), np.asarray(energy, float)
     good = np.isfinite(energy) & (energy > 0.0)
     if good.sum() < 3:
@@ -85,26 +84,29 @@ def growth_fit(steps: np.ndarray, energy: np.ndarray) -> float | None:
     peak = int(np.argmax(log))
     floor = float(np.min(log[: peak + 1]))
     lo, hi = floor + math.log(1e3), float(log[peak]) - math.log(1e3)
-    sel = (log[: peak + 1] >= lo) & (log[: peak + 1] <= hi)
-    if hi <= lo or sel.sum() < 3:
+    if hi <= lo:
         return None
-    return float(0.5 * np.polyfit(x[: peak + 1][sel], log[: peak + 1][sel], 1)[0])
+    start = int(np.argmax(log >= lo))
+    end = start + int(np.argmax(log[start:] >= hi))
+    if end - start < 2:
+        return None
+    return float(0.5 * np.polyfit(x[start:end + 1], log[start:end + 1], 1)[0])
 
 
 def summary(series: pd.DataFrame) -> dict[str, Any]:
     """One code's hold: energies at start and end, growth, saturation, verdict."""
     rot = series["kinetic_energy_rotational"].to_numpy(float)
     start = max(float(rot[0]), 1e-300)
-    end = float(rot[-1])
-    half = rot[len(rot) // 2:]
+    rate = growth_fit(series["step"].to_numpy(), rot)
     return {
         "rotational_start": float(rot[0]),
-        "rotational_end": end,
+        "rotational_end": float(rot[-1]),
         "rotational_peak": float(np.max(rot)),
         "translational_end": float(series["kinetic_energy_translational"].iloc[-1]),
-        "growth_per_step": growth_fit(series["step"].to_numpy(), rot),
-        "saturation": float(np.median(half)),
-        "grew": bool(np.max(rot) > GROWN * start),
+        "growth_per_step": rate,
+        "saturation": float(np.median(rot[len(rot) // 2:])),
+        # grown: a million-fold, exponentially (round-off near zero rises by as much)
+        "grew": bool(np.max(rot) > GROWN * start and rate is not None and rate > lim.GROWING),
     }
 
 
@@ -141,7 +143,11 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     series_l, rest_l, force_l = _liggghts(jobdir, setup, state_file, out / "liggghts",
                                           **run_args)
     series_y, force_y = _yade(jobdir, state_file, out / "yade", **run_args)
-    at_rest = rest_l.merge(particle_table(jobdir)[["id", "density", "material"]], on="id")
+    # the rest positions with the state's own densities and materials
+    common = sorted(set(series_l["step"]) & set(series_y["step"]))
+    series_l = series_l[series_l["step"].isin(common)].reset_index(drop=True)
+    series_y = series_y[series_y["step"].isin(common)].reset_index(drop=True)
+    at_rest = rest_l.merge(state[["id", "density", "material"]], on="id")
     rest_limit = _limit(at_rest, setup, options.gap) or before
     net = _network(at_rest, setup, options.gap)
     predicted = lim.growth_rate(net, dt)
