@@ -85,7 +85,7 @@ def test_jobs_beyond_their_timestep_limit_are_listed(timestep_campaign):
     assert sorted(ok.loc[beyond_limit(ok), "setup"]) == [5, 6]
     text = limit_sentence(ok)
     assert text.startswith("2 of 4 finished jobs ran beyond their bed's timestep limit")
-    assert "setup 5 (1 jobs, dt / limit 1.20–1.20); setup 6 (1 jobs, dt / limit 1.50–1.50)" in text
+    assert "setup 5 (1 job, dt / limit 1.20–1.20); setup 6 (1 job, dt / limit 1.50–1.50)" in text
     assert text in unstable_sentence(ok)
     below = limit_sentence(ok[ok["setup"] <= 2])
     assert below.startswith("Every one of the 2 finished jobs") and "0.80" in below

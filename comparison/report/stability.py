@@ -47,16 +47,17 @@ def limit_sentence(ok: pd.DataFrame) -> str:
         return (f"Every one of the {len(measured)} finished jobs with a measured limit ran below "
                 "its bed's timestep limit at maximum compaction (largest dt / limit "
                 f"{ratio.max():.2f}; comparison.measure.results.limit).")
-    by_setup = [f"setup {k} ({len(g)} jobs, dt / limit {g['timestep_limit_ratio'].min():.2f}"
-                f"–{g['timestep_limit_ratio'].max():.2f})"
+    by_setup = [f"setup {k} ({len(g)} job{'' if len(g) == 1 else 's'}, dt / limit "
+                f"{g['timestep_limit_ratio'].min():.2f}–{g['timestep_limit_ratio'].max():.2f})"
                 for k, g in over.assign(timestep_limit_ratio=ratio[over.index]).groupby("setup")]
     return (f"{len(over)} of {len(measured)} finished jobs ran beyond their bed's timestep "
             "limit at maximum compaction: " + "; ".join(by_setup) + ". There the compacted "
-            "bed's heavily damped spin modes grow under the explicit scheme in every DEM code "
-            "alike (comparison.measure.results.limit); how far they grow depends on each "
-            "code's nonlinearities, so what these jobs measure after maximum compaction "
-            "(eliminated contacts, final porosity) is partly numerical and differs between "
-            "the codes more than the laws do.")
+            "bed's heavily damped spin modes grow under the explicit scheme, in every DEM code "
+            "alike and at the same rate (comparison.measure.results.limit; cohesion-study "
+            "hold), until sliding caps them: their max force may still be dt-converged, but "
+            "what they measure after maximum compaction (eliminated contacts, final "
+            "porosity) carries a numerical instability; check it at dt/2 (cohesion-study "
+            "converge).")
 
 
 def unstable_sentence(ok: pd.DataFrame) -> str:
