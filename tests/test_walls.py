@@ -295,3 +295,25 @@ def test_a_group_of_walls_is_the_walls_one_by_one():
             assert g.radial_force == pytest.approx(m.radial_force, rel=1e-12, abs=1e-12 * scale)
         x = x + v * dt
     assert next(g for g in grouped if g.name == "matrix").n_contacts == 0
+
+
+@pytest.mark.parametrize("tolerance", TOLERANCES)
+def test_a_sphere_over_the_punch_centre_or_a_fan_edge_has_its_one_contact(tolerance):
+    """Above the fan's centre vertex (shared by every triangle) or exactly above a shared
+    radial edge the projection lies on a triangle's boundary: within round-off outside
+    each, and the shared features are inactive. The face contact must not be lost (it
+    was, intermittently: a single sphere squeezed between the punches fell through)."""
+    tri = meshes(tolerance)["lower_punch"]
+    n = len(tri)
+    edge = 2.0 * math.pi / n  # a radial edge of the fan (vertices at multiples of it)
+    centres = [(0.0, 0.0), (1.25e-9, -7e-26), (3e-3 * math.cos(edge), 3e-3 * math.sin(edge)),
+               (-5e-3, 0.0)]
+    for h in (0.9 * R, 0.8 * R + 1e-13):
+        x = np.array([[cx, cy, h] for cx, cy in centres])
+        F, _, count = model_forces(tri, x, np.zeros_like(x), np.zeros_like(x))
+        assert count.tolist() == [1] * len(centres), (h, count)
+        ystar = laws.effective_young(PARTICLE["young"], PARTICLE["poisson"], WALL["young"],
+                                     WALL["poisson"])
+        delta = R - h
+        expected = 4.0 / 3.0 * ystar * math.sqrt(R * delta) * delta
+        np.testing.assert_allclose(F[:, 2], expected, rtol=1e-9)

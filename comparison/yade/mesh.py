@@ -21,6 +21,10 @@ FACE, EDGE0, EDGE1, EDGE2, CORNER0, CORNER1, CORNER2 = range(7)
 
 _VERTEX = re.compile(r"^\s*vertex\s+(\S+)\s+(\S+)\s+(\S+)", re.MULTILINE)
 
+#: Barycentric margin of the face test in :func:`find_contacts` (relative to the
+#: triangle's edges): a projection this close outside a triangle counts as on it.
+FACE_MARGIN = 1e-12
+
 
 def read_ascii_stl(path: str | Path) -> np.ndarray:
     """Triangles ``(m, 3, 3)`` of an ASCII STL file, in file order."""
@@ -225,7 +229,11 @@ def find_contacts(
     d2 = np.einsum("ij,ij->i", ac, ap)
     v = (cc * d1 - bc * d2) * inv
     w = (bb * d2 - bc * d1) * inv
-    face = (v >= 0.0) & (w >= 0.0) & (v + w <= 1.0)
+    # inside the triangle, or on its boundary within round-off: a projection onto a shared
+    # vertex or edge (the fan's centre) may lie 1e-16 outside every triangle there, and
+    # the shared features are inactive, so without the margin the contact is lost
+    eps = FACE_MARGIN
+    face = (v >= -eps) & (w >= -eps) & (v + w <= 1.0 + eps)
     q = p - h[:, None] * nrm
     dist = np.abs(h)
     hit = dist < radius[s]
