@@ -33,7 +33,7 @@ from comparison.config.errors import CohesionStudyError, InputError, SimulationF
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from comparison.commands import campaign, contact, frozen, hold, study
+    from comparison.commands import campaign, contact, frozen, hold, spread, study
 
     parser = argparse.ArgumentParser(
         prog="cohesion-study",
@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_parsers(sub)
     frozen.add_parser(sub)
     hold.add_parser(sub)
+    spread.add_parser(sub)
     return parser
 
 
