@@ -120,3 +120,17 @@ def test_no_contact_no_limit() -> None:
     net = tl.network(apart, MATERIALS, "steel", INTERACTIONS, "sjkr", gap=1.0, die=None)
     assert net.n_sphere_contacts == net.n_wall_contacts == 0
     assert tl.modes(net) == [] and tl.timestep_limit(net) is None
+
+
+def test_the_limit_repeats_to_the_last_digit() -> None:
+    """results.json must repeat when a job is re-measured: no random start anywhere."""
+    rng = np.random.default_rng(3)
+    rows = [(R, *(rng.uniform(-2.2e-3, 2.2e-3, 2)), z) for z in (1.0e-3, 2.8e-3, 4.6e-3)
+            for _ in range(30)]
+    bed = state(rows)
+    nets = [tl.network(bed, MATERIALS, "steel", INTERACTIONS, "sjkr", gap=5.5e-3,
+                       die=(3e-3, 24)) for _ in range(2)]
+    assert nets[0].n_sphere_contacts > 20  # a packed bed: eigsh, not the dense path
+    assert len(nets[0].mass) > 200
+    first, second = (tl.timestep_limit(n) for n in nets)
+    assert first == second

@@ -263,7 +263,9 @@ def modes(net: Network, count: int = 8) -> list[Mode]:
         w2, vecs = np.linalg.eigh(a.toarray())
         w2, vecs = w2[-max(count, 1):], vecs[:, -max(count, 1):]
     else:
-        w2, vecs = eigsh(a, k=count, which="LA")
+        # a fixed start vector: ARPACK's own is random, and results.json must repeat
+        start = np.random.default_rng(0).standard_normal(dof)
+        w2, vecs = eigsh(a, k=count, which="LA", v0=start)
     out = []
     for lam, phi in zip(w2, vecs.T, strict=True):
         if not lam > 1e-12 * float(np.max(w2)):  # a rigid-body or rattler mode
