@@ -149,7 +149,7 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     series_y = series_y[series_y["step"].isin(common)].reset_index(drop=True)
     at_rest = rest_l.merge(state[["id", "density", "material"]], on="id")
     rest_limit = _limit(at_rest, setup, options.gap) or before
-    net = _network(at_rest, setup, options.gap)
+    net = lim.network_of(at_rest, setup, options.gap)
     predicted = lim.growth_rate(net, dt)
     codes = {"liggghts": {**summary(series_l), "punch_force": force_l},
              "yade": {**summary(series_y), "punch_force": force_y}}
@@ -183,15 +183,8 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     return report
 
 
-def _network(state: pd.DataFrame, setup: dict[str, Any], gap: float) -> lim.Network:
-    spec, derived = setup["spec"], setup["derived"]
-    return lim.network(state, spec["materials"], spec["wall_material"], spec["interactions"],
-                       spec["law"], gap, (0.5 * float(spec["geometry"]["die_diameter"]),
-                                          int(derived["n_segments"])))
-
-
 def _limit(state: pd.DataFrame, setup: dict[str, Any], gap: float) -> lim.Limit | None:
-    return lim.timestep_limit(_network(state, setup, gap))
+    return lim.timestep_limit(lim.network_of(state, setup, gap))
 
 
 def _liggghts(jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Path, *,

@@ -223,6 +223,15 @@ def network(state: pd.DataFrame, materials: dict[str, dict[str, float]], wall: s
     return Network(stiffness, damping, diag, n, len(i), len(w_i))
 
 
+def network_of(state: pd.DataFrame, setup: dict[str, Any], gap: float) -> Network:
+    """:func:`network` of ``state`` with the job's materials, law and die (setup.json) and
+    the upper punch at ``gap``."""
+    spec, derived = setup["spec"], setup["derived"]
+    die = (0.5 * float(spec["geometry"]["die_diameter"]), int(derived["n_segments"]))
+    return network(state, spec["materials"], spec["wall_material"], spec["interactions"],
+                   spec["law"], gap, die)
+
+
 def growth_rate(net: Network, dt: float, *, steps: int = GROWTH_STEPS, seed: int = 0) -> float:
     """Mean growth of a perturbation's log-norm per step of the scheme at ``dt``.
 

@@ -89,15 +89,12 @@ def particle_table(jobdir: Path) -> pd.DataFrame:
 def limit_of(snapshot: pd.DataFrame, jobdir: Path, setup: dict[str, Any]) -> dict[str, Any]:
     """The ``timestep_limit*`` keys of a snapshot at the compaction gap, die in place
     (:mod:`comparison.measure.results.limit`; None where no contact limits the step)."""
-    spec, derived = setup["spec"], setup["derived"]
+    spec = setup["spec"]
     state = snapshot.merge(particle_table(jobdir)[["id", "density", "material"]], on="id",
                            how="left")
     if state["material"].isna().any():
         raise ValueError(f"snapshot ids not in {PARTICLE_FILE}")
-    net = timestep_limit.network(
-        state, spec["materials"], spec["wall_material"], spec["interactions"], spec["law"],
-        float(spec["process"]["compaction_gap"]),
-        (0.5 * float(spec["geometry"]["die_diameter"]), int(derived["n_segments"])))
+    net = timestep_limit.network_of(state, setup, float(spec["process"]["compaction_gap"]))
     limit = timestep_limit.timestep_limit(net)
     keys = dict.fromkeys(timestep_limit.RESULT_KEYS)
     if limit is not None:
