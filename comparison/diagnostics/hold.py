@@ -35,7 +35,7 @@ from comparison import simulators
 from comparison.backends import load_setup
 from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.diagnostics.frozen.runs import YADE_SCRIPT, deck_at_gap
-from comparison.diagnostics.frozen.state import check_gap, read_state, snapshot_state, state_csv
+from comparison.diagnostics.frozen.state import state_at_gap, state_csv
 from comparison.io import finite, write_json_atomic, write_text_atomic
 from comparison.layout import STL_FILES
 from comparison.liggghts import deck as lr
@@ -121,11 +121,7 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     jobdir, out = Path(jobdir).resolve(), Path(out).resolve()
     setup = load_setup(jobdir)
     spec = setup["spec"]
-    if options.state is not None:
-        state, source = read_state(Path(options.state), setup), str(options.state)
-    else:
-        state, source = snapshot_state(jobdir, setup, options.gap)
-    check_gap(state, options.gap, float(spec["geometry"]["die_diameter"]))
+    state, source = state_at_gap(jobdir, setup, options.gap, options.state)
     before = _limit(state, setup, options.gap)
     if before is None:
         raise InputError("the state has no contact: nothing limits the timestep",

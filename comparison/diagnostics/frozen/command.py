@@ -33,13 +33,7 @@ from comparison.backends import load_setup
 from comparison.config.errors import InputError, SimulationFailed
 from comparison.diagnostics.frozen.parity import TOLERANCES, compare, mean_contact_force
 from comparison.diagnostics.frozen.runs import run_liggghts_frozen, run_yade_frozen
-from comparison.diagnostics.frozen.state import (
-    check_gap,
-    frozen_state,
-    read_state,
-    snapshot_state,
-    state_csv,
-)
+from comparison.diagnostics.frozen.state import frozen_state, state_at_gap, state_csv
 from comparison.io import finite, write_json_atomic, write_text_atomic
 
 FROZEN_JSON = "frozen.json"
@@ -71,11 +65,7 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     jobdir, out = Path(jobdir).resolve(), Path(out).resolve()
     setup = load_setup(jobdir)
     spec = setup["spec"]
-    if options.state is not None:
-        state, source = read_state(Path(options.state), setup), str(options.state)
-    else:
-        state, source = snapshot_state(jobdir, setup, options.gap)
-    check_gap(state, options.gap, float(spec["geometry"]["die_diameter"]))
+    state, source = state_at_gap(jobdir, setup, options.gap, options.state)
     state = frozen_state(state, options.velocities)
     out.mkdir(parents=True, exist_ok=True)
     state_file = out / STATE_FILE

@@ -86,6 +86,19 @@ def snapshot_state(jobdir: Path, setup: dict[str, Any], gap: float) -> tuple[pd.
     return df, str(path)
 
 
+def state_at_gap(jobdir: Path, setup: dict[str, Any], gap: float,
+                 state_file: Path | None) -> tuple[pd.DataFrame, str]:
+    """The state a diagnostic starts from: ``state_file`` (:func:`read_state`) or the
+    job's own snapshot at ``gap`` (:func:`snapshot_state`), checked against the gap and
+    the die (:func:`check_gap`); with where it came from."""
+    if state_file is not None:
+        state, source = read_state(Path(state_file), setup), str(state_file)
+    else:
+        state, source = snapshot_state(jobdir, setup, gap)
+    check_gap(state, gap, float(setup["spec"]["geometry"]["die_diameter"]))
+    return state, source
+
+
 def _check_state(df: pd.DataFrame, setup: dict[str, Any], where: str) -> None:
     if df.empty:
         raise InputError("the state holds no particles", file=where)
