@@ -133,3 +133,35 @@ def test_report_marks_unstable_jobs_and_dt_convergence(timestep_campaign):
     assert "numerical artifact of the instability" in page
     assert "unstable jobs" in page  # the per-setup summary column
     assert page.count("not measured") >= 2  # setups 2 and 5
+
+
+def test_report_shows_the_spread_of_a_job(timestep_campaign):
+    from comparison.diagnostics import spread as S
+    from comparison.report.spread import spread_section, spread_table
+
+    out, ids = timestep_campaign
+    assert spread_table(out).empty and "No spread measured" in spread_section(spread_table(out))
+    rec = {"job_id": ids[1], "simulator": "liggghts", "law": "linear", "finished": 4,
+           "metrics": {m: {"mean": 3.5, "sd": 0.25} for m in S.METRICS},
+           "against": {"job_id": "other", "simulator": "yade", "law": "linear",
+                       "metrics": {"max_punch_force": {"difference": 12.0, "within": True},
+                                   "eliminated_contacts_percent": {"difference": 0.75,
+                                                                   "within": False},
+                                   "porosity_final": {"difference": -0.001, "within": True}}}}
+    folder = out / S.SPREAD_DIR / ids[1]
+    folder.mkdir(parents=True)
+    (folder / S.SPREAD_JSON).write_text(json.dumps(rec))
+    try:
+        row = spread_table(out).iloc[0]
+        assert row["runs"] == 4 and row["max force (N) mean"] == 3.5
+        assert row["eliminated contacts (%): against − mean"] == 0.75
+        assert not row["eliminated contacts (%): within"]
+        assert row["max force (N): within"]
+        page = report(out).read_text()
+        assert "Jobs against themselves (cohesion-study spread)" in page
+        assert "other (linear/yade)" in page and "spread.csv" in page
+        assert (out / "report" / "spread.csv").is_file()
+    finally:
+        (folder / S.SPREAD_JSON).unlink()
+        folder.rmdir()
+        (out / S.SPREAD_DIR).rmdir()

@@ -48,7 +48,8 @@ DISPLACEMENT = 1e-12
 #: The metrics of the ensemble.
 METRICS = ("max_punch_force", "eliminated_contacts_percent", "porosity_initial",
            "porosity_final", "contacts_t1", "contacts_t2")
-#: The parity targets, against the ensemble mean: (kind, tolerance).
+#: The bulk-parity targets (here against the ensemble mean; the report's job-by-job
+#: parity uses the same ones): metric -> (kind, tolerance in the metric's units).
 TARGETS: dict[str, tuple[str, float]] = {
     "max_punch_force": ("relative", 0.02),
     "eliminated_contacts_percent": ("absolute", 0.5),

@@ -27,6 +27,7 @@ from comparison.report.html import escape, figure, paragraph, table
 from comparison.report.html import page as html_page
 from comparison.report.parity import cross_simulator, parity_by_law, parity_section
 from comparison.report.porosity import porosity_section
+from comparison.report.spread import spread_section, spread_table
 from comparison.report.stability import (
     figure5_paragraph,
     flagged_unstable,
@@ -124,7 +125,8 @@ def build(out: Path, margins: Margins | None = None) -> Report:
                                         "status", "failure_reason"]].fillna("")))
     write_text_atomic(folder / "results.csv", df.to_csv(index=False))
     rep.files = ["results.csv"] + [n for n in ("equivalence.csv", "parity.csv", "summary.csv",
-                                               "findings.csv") if (folder / n).exists()]
+                                               "findings.csv", "spread.csv")
+                                   if (folder / n).exists()]
     return rep
 
 
@@ -203,6 +205,10 @@ def _analyse(rep: Report, ok: pd.DataFrame, df: pd.DataFrame, study: dict | None
                                  for f in paper_findings(ok)])
     write_text_atomic(folder / "findings.csv", rep.findings.to_csv(index=False))
     rep.details.append(parity_section(cross))
+    spreads = spread_table(rep.out)
+    if len(spreads):
+        write_text_atomic(folder / "spread.csv", spreads.to_csv(index=False))
+    rep.details.append(spread_section(spreads))
     rep.details.append(porosity_section(ok))
     tc = timestep_convergence(df, rep.out)
     rep.details.append(
