@@ -43,7 +43,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
 from comparison import laws
-from comparison.measure.results.spheres import contact_pairs
+from comparison.measure.results.spheres import contact_pairs, die_side_planes
 
 #: Steps of the linear map per growth measurement; the rate is fitted on the second half.
 GROWTH_STEPS = 2000
@@ -124,15 +124,11 @@ def wall_contacts(pos: np.ndarray, radius: np.ndarray, gap: float,
         normals.append(np.tile(normal, (len(hit), 1)))
         overlaps.append(overlap[hit])
     if die is not None and len(radius):
-        die_radius, sides = die
-        angles = math.pi * (2.0 * np.arange(sides) + 1.0) / sides  # side normals
-        sn = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-        beyond = pos[:, :2] @ sn.T - die_radius * math.cos(math.pi / sides)
-        side = beyond.argmax(axis=1)
-        overlap = radius + beyond[np.arange(len(radius)), side]
+        side_normal, beyond = die_side_planes(pos, *die)
+        overlap = radius + beyond
         hit = np.flatnonzero(overlap > 0.0)
         idx.append(hit)
-        normals.append(np.column_stack([sn[side[hit]], np.zeros(len(hit))]))
+        normals.append(np.column_stack([side_normal[hit], np.zeros(len(hit))]))
         overlaps.append(overlap[hit])
     return np.concatenate(idx), np.concatenate(normals), np.concatenate(overlaps)
 

@@ -83,6 +83,21 @@ def cap_volume(r: np.ndarray, h: np.ndarray) -> np.ndarray:
     return math.pi * h * h * (3.0 * r - h) / 3.0
 
 
+def die_side_planes(pos: np.ndarray, die_radius: float,
+                    n_sides: int) -> tuple[np.ndarray, np.ndarray]:
+    """The side plane of the die each sphere centre lies farthest beyond: its outward
+    unit normal in the xy plane ``(k, 2)`` and the signed distance of the centre beyond
+    it ``(k,)`` (regular ``n_sides``-gon inscribed in ``die_radius``, a vertex at angle 0,
+    as :mod:`comparison.inputs.geometry`)."""
+    pos = np.asarray(pos, float).reshape(-1, 3)
+    angles = math.pi * (2.0 * np.arange(n_sides) + 1.0) / n_sides  # side normals
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    apothem = die_radius * math.cos(math.pi / n_sides)
+    beyond = pos[:, :2] @ normals.T - apothem  # signed distance beyond each side
+    side = beyond.argmax(axis=1)
+    return normals[side], beyond[np.arange(len(pos)), side]
+
+
 def die_wall_caps(pos: np.ndarray, r: np.ndarray, die_radius: float,
                   n_sides: int) -> np.ndarray:
     """Volume of each sphere beyond the side planes of the die (regular ``n_sides``-gon
@@ -93,15 +108,11 @@ def die_wall_caps(pos: np.ndarray, r: np.ndarray, die_radius: float,
     nearly the whole cap twice at many sides. What lies beyond the second plane
     only is neglected (none at a side's middle, a sliver near a vertex).
     """
-    pos = np.asarray(pos, float).reshape(-1, 3)
     r = np.asarray(r, float)
     if not len(r):
         return np.zeros(0)
-    angles = math.pi * (2.0 * np.arange(n_sides) + 1.0) / n_sides  # side normals
-    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    apothem = die_radius * math.cos(math.pi / n_sides)
-    out = pos[:, :2] @ normals.T - apothem  # signed distance of the centre beyond each side
-    return cap_volume(r, r + out.max(axis=1))
+    _, beyond = die_side_planes(pos, die_radius, n_sides)
+    return cap_volume(r, r + beyond)
 
 
 def solid_volume(snapshot: pd.DataFrame, z_bottom: float, z_top: float,
