@@ -20,7 +20,6 @@ All lengths are in metres (SI), also inside the STL files.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ import trimesh
 
 from comparison.inputs.geometry.die import DieGeometry
 from comparison.inputs.geometry.meshes import COORD_DECIMALS, die_meshes, rounded
+from comparison.io import write_bytes_atomic
 
 #: Decimals kept for the unit facet normals written into the STL file.
 _NORMAL_DECIMALS = 12
@@ -76,33 +76,19 @@ def write_stl(mesh: trimesh.Trimesh, path: str | os.PathLike[str]) -> None:
     """Write ``mesh`` as an ASCII STL file, atomically and byte-for-byte deterministic.
 
     LIGGGHTS 3.8.0 and YADE 2023.02a both read ASCII STL; lengths are written as they
-    are in the mesh (metres). The text goes to a temporary file in the target directory
-    which then replaces ``path`` (:func:`os.replace`), so readers never see a partial file.
+    are in the mesh (metres). Written as every output is
+    (:func:`comparison.io.write_bytes_atomic`): readers never see a partial file.
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
         The mesh to write; the solid name is ``mesh.metadata["name"]`` or the file stem.
     path : str or os.PathLike
-        Destination file (its directory must exist).
+        Destination file.
     """
     path = Path(path)
     name = str(mesh.metadata.get("name") or path.stem)
-    data = stl_text(mesh, name).encode("ascii")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_bytes_atomic(path, stl_text(mesh, name).encode("ascii"))
 
 
 def write_die_stls(geom: DieGeometry, directory: str | os.PathLike[str]) -> dict[str, Path]:
