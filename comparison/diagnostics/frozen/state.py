@@ -72,10 +72,7 @@ def snapshot_state(jobdir: Path, setup: dict[str, Any], gap: float) -> tuple[pd.
         raise InputError(f"cannot read the snapshot: {err}", file=str(path)) from None
     if [c for c in SNAPSHOT_COLUMNS if c not in snap.columns]:
         raise InputError(f"snapshot lacks columns of {SNAPSHOT_COLUMNS}", file=str(path))
-    particles = pd.read_csv(
-        Path(jobdir) / PARTICLE_FILE, sep=r"\s+", comment="#", header=None,
-        names=["id", "radius", "density", "material", "x", "y", "z"],
-    )
+    particles = results.particle_table(Path(jobdir))
     merged = snap.merge(particles[["id", "density", "material"]], on="id", how="left")
     if merged["material"].isna().any():
         raise InputError(f"snapshot ids not in {PARTICLE_FILE}", file=str(path))
