@@ -37,6 +37,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from comparison.formats import SNAPSHOT_COLUMNS
 from comparison.io import write_json_atomic
 from comparison.yade.exits import InputProblem
 from comparison.yade.io import write_csv
@@ -127,7 +128,7 @@ def hold(args: argparse.Namespace, out: Path) -> None:
     for i, pid in enumerate(job.particle_ids):
         st = O.bodies[i].state
         rest.append([pid, O.bodies[i].shape.radius, *st.pos, *st.vel])
-    write_csv(out / "yade_rest.csv", ["id", "radius", "x", "y", "z", "vx", "vy", "vz"], rest)
+    write_csv(out / "yade_rest.csv", list(SNAPSHOT_COLUMNS), rest)
     O.dt = args.timestep or job.plan["dt"]
     rows = [[0, *job.kinetic_energies()]]
     for step in range(HOLD_EVERY, args.hold + 1, HOLD_EVERY):
