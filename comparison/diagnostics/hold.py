@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,15 +33,11 @@ import pandas as pd
 from comparison import simulators
 from comparison.backends import load_setup
 from comparison.config.errors import InputError, ReadError, SimulationFailed
-from comparison.diagnostics.frozen.runs import YADE_SCRIPT, deck_at_gap
+from comparison.diagnostics.frozen.runs import deck_at_gap, run_deck, run_script
 from comparison.diagnostics.frozen.state import state_at_gap, state_csv
 from comparison.io import finite, write_json_atomic, write_text_atomic
-from comparison.layout import STL_FILES
-from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
-from comparison.liggghts.render import DECK
 from comparison.measure.results import limit as lim
-from comparison.yade.exits import failure_reason
 from comparison.yade.frozen import HOLD_COLUMNS, HOLD_EVERY
 
 HOLD_JSON = "hold.json"
@@ -187,9 +182,6 @@ def _liggghts(jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Pa
               gap: float, rest_steps: int, rest_dt: float, steps: int, dt: float,
               timeout: float) -> tuple[pd.DataFrame, pd.DataFrame, float]:
     """The LIGGGHTS hold: (energy series, state after the rest steps, final punch force)."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    for name in STL_FILES.values():
-        shutil.copyfile(Path(jobdir) / name, workdir / name)
     atoms = lio.atoms_from_settled(state_file, setup)
     commands = (
         f"timestep        {rest_dt!r}",
@@ -206,14 +198,9 @@ def _liggghts(jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Pa
     )
     notes = ["cohesion-study hold: the compaction deck with the upper punch held at the gap,",
              f"{rest_steps} steps at {rest_dt:.4g} s to rest, then {steps} at {dt:.4g} s"]
-    lr.write_files(deck_at_gap(setup, atoms, gap, commands, die=True, gravity=True,
-                               heading="hold: punches at rest", title="held state",
-                               notes=notes), workdir)
-    for name in (LIGGGHTS_ENERGY_FILE, LIGGGHTS_REST_DUMP, lio.THERMO_FILE):
-        (workdir / name).unlink(missing_ok=True)
-    log = workdir / lio.LOG
-    outcome = simulators.run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
-    lio.check_run(outcome.returncode, log)
+    files = deck_at_gap(setup, atoms, gap, commands, die=True, gravity=True,
+                        heading="hold: punches at rest", title="held state", notes=notes)
+    log = run_deck(jobdir, workdir, files, (LIGGGHTS_ENERGY_FILE, LIGGGHTS_REST_DUMP), timeout)
     try:
         raw = pd.read_csv(workdir / LIGGGHTS_ENERGY_FILE, sep=r"\s+", comment="#",
                           header=None, names=HOLD_COLUMNS)
@@ -228,14 +215,9 @@ def _liggghts(jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Pa
 def _yade(jobdir: Path, state_file: Path, workdir: Path, *, gap: float, rest_steps: int,
           rest_dt: float, steps: int, dt: float, timeout: float) -> tuple[pd.DataFrame, float]:
     """The YADE hold: (energy series, final punch force)."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    log = workdir / "yade.log"
-    args = [str(jobdir), "--state", str(state_file.resolve()), "--gap", repr(float(gap)),
-            "--out", str(workdir.resolve()), "--hold", str(steps), "--rest-steps",
-            str(rest_steps), "--rest-timestep", repr(rest_dt), "--timestep", repr(dt)]
-    outcome = simulators.run_yade(YADE_SCRIPT, args, workdir, log=log, timeout=timeout)
-    if outcome.returncode != 0:
-        raise SimulationFailed(failure_reason(log, outcome.returncode), log=str(log))
+    log = run_script(jobdir, state_file, workdir, gap,
+                     ["--hold", str(steps), "--rest-steps", str(rest_steps),
+                      "--rest-timestep", repr(rest_dt), "--timestep", repr(dt)], timeout)
     try:
         series = pd.read_csv(workdir / "yade_hold.csv")
         info = json.loads((workdir / "yade_hold.json").read_text())

@@ -99,21 +99,30 @@ def deck_at_gap(
     return render(setup, plan(setup, "from_settled"), atoms, model=model, edit=edit)
 
 
+def run_deck(jobdir: Path, workdir: Path, files: dict[str, str], outputs: tuple[str, ...],
+             timeout: float) -> Path:
+    """Run a deck of the job in ``workdir`` (its STL files copied, ``files`` written, stale
+    ``outputs`` and thermo removed); the log. LIGGGHTS errors raise SimulationFailed."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    for name in STL_FILES.values():
+        shutil.copyfile(Path(jobdir) / name, workdir / name)
+    lr.write_files(files, workdir)
+    for name in (*outputs, lio.THERMO_FILE):
+        (workdir / name).unlink(missing_ok=True)
+    log = workdir / lio.LOG
+    outcome = simulators.run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
+    lio.check_run(outcome.returncode, log)
+    return log
+
+
 def run_liggghts_frozen(
     jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Path, *, gap: float,
     steps: int, timeout: float, die: bool,
 ) -> tuple[pd.DataFrame, dict[str, float]]:
     """Run the frozen deck in ``workdir``: (forces by id, punch forces)."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    for name in STL_FILES.values():
-        shutil.copyfile(Path(jobdir) / name, workdir / name)
     atoms = lio.atoms_from_settled(state_file, setup)
-    lr.write_files(liggghts_files(setup, atoms, gap, steps, die=die), workdir)
-    for name in (LIGGGHTS_FORCE_DUMP, lio.THERMO_FILE):
-        (workdir / name).unlink(missing_ok=True)
-    log = workdir / lio.LOG
-    outcome = simulators.run_liggghts(workdir / DECK, workdir, log=log, timeout=timeout)
-    lio.check_run(outcome.returncode, log)
+    log = run_deck(jobdir, workdir, liggghts_files(setup, atoms, gap, steps, die=die),
+                   (LIGGGHTS_FORCE_DUMP,), timeout)
     try:
         dump = lio.parse_dump(workdir / LIGGGHTS_FORCE_DUMP)
         thermo = pd.concat(lio.parse_thermo(workdir / lio.THERMO_FILE), ignore_index=True)
@@ -135,18 +144,25 @@ def run_liggghts_frozen(
 # ------------------------------------------------------------------ YADE
 
 
+def run_script(jobdir: Path, state_file: Path, workdir: Path, gap: float, extra: list[str],
+               timeout: float) -> Path:
+    """Run ``yade_scripts/frozen.py`` on the state at ``gap`` with ``extra`` options, in
+    ``workdir``; the log. A YADE failure raises SimulationFailed with its reason."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    log = workdir / "yade.log"
+    args = [str(Path(jobdir).resolve()), "--state", str(state_file.resolve()),
+            "--gap", repr(float(gap)), "--out", str(workdir.resolve()), *extra]
+    outcome = simulators.run_yade(YADE_SCRIPT, args, workdir, log=log, timeout=timeout)
+    if outcome.returncode != 0:
+        raise SimulationFailed(failure_reason(log, outcome.returncode), log=str(log))
+    return log
+
+
 def run_yade_frozen(
     jobdir: Path, state_file: Path, workdir: Path, *, gap: float, steps: int, timeout: float
 ) -> tuple[dict[str, pd.DataFrame], dict[str, Any]]:
     """Run ``yade_scripts/frozen.py``: ({"yade": forces, "yade_nodie": forces}, info)."""
-    workdir.mkdir(parents=True, exist_ok=True)
-    log = workdir / "yade.log"
-    args = [str(Path(jobdir).resolve()), "--state", str(state_file.resolve()),
-            "--gap", repr(float(gap)), "--out", str(workdir.resolve()),
-            "--steps", str(steps)]
-    outcome = simulators.run_yade(YADE_SCRIPT, args, workdir, log=log, timeout=timeout)
-    if outcome.returncode != 0:
-        raise SimulationFailed(failure_reason(log, outcome.returncode), log=str(log))
+    log = run_script(jobdir, state_file, workdir, gap, ["--steps", str(steps)], timeout)
     try:
         out = {
             key: pd.read_csv(workdir / f"{name}.csv").set_index("id")[FORCE_COLUMNS]
