@@ -20,17 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "1 when not (or a simulator failed), 2 on bad input.",
     )
     p.add_argument("jobdir", type=Path, help="a prepared job directory (its setup.json)")
-    p.add_argument(
-        "--gap", required=True, type=float, metavar="G", help="upper punch face height [m]"
-    )
-    p.add_argument(
-        "--state",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="state CSV (id,radius,density,material,x,y,z,vx,vy,vz,wx,wy,wz); "
-        "default: the job's snapshot at the gap",
-    )
+    add_state_options(p)
     p.add_argument("--velocities", action="store_true", help="keep the state's v and ω")
     p.add_argument(
         "--histories",
@@ -41,6 +31,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
     p.set_defaults(func=_run)
+
+
+def add_state_options(p: argparse.ArgumentParser) -> None:
+    """``--gap G`` and ``--state FILE``: the state a diagnostic of one state starts from
+    (frozen, hold; :func:`comparison.diagnostics.frozen.state.state_at_gap`)."""
+    from comparison.formats import SETTLED_COLUMNS
+
+    p.add_argument(
+        "--gap", required=True, type=float, metavar="G", help="upper punch face height [m]"
+    )
+    p.add_argument(
+        "--state",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help=f"state CSV ({','.join(SETTLED_COLUMNS)}); default: the job's snapshot at the gap",
+    )
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from comparison.commands.frozen import add_state_options
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``hold`` subcommand."""
@@ -21,11 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "simulator failed), 2 on bad input.",
     )
     p.add_argument("jobdir", type=Path, help="a job directory (its setup.json and snapshots)")
-    p.add_argument("--gap", required=True, type=float, metavar="G",
-                   help="upper punch face height [m]")
-    p.add_argument("--state", type=Path, default=None, metavar="FILE",
-                   help="state CSV (id,radius,density,material,x,y,z,vx,vy,vz,wx,wy,wz); "
-                   "default: the job's snapshot at the gap")
+    add_state_options(p)
     step = p.add_mutually_exclusive_group()
     step.add_argument("--timestep", type=float, default=None, metavar="DT",
                       help="the hold's timestep [s] (default: the job's)")
