@@ -117,7 +117,7 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     setup = load_setup(jobdir)
     spec = setup["spec"]
     state, source = state_at_gap(jobdir, setup, options.gap, options.state)
-    before = _limit(state, setup, options.gap)
+    before = lim.timestep_limit(lim.network_of(state, setup, options.gap))
     if before is None:
         raise InputError("the state has no contact: nothing limits the timestep",
                          file=source, fix="take a compacted state (the max_compaction snapshot)")
@@ -134,13 +134,13 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     series_l, rest_l, force_l = _liggghts(jobdir, setup, state_file, out / "liggghts",
                                           **run_args)
     series_y, force_y = _yade(jobdir, state_file, out / "yade", **run_args)
-    # the rest positions with the state's own densities and materials
     common = sorted(set(series_l["step"]) & set(series_y["step"]))
     series_l = series_l[series_l["step"].isin(common)].reset_index(drop=True)
     series_y = series_y[series_y["step"].isin(common)].reset_index(drop=True)
+    # the rest positions with the state's own densities and materials
     at_rest = rest_l.merge(state[["id", "density", "material"]], on="id")
-    rest_limit = _limit(at_rest, setup, options.gap) or before
     net = lim.network_of(at_rest, setup, options.gap)
+    rest_limit = lim.timestep_limit(net) or before
     predicted = lim.growth_rate(net, dt)
     codes = {"liggghts": {**summary(series_l), "punch_force": force_l},
              "yade": {**summary(series_y), "punch_force": force_y}}
@@ -172,10 +172,6 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
     write_text_atomic(out / HOLD_CSV, table.to_csv(index=False, float_format="%.10g"))
     write_json_atomic(out / HOLD_JSON, finite(report))
     return report
-
-
-def _limit(state: pd.DataFrame, setup: dict[str, Any], gap: float) -> lim.Limit | None:
-    return lim.timestep_limit(lim.network_of(state, setup, gap))
 
 
 def _liggghts(jobdir: Path, setup: dict[str, Any], state_file: Path, workdir: Path, *,
