@@ -210,19 +210,28 @@ def _settled_start(jobdir: Path, setup: dict[str, Any],
     """Options for the job's own run, settling the bed first where the protocol says so."""
     if options.mode != "full":
         return options, {}
-    process = spec_process(setup["spec"])
-    if process["creation"] == "per-simulator" and process["settling_cohesion"]:
+    where = settle_location(jobdir, setup)
+    if where is None:
         return options, {}
-    if process["creation"] == "shared":
-        settle_sim = process["settle_simulator"]
-        settle_dir = jobdir.parent / SHARED_SETTLE_DIR / settle_key(setup)
-    else:
-        settle_sim = setup["spec"]["simulator"]
-        settle_dir = jobdir / "settle"
+    settle_dir, settle_sim = where
     state, seconds = settle_bed(jobdir, setup, settle_dir, settle_sim, options)
     return (dataclasses.replace(options, mode="from_settled", initial_state=state),
             {"settled_by": settle_sim, "settle_dir": str(settle_dir),
              "settle_wall_time": seconds})
+
+
+def settle_location(jobdir: Path, setup: dict[str, Any]) -> tuple[Path, str] | None:
+    """Where the job's bed is settled apart from its compaction, and by which simulator:
+    ``<jobs dir>/_settled/<hash>/`` (``creation: shared``) or ``jobdir/settle/``
+    (per-simulator without ``settling_cohesion``); None when the job settles and
+    compacts in one run."""
+    process = spec_process(setup["spec"])
+    if process["creation"] == "per-simulator" and process["settling_cohesion"]:
+        return None
+    if process["creation"] == "shared":
+        return (jobdir.parent / SHARED_SETTLE_DIR / settle_key(setup),
+                process["settle_simulator"])
+    return jobdir / "settle", setup["spec"]["simulator"]
 
 
 def settle_spec(setup: dict[str, Any], simulator: str) -> dict[str, Any]:

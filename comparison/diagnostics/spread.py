@@ -35,7 +35,6 @@ import pandas as pd
 from comparison import backends
 from comparison.backends import load_setup, run_job
 from comparison.config.errors import InputError
-from comparison.config.sections import spec_process
 from comparison.io import finite, write_json_atomic, write_text_atomic
 from comparison.layout import INPUT_FILES, RESULTS_FILE, SETTLED_FILE, SETUP_FILE
 from comparison.measure import results
@@ -69,16 +68,13 @@ class Options:
 def settled_start(jobdir: Path, setup: dict[str, Any]) -> Path:
     """The job's settling directory (with ``raw/settled.csv``); InputError when the job
     has none (it settles and compacts in one run) or its bed is not settled yet."""
-    process = spec_process(setup["spec"])
-    if process["creation"] == "shared":
-        settle_dir = jobdir.parent / backends.SHARED_SETTLE_DIR / backends.settle_key(setup)
-    elif not process["settling_cohesion"]:
-        settle_dir = jobdir / "settle"
-    else:
+    where = backends.settle_location(jobdir, setup)
+    if where is None:
         raise InputError(
             "the job settles and compacts in one run: there is no settled bed to perturb",
             file=str(jobdir / SETUP_FILE), key="process.creation",
             fix="use creation: shared (or settling_cohesion: false) for the study")
+    settle_dir = where[0]
     if not (settle_dir / results.RAW_DIR / SETTLED_FILE).is_file():
         raise InputError("the job's bed is not settled yet", file=str(settle_dir),
                          fix="run the job first (cohesion-study run-job JOBDIR)")
