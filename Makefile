@@ -11,8 +11,9 @@ PY      = $(VENV)/bin/python
 OUT    ?= out/demo
 SUDO    = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Every Debian package the commands need: the simulators (yade brings yade-batch) and
-# python3-venv, without which Debian's python3 cannot create the virtualenv.
-APT_PACKAGES ?= yade liggghts python3-venv
+# python3-venv, without which Debian's python3 cannot create the virtualenv, and
+# python3-numba, which compiles the contact kernels that run inside yade.
+APT_PACKAGES ?= yade liggghts python3-venv python3-numba
 
 .PHONY: install system-packages venv demo test lint clean
 

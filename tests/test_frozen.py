@@ -391,14 +391,13 @@ def test_cli_writes_both_files_and_exits_by_the_checks(at_rest):
 
 @pytest.mark.yade
 @pytest.mark.liggghts
-def test_separating_contact_keeps_its_shear_force_in_liggghts_only(prepared, tmp_path):
-    """A measured difference: a tensile (separating) contact's shear force.
+def test_separating_contact_keeps_its_shear_force_in_both_codes(prepared, tmp_path):
+    """A tensile (separating) contact's shear force, once the one difference left.
 
     Two spheres in the middle of the die, barely overlapping and flying apart, so that
-    Hertz + damping is negative. With ``clip_normal_force`` false YADE's callback
-    restores the normal force, but YADE caps the shear force at tan φ times its own
-    clipped normal force, i.e. at 0; LIGGGHTS caps it at μ|F_HM − F_coh|. The whole
-    difference is tangential, and it is LIGGGHTS's shear force.
+    Hertz + damping is negative. With ``clip_normal_force`` false both codes cap the
+    shear force at μ|F_HM − F_coh| with the unclipped F_HM (the per-contact callback
+    could only give YADE's cap, tan φ times its clipped normal force, i.e. 0).
     """
     job = prepared["sjkr2"]
     setup = load_setup(job)
@@ -421,6 +420,6 @@ def test_separating_contact_keeps_its_shear_force_in_liggghts_only(prepared, tmp
     fy = frame.loc[2, ["fx_yade", "fy_yade", "fz_yade"]].to_numpy(float)
     fl = frame.loc[2, ["fx_liggghts", "fy_liggghts", "fz_liggghts"]].to_numpy(float)
     assert fl[2] == pytest.approx(fy[2], rel=1e-9)  # the normal force (along z) agrees
-    assert abs(fy[0]) < 1e-12 * abs(fl[2])  # YADE: no shear force
-    assert abs(fl[0]) > 0.05 * abs(fl[2])  # LIGGGHTS: its shear force, against the sliding
+    assert abs(fl[0]) > 0.05 * abs(fl[2])  # a shear force, against the sliding
     assert fl[0] < 0.0
+    assert fy[0] == pytest.approx(fl[0], rel=1e-9)  # the same in YADE

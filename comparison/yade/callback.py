@@ -1,9 +1,13 @@
-"""The cohesion callback: a ``PyRunner`` that adds the cohesion laws to YADE's Hertz–Mindlin.
+"""The cohesion callback: a ``PyRunner`` that computes every sphere–sphere contact itself.
 
-:class:`CohesionCallback` only orchestrates: it reads the sphere positions in
-bulk, hands them to its friction-cap strategy (:mod:`comparison.yade.caps`), adds
-the LIGGGHTS mesh-wall contacts and applies the forces with one ``addF`` per
-body. Where it sits in the engine list and why: ``docs/yade-cohesion.md``.
+YADE's collider never pairs two spheres of a scene with a callback
+(:func:`comparison.yade.engines.install` gives them a self-avoiding mask), so the
+InteractionLoop only meets the walls. After it, :class:`CohesionCallback` reads the
+sphere centres in bulk and one spin per sphere, runs the compiled pass over its own
+Verlet pairs (:func:`comparison.yade.kernel.pair_forces`: Hertz–Mindlin as YADE's,
+cohesion, the cap and the shear history of the run), adds the LIGGGHTS mesh-wall
+contacts and YADE's facet terms, and applies one ``addF`` and one ``addT`` per sphere.
+No call into YADE is made per sphere–sphere contact. Design: ``docs/yade-cohesion.md``.
 Runs inside ``yade`` (imported in :meth:`CohesionCallback.__init__`).
 """
 
@@ -15,25 +19,79 @@ from typing import Any
 
 import numpy as np
 
+from comparison import laws
+from comparison.yade import kernel
 from comparison.yade import walls as walls_mod
-from comparison.yade.batch import ContactBatch, slide
 from comparison.yade.bodies import Bodies, accumulate
-from comparison.yade.caps import make_cap
-from comparison.yade.contacts import PhysCache
 from comparison.yade.facets import FacetContacts
 from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
-from comparison.yade.pairs import VerletPairs
+from comparison.yade.pairs import VerletPairs, law_constants
+from comparison.yade.sliding import ContactBatch, slide
+
+
+class PairHistory:
+    """Per Verlet pair: the shear history and constants the compiled pass reads and writes.
+
+    Kept across Verlet rebuilds by pair key (:meth:`remap`): a pair new to the list was
+    farther apart than r_i + r_j at the last step (the skin guarantees it), so it starts
+    with no history.
+    """
+
+    def __init__(self, bodies: Bodies, model: ContactModel) -> None:
+        self.bodies = bodies
+        self.model = model
+        self.n = bodies.n
+        self.key = np.zeros(0, dtype=np.int64)
+        self._alloc(0)
+
+    def _alloc(self, m: int) -> None:
+        self.shear = np.zeros((m, 3))
+        self.normal = np.zeros((m, 3))
+        self.delta_last = np.zeros(m)
+        self.live = np.zeros(m, dtype=np.bool_)
+        self.out = np.zeros((m, 6))
+
+    def remap(self, pi: np.ndarray, pj: np.ndarray) -> None:
+        """The constants of a rebuilt list; its pairs' history carried over by key."""
+        old = (self.key, self.shear, self.normal, self.delta_last, self.live)
+        key = pi * self.n + pj  # sorted: the list is ordered by (pi, pj)
+        self._alloc(key.size)
+        old_key = old[0]
+        if old_key.size and key.size:
+            idx = np.minimum(np.searchsorted(old_key, key), old_key.size - 1)
+            same = old_key[idx] == key
+            src = idx[same]
+            self.shear[same] = old[1][src]
+            self.normal[same] = old[2][src]
+            self.delta_last[same] = old[3][src]
+            self.live[same] = old[4][src]
+        self.key = key
+        b, model = self.bodies, self.model
+        r1, r2 = b.radius[pi], b.radius[pj]
+        ystar = laws.effective_young(b.young[pi], b.poisson[pi], b.young[pj], b.poisson[pj])
+        gstar = laws.effective_shear(b.young[pi], b.poisson[pi], b.young[pj], b.poisson[pj])
+        rstar = laws.equivalent_radius(r1, r2)
+        sr = np.sqrt(rstar)
+        # Ip2_FrictMat_FrictMat_MindlinPhys: Kno = 4/3 E* sqrt(R*), Kso = 8 G* sqrt(R*)
+        self.kno = np.ascontiguousarray(4.0 / 3.0 * ystar * sr, dtype=float)
+        self.kso = np.ascontiguousarray(8.0 * gstar * sr, dtype=float)
+        self.mstar = np.ascontiguousarray(laws.equivalent_mass(b.mass[pi], b.mass[pj]), dtype=float)
+        law_code, coh = law_constants(model.law, model.k, r1, r2)
+        self.law = law_code
+        self.coh = np.ascontiguousarray(coh, dtype=float)
 
 
 class CohesionCallback:
-    """Adds the cohesion forces (and the ``hertz_minus_cohesion`` cap) each step.
+    """Every sphere–sphere contact, the mesh walls and the facet terms, once per step.
 
-    Call it once per step from a PyRunner placed between the InteractionLoop
-    and the NewtonIntegrator, and :meth:`before` from one before the loop when
-    :attr:`needs_before` (see :func:`comparison.yade.engines.install`).
-    :meth:`stats` reports its cost. The spheres are bodies ``0 .. n-1`` and are
-    never erased while it runs; facets may be erased.
+    Call it once per step from a PyRunner placed between the InteractionLoop and the
+    NewtonIntegrator (see :func:`comparison.yade.engines.install`). :meth:`stats`
+    reports its cost. The spheres are bodies ``0 .. n-1`` and are never erased while it
+    runs; facets may be erased.
     """
+
+    #: kept for the engine list: nothing runs before the InteractionLoop any more
+    needs_before = False
 
     def __init__(
         self,
@@ -47,48 +105,44 @@ class CohesionCallback:
     ) -> None:
         from yade import O, utils
 
+        kernel.require_compiled("cohesion callback")
         self.model = model
         self.omega = O
         self._coords = utils.coordsAndDisplacements
-        #: seconds of ``seconds`` spent reading YADE in bulk (positions, spins),
-        #: reading/writing single interactions (``contacts``) and adding forces
-        #: (``apply``); the rest is numpy (``compute`` in :meth:`stats`)
-        self.split = {"read": 0.0, "contacts": 0.0, "apply": 0.0}
-        self.cap = make_cap(self)
-        #: "bulk" (YADE's cap), "tan" or "correct" (:mod:`comparison.yade.caps`)
-        self.mode = self.cap.mode
+        #: seconds of ``seconds`` spent reading YADE (positions, spins: ``read``),
+        #: on single wall interactions (``contacts``: YADE's own facets only), adding
+        #: forces (``apply``) and in the compiled pair pass (``kernel``); the rest is
+        #: numpy (``compute`` in :meth:`stats`)
+        self.split = {"read": 0.0, "contacts": 0.0, "apply": 0.0, "kernel": 0.0}
         self.bodies = bodies = Bodies.from_scene(
             O, radii, model.restitution, facet_ids=facet_ids, rigid_groups=rigid_groups
         )
         self.n = bodies.n
         self.radius = bodies.radius
-        self.cache = (
-            PhysCache(O, bodies.n, self.split) if self.mode == "tan" or model.secant_shear else None
-        )
+        self.history = PairHistory(bodies, model)
         self.pairs = VerletPairs(
             bodies,
             float(DEFAULT_SKIN_RADII * bodies.radius.min() if skin is None else skin),
-            law=model.law,
-            k=model.k,
-            hertz=model.unclip_normal or self.mode == "tan",
-            on_rebuild=self.cache.remap if self.cache is not None else None,
+            on_rebuild=self.history.remap,
         )
         self.skin = self.pairs.skin
         self.facets = FacetContacts(O, bodies, law=model.law, k_wall=model.k_wall)
+        self._cap_kind = kernel.CAP_REDUCED if model.cap == "hertz_minus_cohesion" else (
+            kernel.CAP_HERTZ
+        )
+        self._history_rule = (
+            kernel.HISTORY_SECANT if model.secant_shear else kernel.HISTORY_INCREMENTAL
+        )
         #: the spheres' State objects (reading ``states[i].angVel`` costs a third of
         #: ``O.bodies[i].state.angVel``)
         self._states = [O.bodies[i].state for i in range(self.n)]
         #: bodies that exist at the last :meth:`positions` (drops when a facet is erased)
         self.live = -1
-        #: True when nothing moves the spheres (no NewtonIntegrator: the frozen-state
-        #: tool); the velocities are then read from the bodies every step
+        #: kept for the frozen-state tool (the velocities are always read from the bodies)
         self.positions_frozen = False
-        self._x_prev: np.ndarray | None = None
-        self._iter_prev = -2
-        self._dt_prev = 0.0
-        self._v_last: np.ndarray | None = None
-        self._x_before: np.ndarray | None = None
-        self._iter_before = -2
+        #: True: the first call makes no shear increment (a contact scenario's step 0,
+        #: as LIGGGHTS's setup force)
+        self.skip_first_increment = False
         #: LIGGGHTS mesh walls: (wall, anchor facet id or None, anchor position at start)
         self.mesh_walls: dict[str, tuple[walls_mod.MeshWall, int | None, np.ndarray]] = {}
         for wall, anchor in mesh_walls:
@@ -100,48 +154,152 @@ class CohesionCallback:
         #: the walls evaluated together, one numpy pass per step
         self._wall_group = walls_mod.MeshGroup([w for w, _, _ in self.mesh_walls.values()])
         self.calls = 0
-        self.calls_before = 0
         self.seconds = 0.0
         self.corrections = 0
         self.cohesive_contacts = 0
+        self.touching = 0
+        self.sliding = 0
 
-    @property
-    def needs_before(self) -> bool:
-        """Whether :meth:`before` must run before each InteractionLoop."""
-        return self.cap.needs_before
+    def adopt_interactions(self) -> int:
+        """Take over YADE's sphere–sphere interactions: their shear history, then erase them.
 
-    # ---------------------------------------------------------- the two hooks
+        Called once when the callback is installed (a bed packed with plain Hertz–Mindlin,
+        then a law switched on): each real contact's ``shearElastic``, normal and overlap
+        become its Verlet pair's history, and every sphere–sphere interaction, real or
+        potential, is erased, so that YADE computes none of them again. Returns the
+        number of contacts adopted.
+        """
+        omega = self.omega
+        n = self.n
+        rows: list[tuple[int, int, float, float, float, float, float, float, float]] = []
+        erase: list[tuple[int, int]] = []
+        for inter in omega.interactions.all(onlyReal=False):
+            a, b = inter.id1, inter.id2
+            if a >= n or b >= n:
+                continue
+            erase.append((a, b))
+            if inter.isReal:
+                g, p = inter.geom, inter.phys
+                s, nv = p.shearElastic, g.normal
+                i, j = (a, b) if a < b else (b, a)
+                sign = 1.0 if a < b else -1.0  # the history is stored from i to j
+                rows.append((i, j, g.penetrationDepth, sign * s[0], sign * s[1], sign * s[2],
+                             sign * nv[0], sign * nv[1], sign * nv[2]))  # fmt: skip
+        for a, b in erase:
+            omega.interactions.erase(a, b)
+        if not rows:
+            return 0
+        self.pairs.rebuild(np.ascontiguousarray(self.positions().T))
+        h = self.history
+        arr = np.asarray(rows, dtype=float)
+        key = arr[:, 0].astype(np.int64) * n + arr[:, 1].astype(np.int64)
+        idx = np.minimum(np.searchsorted(h.key, key), max(h.key.size - 1, 0))
+        found = (h.key.size > 0) & (h.key[idx] == key) & (arr[:, 2] > 0.0)
+        r = idx[found]
+        h.delta_last[r] = arr[found, 2]
+        h.shear[r] = arr[found, 3:6]
+        h.normal[r] = arr[found, 6:9]
+        h.live[r] = True
+        return int(found.sum())
+
+    # ---------------------------------------------------------- the hook
 
     def __call__(self) -> None:
-        """After the InteractionLoop: the strategy's forces, the mesh walls; apply."""
+        """After the InteractionLoop: the pairs, the mesh walls, the facets; apply."""
         t0 = time.perf_counter()
-        cap = self.cap
-        if cap.state_from_before:  # the positions have not moved since before()
-            x, v = self._x_before, self._v_last
-        else:  # the InteractionLoop moved nothing since before() read them in this step
-            x = self._x_before if self._iter_before == self.omega.iter else self.positions()
-            v = self.velocities(x) if (cap.needs_velocity or self.mesh_walls) else None
+        x3 = self.positions()
+        x = np.ascontiguousarray(x3.T)
+        v, w = self.motion()
+        n = self.n
         fx = np.zeros((self.bodies.size, 3))  # one row per body
-        tq = np.zeros((self.n, 3)) if (cap.torques or self.mesh_walls) else None
-        assert x is not None
-        walls = cap.after(x, v, fx, tq)
+        tq = np.zeros((n, 3))
+        self.pairs.update(x)
+        h = self.history
+        tk = time.perf_counter()
+        if self.pairs.pi.size:
+            model = self.model
+            self.touching = kernel.pair_forces(
+                x, v, w, self.radius, self.pairs.pi, self.pairs.pj, h.kno, h.kso, h.mstar,
+                h.coh, h.law, model.beta, model.beta, model.friction, self._cap_kind,
+                not model.unclip_normal, self._history_rule, self.omega.dt,
+                self.skip_first_increment and self.calls == 0,
+                h.shear, h.normal, h.delta_last, h.live, fx[:n], tq, h.out,
+            )  # fmt: skip
+            self.cohesive_contacts = int(np.count_nonzero(h.out[:, 1]))
+            self.sliding = int(np.count_nonzero(h.out[:, 4]))
+        else:
+            self.touching = self.cohesive_contacts = self.sliding = 0
+        self.split["kernel"] += time.perf_counter() - tk
+        walls = self._facet_forces(x3, v.T, fx, tq) if self.bodies.facet_ids else False
         if self.mesh_walls:
-            assert v is not None and tq is not None
-            self._mesh_wall_forces(x, v, fx, tq)
+            self._mesh_wall_forces(x, v, w, fx, tq)
         self.apply(fx, tq, walls)
         self.calls += 1
         self.seconds += time.perf_counter() - t0
 
-    def before(self) -> None:
-        """Before the InteractionLoop (:attr:`needs_before`): the strategy's contact writes."""
-        t0 = time.perf_counter()
-        x = self._x_before = self.positions()
-        self._iter_before = self.omega.iter
-        self.cap.before(x)
-        self.calls_before += 1
-        self.seconds += time.perf_counter() - t0
+    # ---------------------------------------------------------- walls
 
-    # ---------------------------------------------------------- mesh walls
+    def _facet_forces(self, x: np.ndarray, v: np.ndarray, fx: np.ndarray, tq: np.ndarray) -> bool:
+        """Cohesion, unclipping and the reduced cap on YADE's own sphere–facet contacts."""
+        model = self.model
+        if model.caps_walls_in_callback:
+            return self._facet_caps(x, v, fx, tq)
+        if model.k_wall > 0.0 or model.unclip_normal:
+            t0 = time.perf_counter()
+            out = self.facets.forces(v, fx, self.live, unclip=model.unclip_normal)
+            self.split["contacts"] += time.perf_counter() - t0
+            return out
+        return False
+
+    def _facet_caps(self, x: np.ndarray, v: np.ndarray, fx: np.ndarray, tq: np.ndarray) -> bool:
+        """Wall cohesion with ``hertz_minus_cohesion``: cohesion and the cap mu |F_HM - F_coh|
+        on each sphere–facet interaction, by correction after YADE's loop."""
+        t0 = time.perf_counter()
+        model, facets_mod = self.model, self.facets
+        inters = facets_mod.interactions(self.live)
+        m = len(inters)
+        if m == 0:
+            self.split["contacts"] += time.perf_counter() - t0
+            return False
+        ids: list[int] = []
+        geo: list[float] = []
+        shear: list[float] = []
+        for inter in inters:
+            g = inter.geom
+            nv = g.normal
+            s = inter.phys.shearElastic
+            ids.extend((inter.id1, inter.id2))
+            geo.extend((g.penetrationDepth, nv[0], nv[1], nv[2]))
+            shear.extend((s[0], s[1], s[2]))
+        self.split["contacts"] += time.perf_counter() - t0
+        ab = np.asarray(ids, dtype=np.int64).reshape(m, 2)
+        id1, id2 = ab[:, 0], ab[:, 1]
+        gm = np.asarray(geo).reshape(m, 4).T
+        n12 = gm[1:]
+        fcoh = facets_mod.cohesion(gm[0], id1, id2)
+        fhm = facets_mod.hertz(gm[0], n12, id1, id2, v)
+        unclip = model.unclip_normal
+        fn = -fcoh + (np.minimum(fhm, 0.0) if unclip else 0.0)  # positive repulsive
+        fv = n12 * fn
+        accumulate(fx, id1, -fv)
+        accumulate(fx, id2, fv)
+        applied = fhm if unclip else np.maximum(fhm, 0.0)
+        batch = ContactBatch(
+            interactions=inters,
+            id1=id1,
+            id2=id2,
+            normal=n12,
+            arm1=np.zeros(m),
+            arm2=np.zeros(m),
+            shear=np.asarray(shear).reshape(m, 3).T,
+            sphere_pair=np.zeros(m, dtype=bool),
+            cap=np.asarray(laws.coulomb_cap(model.mu_wall, applied, fcoh, "hertz_minus_cohesion")),
+        )
+        rows = batch.sliding()
+        if rows.size:
+            slide(batch, rows, x, fx, tq, self.n, self.split)
+            self.corrections += int(rows.size)
+        return True
 
     def remove_wall(self, name: str) -> None:
         """Stop computing the contacts of mesh wall ``name`` (e.g. the matrix removed)."""
@@ -153,13 +311,11 @@ class CohesionCallback:
         return self.mesh_walls[name][0]
 
     def _mesh_wall_forces(
-        self, x: np.ndarray, v: np.ndarray, fx: np.ndarray, tq: np.ndarray
+        self, xs: np.ndarray, vs: np.ndarray, w: np.ndarray, fx: np.ndarray, tq: np.ndarray
     ) -> None:
         """The LIGGGHTS mesh contacts of every mesh wall, added to ``fx`` and ``tq``."""
         omega = self.omega
         b = self.bodies
-        xs = np.ascontiguousarray(x.T)
-        vs = np.ascontiguousarray(v.T)
         dt = omega.dt
         for wall, anchor, p0 in self.mesh_walls.values():
             if anchor is not None:
@@ -172,16 +328,7 @@ class CohesionCallback:
         if c.sphere.size == 0:
             group.forces(c, vs, np.zeros((0, 3)), b.radius, b.mass, b.young, b.poisson, dt)
             return
-        touching, where = np.unique(c.sphere, return_inverse=True)
-        t0 = time.perf_counter()  # one spin read per sphere touching any wall
-        states = self._states
-        flat = []
-        for i in touching.tolist():
-            w = states[i].angVel
-            flat += (w[0], w[1], w[2])
-        spin = np.asarray(flat).reshape(-1, 3)[where]
-        self.split["read"] += time.perf_counter() - t0
-        f, t = group.forces(c, vs, spin, b.radius, b.mass, b.young, b.poisson, dt)
+        f, t = group.forces(c, vs, w[c.sphere], b.radius, b.mass, b.young, b.poisson, dt)
         accumulate(fx, c.sphere, f.T)
         accumulate(tq, c.sphere, t.T)
 
@@ -201,38 +348,25 @@ class CohesionCallback:
         self.split["read"] += time.perf_counter() - t0
         return out
 
-    def velocities(self, x: np.ndarray) -> np.ndarray:
-        """v(n − 1/2), the velocity the InteractionLoop used: (x(n) − x(n−1))/dt."""
-        omega = self.omega
-        it, dt = omega.iter, omega.dt
-        prev = self._x_prev
-        if (
-            prev is not None
-            and not self.positions_frozen
-            and it == self._iter_prev + 1
-            and dt == self._dt_prev
-        ):
-            v = (x - prev) / dt
-        else:  # first call (or a gap): read them
-            v = np.empty((3, self.n))
-            for i in range(self.n):
-                s = omega.bodies[i].state.vel
-                v[0, i], v[1, i], v[2, i] = s[0], s[1], s[2]
-        self._x_prev = x
-        self._iter_prev = it
-        self._dt_prev = dt
-        self._v_last = v
-        return v
+    def motion(self) -> tuple[np.ndarray, np.ndarray]:
+        """v(n − 1/2) and ω(n − 1/2) of every sphere, (n, 3) each: one pass over the States.
 
-    def slide(self, batch: ContactBatch, x: np.ndarray, fx: np.ndarray, tq: np.ndarray) -> None:
-        """Correct the contacts of ``batch`` above their cap (:func:`.batch.slide`)."""
-        rows = batch.sliding()
-        if rows.size:
-            slide(batch, rows, x, fx, tq, self.n, self.split)
-            self.corrections += int(rows.size)
+        Read rather than derived from the positions: (x(n) − x(n−1))/dt loses the
+        velocity's last digits to the positions' (10^-12 of the force in a contact at rest).
+        """
+        t0 = time.perf_counter()
+        flat: list[float] = []
+        add = flat.extend
+        for s in self._states:
+            u = s.vel
+            a = s.angVel
+            add((u[0], u[1], u[2], a[0], a[1], a[2]))
+        both = np.asarray(flat, dtype=float).reshape(self.n, 6)
+        self.split["read"] += time.perf_counter() - t0
+        return np.ascontiguousarray(both[:, :3]), np.ascontiguousarray(both[:, 3:])
 
-    def apply(self, fx: np.ndarray, tq: np.ndarray | None, walls: bool) -> None:
-        """One ``addF`` per sphere with a force (and per facet, after wall forces)."""
+    def apply(self, fx: np.ndarray, tq: np.ndarray, walls: bool) -> None:
+        """One ``addF`` and one ``addT`` per sphere with a force (and per facet with one)."""
         t0 = time.perf_counter()
         forces = self.omega.forces
         n = self.n
@@ -246,14 +380,31 @@ class CohesionCallback:
             nz = np.flatnonzero(fx[n:].any(axis=1)) + n
             if nz.size:
                 list(map(forces.addF, nz.tolist(), fx[nz].tolist()))
-        if tq is not None:
-            nz = np.flatnonzero(tq.any(axis=1))
-            if nz.size:
-                list(map(forces.addT, nz.tolist(), tq[nz].tolist()))
+        nz = np.flatnonzero(tq.any(axis=1))
+        if nz.size == n:
+            list(map(forces.addT, range(n), tq.tolist()))
+        elif nz.size:
+            list(map(forces.addT, nz.tolist(), tq[nz].tolist()))
         self.split["apply"] += time.perf_counter() - t0
 
+    # ---------------------------------------------------------- what it measures
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(i, j, overlap) of the sphere pairs in contact at the last call."""
+        live = self.history.live
+        return self.pairs.pi[live], self.pairs.pj[live], self.history.delta_last[live]
+
+    def pair_state(self, body: int) -> list[float]:
+        """Sphere ``body``'s contacts with spheres: count, Σ|normalForce| (YADE's, clipped),
+        Σ|elastic shear|, Σ|shear force|, whether one slides (the contact scenarios)."""
+        h, pairs = self.history, self.pairs
+        rows = np.flatnonzero(h.live & ((pairs.pi == body) | (pairs.pj == body)))
+        out = h.out[rows]
+        return [int(rows.size), float(out[:, 5].sum()), float(out[:, 2].sum()),
+                float(out[:, 3].sum()), int(out[:, 4].max()) if rows.size else 0]  # fmt: skip
+
     def stats(self) -> dict[str, Any]:
-        """Calls, wall time spent, Verlet rebuilds, cap corrections.
+        """Calls, wall time spent, Verlet rebuilds, contacts.
 
         (No CPU clock: ``time.thread_time`` costs ~10 µs a call on this kind of
         virtual machine, a fifth of a small job's step.)
@@ -262,14 +413,16 @@ class CohesionCallback:
             "calls": self.calls,
             "seconds": self.seconds,
             "us_per_call": 1e6 * self.seconds / self.calls if self.calls else None,
-            "calls_before": self.calls_before,
+            "compiled": kernel.COMPILED,
             "split_seconds": {
                 **self.split,
                 "compute": self.seconds - sum(self.split.values()),
             },
             "verlet_rebuilds": self.pairs.rebuilds,
             "skin": self.skin,
-            "cap_corrections": self.corrections,
+            "wall_cap_corrections": self.corrections,
+            "contacts_last": self.touching,
+            "sliding_last": self.sliding,
             "cohesive_contacts_last": self.cohesive_contacts,
             "mesh_walls": {
                 name: {"contacts_last": w.n_contacts, "rebuilds": w.rebuilds}

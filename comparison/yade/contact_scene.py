@@ -51,6 +51,8 @@ class Recorder:
     ) -> None:
         from yade import Vector3
 
+        #: the cohesion callback, whose sphere pairs the diagnostics read (None: YADE's)
+        self.callback: Any = None
         self.ids = list(sphere_ids)
         self.every = int(every)
         self.dt = float(dt)
@@ -86,7 +88,12 @@ class Recorder:
             w = st.angVel + _div(t, st.inertia) * half
             for vec in (st.pos, v, w, f, t):
                 out.extend((vec[0], vec[1], vec[2]))
-        out.extend(_diagnostics(self.ids[0]))
+        diag = _diagnostics(self.ids[0])
+        if self.callback is not None:  # sphere-sphere contacts are the callback's
+            pair = self.callback.pair_state(self.ids[0])
+            diag = [diag[0] + pair[0], diag[1] + pair[1], diag[2] + pair[2],
+                    diag[3] + pair[3], max(diag[4], pair[4])]  # fmt: skip
+        out.extend(diag)
         return out
 
 
@@ -283,6 +290,9 @@ def main(argv: list[str]) -> None:
         gravity=sc["gravity"],
         extra_engines=extra,
     )
+    if callback is not None:  # LIGGGHTS's step 0 makes no shear increment
+        callback.skip_first_increment = True
+        recorder.callback = callback
     # private test hook (the agreement tests' negative control): YADE's default sphere-sphere
     # kinematics instead of LIGGGHTS's; not in the scenario schema
     ratcheting = run.get("avoid_granular_ratcheting")

@@ -14,6 +14,10 @@ from comparison.yade import walls as walls_mod
 from comparison.yade.callback import CohesionCallback
 from comparison.yade.model import ContactModel
 
+#: The mask bit of spheres whose contacts the callback computes: it is in the
+#: collider's ``avoidSelfInteractionMask``, so YADE never pairs two of them.
+CALLBACK_PAIRS_BIT = 0b100
+
 
 def frict_mat(
     model: ContactModel,
@@ -102,6 +106,7 @@ def install(
     name: str = "_cohesion_callback",
     verlet_dist: float = -0.5,
     mesh_walls: Sequence[tuple[walls_mod.MeshWall, int | None]] = (),
+    avoid_mask: int = 0,
 ) -> tuple[list[Any], CohesionCallback | None]:
     """The engine list of a run, and its callback (None for plain Hertz–Mindlin).
 
@@ -117,6 +122,12 @@ def install(
     The callback is registered as ``__main__.<name>`` for its PyRunner. Assign the
     list to ``O.engines``; set ``O.dt`` yourself. To switch models mid-run call this
     again and :func:`set_friction_angles`.
+
+    With a callback the spheres get :data:`CALLBACK_PAIRS_BIT` in their mask and the
+    collider avoids pairs of them (``avoid_mask`` is the rest of its
+    ``avoidSelfInteractionMask``): every sphere–sphere contact is the callback's. The
+    sphere–sphere interactions YADE holds from before (a bed packed with plain
+    Hertz–Mindlin) are handed over with their shear history and erased.
     """
     from yade import (
         Bo1_Facet_Aabb,
@@ -124,18 +135,22 @@ def install(
         ForceResetter,
         InsertionSortCollider,
         NewtonIntegrator,
+        O,
         PyRunner,
     )
 
     import __main__
 
-    engines: list[Any] = [
-        ForceResetter(),
-        InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Facet_Aabb()], verletDist=verlet_dist),
-        interaction_loop(model),
-    ]
+    collider = InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Facet_Aabb()], verletDist=verlet_dist)
+    engines: list[Any] = [ForceResetter(), collider, interaction_loop(model)]
     callback = None
-    if model.needs_callback or mesh_walls:
+    owned = bool(model.needs_callback or mesh_walls)
+    n = len(radii)
+    for i in range(n):
+        b = O.bodies[i]
+        b.mask = (b.mask | CALLBACK_PAIRS_BIT) if owned else (b.mask & ~CALLBACK_PAIRS_BIT)
+    collider.avoidSelfInteractionMask = avoid_mask | (CALLBACK_PAIRS_BIT if owned else 0)
+    if owned:
         callback = CohesionCallback(
             model,
             radii,
@@ -144,14 +159,8 @@ def install(
             skin=skin,
             mesh_walls=mesh_walls,
         )
+        callback.adopt_interactions()
         setattr(__main__, name, callback)
-        if callback.needs_before:  # contacts set before the loop
-            engines.insert(
-                2,
-                PyRunner(
-                    command=f"{name}.before()", iterPeriod=1, initRun=True, label="cohesion_before"
-                ),
-            )
         engines.append(PyRunner(command=f"{name}()", iterPeriod=1, initRun=True, label="cohesion"))
     engines.extend(extra_engines)
     engines.append(NewtonIntegrator(damping=0.0, gravity=tuple(gravity), label="newton"))

@@ -30,8 +30,8 @@ class FacetContacts:
         self._live_seen = -2
         self._facets_live: list[int] = []
 
-    def geometry(self, live: int) -> tuple[list[int], list[float]]:
-        """(id1, id2) and (overlap, normal) of every real sphere–facet interaction.
+    def interactions(self, live: int) -> list[Any]:
+        """Every real sphere–facet interaction.
 
         ``live`` is the number of bodies that exist (it drops when a facet is erased).
         """
@@ -39,21 +39,24 @@ class FacetContacts:
         if live != self._live_seen:  # a body was erased (or added): check the facets
             self._facets_live = [f for f in self.bodies.facet_ids if omega.bodies[f] is not None]
             self._live_seen = live
-        ids: list[int] = []
-        geo: list[float] = []
-        add_ids, add_geo = ids.extend, geo.extend
         if len(self._facets_live) <= WITH_BODY_MAX_FACETS:
             # per facet: withBody walks the facet's potential interactions too (tall
             # facets have many), and crashes YADE on an erased id
             inters = [i for f in self._facets_live for i in omega.interactions.withBody(f)]
-        else:  # many facets: one pass over the real interactions is cheaper
-            n, facets = self.bodies.n, self.bodies.facet_set
-            inters = [
-                i
-                for i in omega.interactions
-                if (i.id1 >= n or i.id2 >= n) and (i.id1 in facets or i.id2 in facets)
-            ]
-        for inter in inters:
+            return [i for i in inters if i.isReal]
+        n, facets = self.bodies.n, self.bodies.facet_set
+        return [  # many facets: one pass over the real interactions is cheaper
+            i
+            for i in omega.interactions
+            if (i.id1 >= n or i.id2 >= n) and (i.id1 in facets or i.id2 in facets)
+        ]
+
+    def geometry(self, live: int) -> tuple[list[int], list[float]]:
+        """(id1, id2) and (overlap, normal) of every real sphere–facet interaction."""
+        ids: list[int] = []
+        geo: list[float] = []
+        add_ids, add_geo = ids.extend, geo.extend
+        for inter in self.interactions(live):
             g = inter.geom
             nv = g.normal
             add_ids((inter.id1, inter.id2))

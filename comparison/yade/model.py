@@ -48,17 +48,17 @@ class ContactModel:
         Add back the attractive part of the Hertz + damping normal force that
         YADE clips, as LIGGGHTS 3.8 (``docs/yade-cohesion.md``). Off by default.
     secant_shear:
-        Give sphere–sphere contacts LIGGGHTS's shear history: before each step
-        the callback rescales every contact's elastic shear force by
+        Give sphere–sphere contacts LIGGGHTS's shear history: each step the
+        callback's compiled pass rescales every contact's elastic shear force by
         k_s(δ_now)/k_s(δ_prev) = sqrt(δ_now/δ_prev), so that it is the stored
         displacement times the current stiffness (LIGGGHTS) rather than YADE's
-        sum of increments at the stiffness of each step. One Python write per
-        contact and step. Off by default.
+        sum of increments at the stiffness of each step, and caps it on the normal
+        force applied (unclipped unless clipping is on). Off by default.
     callback_cap:
-        Cap the contacts in the callback (``docs/yade-cohesion.md``). None (default):
-        only for ``hertz_minus_cohesion`` with a cohesive law. True with
-        ``hertz_minus_cohesion`` and no cohesion reproduces YADE's own cap: a
-        check of the callback path.
+        Run the callback even for plain Hertz–Mindlin (``docs/yade-cohesion.md``).
+        None (default): only when the model needs it. True with
+        ``hertz_minus_cohesion`` and no cohesion reproduces YADE's own contacts and
+        cap through the callback's compiled pass: a check of the callback path.
     """
 
     law: str
@@ -157,12 +157,18 @@ class ContactModel:
         )
 
     def friction_angle(self, *, wall: bool) -> float:
-        """``frictionAngle`` for a particle (``wall=False``) or wall material."""
+        """``frictionAngle`` for a particle (``wall=False``) or wall material.
+
+        With a callback the sphere–sphere contacts are the callback's alone (YADE never
+        pairs two spheres), so the particles' angle only meets the walls', and YADE takes
+        the smaller: the particles get :data:`UNCAPPED_FRICTION_ANGLE`, the walls
+        ``atan(mu_wall)``, or the same uncapped angle where the callback caps them.
+        """
         if wall:
             if self.caps_walls_in_callback:
                 return UNCAPPED_FRICTION_ANGLE
             return math.atan(self.mu_wall)
-        return UNCAPPED_FRICTION_ANGLE if self.caps_in_callback else math.atan(self.friction)
+        return UNCAPPED_FRICTION_ANGLE if self.needs_callback else math.atan(self.friction)
 
     def describe(self) -> dict[str, Any]:
         """JSON-able summary for meta files."""

@@ -239,14 +239,14 @@ class Scene:
             extra_engines=[self.punch],
             verlet_dist=self.verlet,
             mesh_walls=mesh_walls,
+            # facets never interact with each other: without this the collider keeps every
+            # pair of facets with overlapping bounds (all pairs of a punch's fan triangles)
+            avoid_mask=SELF_AVOID_MASK,
         )
         collider = [e for e in engines if type(e).__name__ == "InsertionSortCollider"]
         if len(collider) != 1:
             raise RuntimeError(f"expected one InsertionSortCollider, got {len(collider)}")
         self.collider = collider[0]
-        # facets never interact with each other: without this the collider keeps every
-        # pair of facets with overlapping bounds (all pairs of a punch's fan triangles)
-        self.collider.avoidSelfInteractionMask = SELF_AVOID_MASK
         O.engines = engines
 
     def remove_matrix(self) -> None:
@@ -345,6 +345,9 @@ class Scene:
         from yade import O
 
         n, act = len(self.sphere_ids), self.active
+        if self.callback is not None:  # the sphere pairs are the callback's
+            i, j, delta = self.callback.contacts()
+            return int(np.count_nonzero(act[i] & act[j] & (delta > 0.0)))
         return sum(
             1
             for i in O.interactions
@@ -380,7 +383,8 @@ class Scene:
                 kind = "facet-facet"
             c = out.setdefault(kind, [0, 0])
             c[0 if inter.isReal else 1] += 1
-        if self.callback is not None:  # the mesh walls' contacts (the callback's)
+        if self.callback is not None:  # the sphere pairs and mesh walls are the callback's
+            out["sphere-sphere"] = [self.callback.touching, 0]
             for name, (wall, _, _) in self.callback.mesh_walls.items():
                 out[f"sphere-{name}"] = [wall.n_contacts, 0]
         return {k: {"real": v[0], "potential": v[1]} for k, v in sorted(out.items())}
