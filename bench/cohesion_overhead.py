@@ -261,24 +261,39 @@ def report(res: dict) -> None:
             f"{res['interactions']} ({res['sphere_sphere']} sphere-sphere)"
         )
     print(
-        f"{'variant':40s} {'cpu ms':>7s} {'ratio':>6s} {'wall ms':>7s} {'ratio':>6s} "
-        f"{'cb us':>9s} {'rebuilds':>8s} {'slides/step':>11s}"
-        + ("  callback split read/contacts/numpy/apply [us]" if "gap" in res else "")
+        f"{'variant':44s} {'cpu ms':>7s} {'ratio':>6s} {'wall ms':>7s} {'ratio':>6s} "
+        f"{'cb us':>6s} {'yade%':>5s} {'kern%':>5s} {'reb':>4s} {'slide':>5s} "
+        "  split read/contacts/kernel/numpy/apply [us]"
     )
+    worst = 0.0
     for name, r in rows.items():
         cpu = statistics.median(a / b for a, b in zip(r["cpu_ms"], plain["cpu_ms"], strict=True))
         wall = statistics.median(a / b for a, b in zip(r["ms"], plain["ms"], strict=True))
         cb = r.get("callback_us")
         cb_txt = "-" if cb is None else f"{cb:.0f}"
         split = r.get("split_us")
-        split_txt = "" if not split else "  " + "/".join(
-            f"{split[k]:.0f}" for k in ("read", "contacts", "compute", "apply")
-        )
+        split_txt = shares = ""
+        if split:
+            keys = ("read", "contacts", "kernel", "compute", "apply")
+            split_txt = "  " + "/".join(f"{split.get(k, 0.0):.0f}" for k in keys)
+            step_us = 1e3 * statistics.median(r["ms"])
+            yade = split.get("read", 0.0) + split.get("contacts", 0.0) + split.get("apply", 0.0)
+            shares = f"{100 * yade / step_us:5.0f} {100 * split.get('kernel', 0.0) / step_us:5.0f}"
+        else:
+            shares = f"{'-':>5s} {'-':>5s}"
+        if not name.startswith(("plain", "floor")):
+            worst = max(worst, cpu)
         print(
-            f"{name:40s} {statistics.median(r['cpu_ms']):7.3f} {cpu:6.2f} "
-            f"{statistics.median(r['ms']):7.3f} {wall:6.2f} {cb_txt:>9} "
-            f"{r.get('rebuilds', '-'):>8} {r.get('slides_per_step', '-'):>11}{split_txt}"
+            f"{name:44s} {statistics.median(r['cpu_ms']):7.3f} {cpu:6.2f} "
+            f"{statistics.median(r['ms']):7.3f} {wall:6.2f} {cb_txt:>6} {shares} "
+            f"{r.get('rebuilds', '-'):>4} {r.get('slides_per_step', '-'):>5}{split_txt}"
         )
+    floor = next((r for name, r in rows.items() if name.startswith("floor")), None)
+    if floor is not None:
+        f = statistics.median(a / b for a, b in zip(floor["cpu_ms"], plain["cpu_ms"], strict=True))
+        target = max(1.5, 1.15 * f)
+        print(f"floor (YADE's walls + the per-body calls) x{f:.2f} of plain; worst law x{worst:.2f}"
+              f" (target <= x{target:.2f}: {'met' if worst <= target else 'NOT met'})")  # fmt: skip
 
 
 if __name__ == "__main__":

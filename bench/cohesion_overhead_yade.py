@@ -45,8 +45,9 @@ def _measure(r: dict, cb: object, steps: int, warmup: int) -> None:
             {k: 1e6 * (v - s0["split_seconds"][k]) / calls for k, v in s1["split_seconds"].items()}
         )
         r.setdefault("rebuild_list", []).append(s1["verlet_rebuilds"] - s0["verlet_rebuilds"])
-        r.setdefault("slides", []).append((s1["cap_corrections"] - s0["cap_corrections"]) / steps)
-        r["contacts"] = s1["cohesive_contacts_last"]
+        r.setdefault("slides", []).append(s1["sliding_last"])
+        r["contacts"] = s1["contacts_last"]
+        r["cohesive_contacts"] = s1["cohesive_contacts_last"]
 
 
 def _summarise(results: dict) -> None:
@@ -58,6 +59,54 @@ def _summarise(results: dict) -> None:
             r["split_us"] = {k: statistics.median(x[k] for x in splits) for k in splits[0]}
             r["rebuilds"] = max(r.pop("rebuild_list"))
             r["slides_per_step"] = round(statistics.median(r.pop("slides")), 1)
+
+
+class Floor:
+    """The YADE calls of the callback alone: positions in bulk, one v and ω read, one addF
+    and one addT per sphere; no contact work. YADE computes no sphere–sphere contact."""
+
+    def __init__(self, n: int) -> None:
+        from yade import O, utils
+
+        self.n = n
+        self.states = [O.bodies[i].state for i in range(n)]
+        self.forces = O.forces
+        self.cad = utils.coordsAndDisplacements
+        self.calls, self.seconds = 0, 0.0
+
+    def __call__(self) -> None:
+        t0 = time.perf_counter()
+        for axis in range(3):
+            self.cad(axis)
+        flat: list[float] = []
+        for s in self.states:
+            u, a = s.vel, s.angVel
+            flat.extend((u[0], u[1], u[2], a[0], a[1], a[2]))
+        zeros = [(0.0, 0.0, 1e-30)] * self.n
+        list(map(self.forces.addF, range(self.n), zeros))
+        list(map(self.forces.addT, range(self.n), zeros))
+        self.calls += 1
+        self.seconds += time.perf_counter() - t0
+
+
+def _floor(job: object) -> None:
+    """Replace the job's engines by YADE's walls + the floor runner (:class:`Floor`)."""
+    from yade import O, PyRunner
+
+    import __main__
+    from comparison.yade.engines import CALLBACK_PAIRS_BIT
+
+    n = len(job.radius)
+    for i in range(n):
+        O.bodies[i].mask |= CALLBACK_PAIRS_BIT
+    job.collider.avoidSelfInteractionMask |= CALLBACK_PAIRS_BIT
+    for inter in O.interactions.all(onlyReal=False):
+        if inter.id1 < n and inter.id2 < n:
+            O.interactions.erase(inter.id1, inter.id2)
+    __main__._bench_floor = Floor(n)
+    engines = list(O.engines)
+    engines.insert(len(engines) - 1, PyRunner(command="_bench_floor()", iterPeriod=1))
+    O.engines = engines
 
 
 def inner_compacted(inp: Path, out: Path) -> None:
@@ -98,16 +147,21 @@ def inner_compacted(inp: Path, out: Path) -> None:
                 "secant_shear": default_model.secant_shear}  # fmt: skip
         return ContactModel(law, k, mu, e, friction_cap=cap, **{**base, **kw})
 
-    variants: dict[str, tuple[ContactModel, str]] = {
+    variants: dict[str, tuple[ContactModel | None, str]] = {
         "plain (YADE facets, no callback)": (plain, "stl"),
+        "floor (the per-body YADE calls alone)": (None, "stl"),
         "none + mesh walls": (plain, "mesh"),
     }
-    for law in ("sjkr", "sjkr2", "linear"):
+    for law in LAWS:
         for cap in CAPS:
             variants[f"{law} / {cap}"] = (model(law, cap), "mesh")
-    variants["linear / hertz, no secant"] = (model("linear", "hertz", secant_shear=False), "mesh")
-    variants["sjkr2 / hertz_minus_cohesion, no secant"] = (
-        model("sjkr2", "hertz_minus_cohesion", secant_shear=False), "mesh",
+    for law in LAWS:  # YADE-native: YADE's incremental history, clipped normal force
+        for cap in CAPS:
+            variants[f"{law} / {cap}, native"] = (
+                model(law, cap, secant_shear=False, unclip_normal=False), "mesh",
+            )  # fmt: skip
+    variants["sjkr2 / hertz_minus_cohesion, YADE facets"] = (
+        model("sjkr2", "hertz_minus_cohesion"), "stl",
     )  # fmt: skip
     steps, warmup, reps = int(cfg["steps"]), int(cfg["warmup"]), int(cfg["reps"])
     names = list(variants)
@@ -120,10 +174,13 @@ def inner_compacted(inp: Path, out: Path) -> None:
         for rep in range(reps):
             for name in names[rep % len(names) :] + names[: rep % len(names)]:
                 O.load(str(path))
-                job.model, job.opts.surfaces = variants[name]
+                chosen, job.opts.surfaces = variants[name]
+                job.model = plain if chosen is None else chosen
                 job.punch.velocity = 0.0
                 job.install()
                 yc.set_friction_angles(job.model, pmats, wmats)
+                if chosen is None:  # the floor: YADE's walls only, the per-body calls
+                    _floor(job)
                 _measure(results[name], job.callback, steps, warmup)
                 if name.startswith("plain"):
                     n = len(job.radius)
@@ -210,21 +267,16 @@ def inner(inp: Path, out: Path) -> None:
     def wall_mats() -> list:
         return [m for m in O.materials if m.label.startswith("wall-")]
 
-    variants: dict[str, ContactModel | None] = {"plain": plain, "plain+PyRunner": None}
-    for law in LAWS:
+    variants: dict[str, ContactModel | None] = {"plain": plain, "plain+PyRunner": None,
+                                                "floor": None}  # fmt: skip
+    for law in LAWS:  # the study's defaults: unclipped normal force, LIGGGHTS's history
         for cap in CAPS:
-            variants[f"{law} / {cap}"] = ContactModel(law, k, mu, e, friction_cap=cap)
-    # LIGGGHTS's unclipped normal force (optional): alone, and with a law and each cap
-    variants["none + unclip"] = ContactModel("none", 0.0, mu, e, unclip_normal=True)
-    for cap in CAPS:
-        variants[f"sjkr2 / {cap} + unclip"] = ContactModel(
-            "sjkr2", k, mu, e, friction_cap=cap, unclip_normal=True
-        )
-    # LIGGGHTS's shear history (yade_secant_shear), on top of the unclipped default
-    for law, cap in (("linear", "hertz"), ("sjkr2", "hertz_minus_cohesion")):
-        variants[f"{law} / {cap} + unclip + secant"] = ContactModel(
-            law, k, mu, e, friction_cap=cap, unclip_normal=True, secant_shear=True
-        )
+            variants[f"{law} / {cap}"] = ContactModel(
+                law, k, mu, e, friction_cap=cap, unclip_normal=True, secant_shear=True
+            )
+    for law in LAWS:  # YADE-native: incremental history, clipped normal force
+        for cap in CAPS:
+            variants[f"{law} / {cap}, native"] = ContactModel(law, k, mu, e, friction_cap=cap)
     __main__._bench_noop = lambda: None
     results: dict[str, dict] = {name: {"ms": [], "cpu_ms": []} for name in variants}
     names = list(variants)
@@ -238,7 +290,11 @@ def inner(inp: Path, out: Path) -> None:
             extra = []
             if model is None:
                 model = plain
-                extra = [PyRunner(command="_bench_noop()", iterPeriod=1)]
+                if name == "floor":
+                    __main__._bench_floor = Floor(len(radius))
+                    extra = [PyRunner(command="_bench_floor()", iterPeriod=1)]
+                else:
+                    extra = [PyRunner(command="_bench_noop()", iterPeriod=1)]
             engines, cb = yc.install(
                 model,
                 radius,
@@ -247,6 +303,14 @@ def inner(inp: Path, out: Path) -> None:
                 gravity=g,
                 extra_engines=extra,
             )
+            if name == "floor":  # YADE computes no sphere-sphere contact, as with a callback
+                n = len(radius)
+                for i in range(n):
+                    O.bodies[i].mask |= yc.CALLBACK_PAIRS_BIT
+                engines[1].avoidSelfInteractionMask |= yc.CALLBACK_PAIRS_BIT
+                for inter in O.interactions.all(onlyReal=False):
+                    if inter.id1 < n and inter.id2 < n:
+                        O.interactions.erase(inter.id1, inter.id2)
             O.engines = engines
             yc.set_friction_angles(model, particle_mats(), wall_mats())
             _measure(results[name], cb, steps, warmup)
