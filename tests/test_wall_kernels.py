@@ -350,8 +350,18 @@ def kernel_arguments() -> dict:
               group._hist_shear, material, law, cap, clip, DT, len(walls))  # fmt: skip
     m0 = walls[0]
     moved = (bed.x, m0._ref_x, m0.offset + 1e-7, m0._ref_offset)
+    rng = np.random.default_rng(1)
+    sphere = rng.integers(0, 50, 400)
+    key = sphere * 7 + rng.integers(0, 3, 400)  # with ties
     return {"find_contacts": find, "contact_forces": forces, "displacement": moved,
-            "pairwise_sum": (np.random.default_rng(1).normal(size=300),)}  # fmt: skip
+            "pairwise_sum": (rng.normal(size=300),), "_stable_key_order": (key, sphere, 50)}
+
+
+@needs_numba
+def test_the_hits_are_ordered_as_a_stable_argsort():
+    args = kernel_arguments()["_stable_key_order"]
+    np.testing.assert_array_equal(wk._stable_key_order(*args),
+                                  np.argsort(args[0], kind="stable"))  # fmt: skip
 
 
 @needs_numba
