@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import os
 import sys
 from dataclasses import dataclass, replace
 
@@ -322,6 +323,18 @@ def test_each_method_runs_its_own_code(monkeypatch):
     assert yw.MeshGroup([]).method == "kernels"
     with pytest.raises(ValueError, match="unknown method"):
         yw.MeshWall("m", ym.topology(tri["matrix"]), PLAIN, R, method="fast")
+
+
+@needs_numba
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_CACHE_DIR")), reason="NUMBA_CACHE_DIR set")
+def test_the_compiled_kernels_are_cached_per_numba_version():
+    """In __pycache__/numba-<version>/: Debian's numba (YADE) and the virtualenv's, both on
+    Python 3.11, would otherwise overwrite each other's cache (numba names it by Python)."""
+    import numba
+
+    assert wk.CACHE_DIR is not None and wk.CACHE_DIR.name == f"numba-{numba.__version__}"
+    wk.pairwise_sum(np.zeros(3))
+    assert any(wk.CACHE_DIR.rglob("wall_kernels.pairwise_sum-*.nbi"))
 
 
 def test_auto_is_numpy_without_numba(monkeypatch):

@@ -21,9 +21,13 @@ results bit for bit on those versions (``tests/test_wall_kernels.py`` checks the
 1e-12). Where the numpy code sums over contacts the kernels do too, in the same order.
 
 The kernels are plain Python functions decorated with numba's ``njit(cache=True)``
-when numba imports (the compiled code is cached in ``__pycache__`` next to this file);
-without numba they stay plain Python (correct, ~100x slower than the numpy code) and
-importing this module warns. :data:`NUMBA` says which; ``MeshWall`` and ``MeshGroup``
+when numba imports. The compiled code is cached next to this file, in
+``__pycache__/numba-<numba version>/`` (:data:`CACHE_DIR`; ``NUMBA_CACHE_DIR``, when
+set, wins): numba's own cache files are named by the Python version only, so Debian's
+numba 0.56 (YADE's ``/usr/bin/python3``) and the virtualenv's numba, both on Python 3.11,
+would each recompile (~10 s) whenever the other had run last. Without numba the
+kernels stay plain Python (correct, ~100x slower than the numpy code) and importing
+this module warns. :data:`NUMBA` says which; ``MeshWall`` and ``MeshGroup``
 use their numpy code when it is False. Inside YADE (Debian's ``/usr/bin/python3``):
 ``apt-get install python3-numba``; in a virtualenv: ``pip install numba``.
 """
@@ -33,6 +37,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -40,12 +45,19 @@ import numpy as np
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 try:
+    import numba
     from numba import njit as _njit
+    from numba.core import config as _numba_config
 except ImportError:  # the kernels stay plain Python
     _njit = None
 
 #: Whether the kernels are compiled (numba imported).
 NUMBA: bool = _njit is not None
+#: Where numba caches the compiled kernels, one directory per numba version (None: no numba).
+CACHE_DIR: Path | None = (
+    Path(__file__).resolve().parent / "__pycache__" / f"numba-{numba.__version__}"
+    if NUMBA else None
+)  # fmt: skip
 
 if not NUMBA:
     warnings.warn(
@@ -78,7 +90,17 @@ def _kernel(fn: _F) -> _F:
     if _njit is None:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return _njit(cache=True, error_model="numpy")(fn)  # type: ignore[no-any-return]
+    # the cache is located when the dispatcher is made: CACHE_DIR just for that, unless the
+    # user has set NUMBA_CACHE_DIR (numba then caches there and falls back to its own
+    # places when the directory cannot be written)
+    ours = not _numba_config.CACHE_DIR
+    if ours:
+        _numba_config.CACHE_DIR = str(CACHE_DIR)
+    try:
+        return _njit(cache=True, error_model="numpy")(fn)  # type: ignore[no-any-return]
+    finally:
+        if ours:
+            _numba_config.CACHE_DIR = ""
 
 
 def flat_geometry(geom: tuple[np.ndarray, ...]) -> np.ndarray:
