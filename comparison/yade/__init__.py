@@ -16,7 +16,8 @@ walls, mesh, model, bodies, engines, contacts, facets, batch), how a script ends
 library, numpy and package modules that do the same (:mod:`comparison.laws`,
 :mod:`~comparison.formats`, :mod:`~comparison.layout`, :mod:`~comparison.io`,
 :mod:`~comparison.domain`, :mod:`comparison.inputs.schedule`,
-:mod:`comparison.inputs.stepplan`, each other), ``yade`` inside functions; scipy is
-optional. The design: ``docs/yade-cohesion.md``. This ``__init__`` imports nothing
-(``yade -L comparison.yade.loopback`` imports it before YADE's libraries).
+:mod:`comparison.inputs.stepplan`, each other), ``yade`` inside functions; scipy and
+numba (:mod:`~comparison.yade.wall_kernels`) are optional. The design:
+``docs/yade-cohesion.md``. This ``__init__`` imports nothing (``yade -L
+comparison.yade.loopback`` imports it before YADE's libraries).
 """
