@@ -5,6 +5,7 @@ Usage (the project's virtualenv)::
     .venv/bin/python bench/cohesion_overhead.py [--psd MP UD] [--steps 1000] [--reps 5]
         [--study configs/study_2018.yaml] [--out DIR]
         [--gaps 0.012 0.010 0.008] [--compacted-only] [--settled-only]
+        [--compacted-variants plain "none + mesh walls" ...]
 
 For each PSD the outer process builds the bed input with the project's own
 modules — the particle list (:func:`comparison.inputs.particles.make_particles`),
@@ -24,8 +25,9 @@ YADE's scene (:class:`comparison.yade.scene.Scene`) with the LIGGGHTS mesh walls
 with the linear law at 0.5 m/s to each gap in turn (the states are cached in ``--out``).
 At each gap every variant starts from the same state with the punch at rest: ``plain``
 is YADE's own Hertz–Mindlin with its facets and no Python at all (the floor of a YADE
-step), ``none + mesh walls`` adds only the callback's LIGGGHTS walls, then each law and
-cap with the study's defaults (unclipped normal force, secant shear history) and
+step), ``none + mesh walls`` adds only the callback's LIGGGHTS walls (their numba
+kernels; ``none + mesh walls, numpy walls`` the same with the walls' numpy code), then
+each law and cap with the study's defaults (unclipped normal force, secant shear history) and
 variations. The callback's time is split into bulk reads, per-contact reads/writes,
 numpy and force application.
 
@@ -118,6 +120,8 @@ def outer(argv: list[str]) -> int:
                    help="gaps [m] of the compacted beds (setup 17 MP; none: skip them)")
     p.add_argument("--compacted-steps", type=int, default=400)
     p.add_argument("--compacted-reps", type=int, default=3)
+    p.add_argument("--compacted-variants", nargs="*", default=[],
+                   help="time only the compacted-bed variants whose names start so")
     p.add_argument("--parity-study", type=Path,
                    default=Path(__file__).resolve().parent.parent / "configs" / "parity.yaml")
     p.add_argument("--settled-only", action="store_true", help="skip the compacted beds")
@@ -127,7 +131,8 @@ def outer(argv: list[str]) -> int:
     if not args.settled_only and args.gaps:
         doc = compacted_input(args.parity_study, args.out, args.seed)
         doc.update(gaps=args.gaps, steps=args.compacted_steps, reps=args.compacted_reps,
-                   warmup=min(args.warmup, 200), cache=str(args.out))  # fmt: skip
+                   warmup=min(args.warmup, 200), cache=str(args.out),
+                   variants=args.compacted_variants)  # fmt: skip
         inp = args.out / "input-compacted.json"
         inp.write_text(json.dumps(doc))
         res = args.out / "result-compacted.json"

@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 
 LAWS = ("sjkr", "sjkr2", "sjkr2_paper", "linear")
+#: The mesh-wall variant with the walls' numpy code (the others: the numba kernels).
+NUMPY_WALLS = "none + mesh walls, numpy walls"
 CAPS = ("hertz", "hertz_minus_cohesion")
 
 
@@ -69,6 +71,7 @@ def inner_compacted(inp: Path, out: Path) -> None:
     from comparison.yade.model import ContactModel
     from comparison.yade.options import parse_options
     from comparison.yade.scene import Scene  # the job's own scene
+    from comparison.yade.walls import MeshGroup
 
     # (inside yade, __file__ is yade's own: find the scripts from the package)
     sys.path.insert(0, str(Path(comparison.__file__).resolve().parent.parent / "yade_scripts"))
@@ -101,6 +104,7 @@ def inner_compacted(inp: Path, out: Path) -> None:
     variants: dict[str, tuple[ContactModel, str]] = {
         "plain (YADE facets, no callback)": (plain, "stl"),
         "none + mesh walls": (plain, "mesh"),
+        NUMPY_WALLS: (plain, "mesh"),  # the walls' numpy code instead of the kernels
     }
     for law in ("sjkr", "sjkr2", "linear"):
         for cap in CAPS:
@@ -110,7 +114,8 @@ def inner_compacted(inp: Path, out: Path) -> None:
         model("sjkr2", "hertz_minus_cohesion", secant_shear=False), "mesh",
     )  # fmt: skip
     steps, warmup, reps = int(cfg["steps"]), int(cfg["warmup"]), int(cfg["reps"])
-    names = list(variants)
+    only = cfg.get("variants") or []
+    names = [n for n in variants if not only or any(n.startswith(o) for o in only)]
     pmats = [m for m in O.materials if m.label != "wall"]
     wmats = [m for m in O.materials if m.label == "wall"]
     report_rows = []
@@ -123,6 +128,9 @@ def inner_compacted(inp: Path, out: Path) -> None:
                 job.model, job.opts.surfaces = variants[name]
                 job.punch.velocity = 0.0
                 job.install()
+                if name == NUMPY_WALLS:
+                    group = job.callback._wall_group
+                    job.callback._wall_group = MeshGroup(group.walls, method="numpy")
                 yc.set_friction_angles(job.model, pmats, wmats)
                 _measure(results[name], job.callback, steps, warmup)
                 if name.startswith("plain"):
