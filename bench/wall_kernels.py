@@ -19,11 +19,12 @@ histories carry over and the candidate lists are rebuilt now and then.
 Each rep runs ``--steps`` steps with each method from the same state, the methods
 interleaved (the machine is shared and noisy), and the per-step time of
 ``MeshGroup.contacts`` + ``MeshGroup.forces`` (the callback's wall work) is the median
-step of each rep, then the median over reps. The kernels are compiled (or loaded from
+step of each rep, then the median over reps; "with rebuilds" spreads the median rebuild
+step over the steps. The kernels are compiled (or loaded from
 numba's cache) before timing; that time is printed separately. Steps with a candidate
-rebuild (numpy in both methods) are timed apart; the mean is not reported, as on a
-shared machine it is dominated by the ~10 ms the scheduler now and then takes from a
-step. Both methods' last-step forces are compared.
+rebuild (its pair search numpy or a kernel, its geometry numpy) are timed apart; the
+mean is not reported, as on a shared machine it is dominated by the ~10 ms the
+scheduler now and then takes from a step. Both methods' last-step forces are compared.
 """
 
 from __future__ import annotations
@@ -171,15 +172,20 @@ def main() -> None:
           f"steps with a candidate rebuild: {len(rebuild['numpy']) // args.reps} per rep; "
           f"last step's forces differ by {diff:.1e} relative")  # fmt: skip
     print("us per step of MeshGroup.contacts + forces: the median step of each rep (median "
-          "and range over the reps), and the median step with a rebuild (numpy in both)")
-    print(f"{'method':<8} {'step':>8} {'(reps range)':>16} {'rebuild step':>13}")
+          "and range over the reps), and the median step with a candidate rebuild")
+    print(f"{'method':<8} {'step':>8} {'(reps range)':>16} {'rebuild step':>13} "
+          f"{'with rebuilds':>14}")  # fmt: skip
+    spread = {}
     for m in methods:
         md = 1e6 * statistics.median(median[m])
         lo, hi = 1e6 * min(median[m]), 1e6 * max(median[m])
-        rb = 1e6 * statistics.median(rebuild[m]) if rebuild[m] else float("nan")
-        print(f"{m:<8} {md:8.1f} ({lo:6.1f}-{hi:6.1f}) {rb:13.1f}")
+        rb = 1e6 * statistics.median(rebuild[m]) if rebuild[m] else 0.0
+        share = len(rebuild[m]) / (args.reps * args.steps)  # of the steps
+        spread[m] = (1.0 - share) * md + share * rb
+        print(f"{m:<8} {md:8.1f} ({lo:6.1f}-{hi:6.1f}) {rb:13.1f} {spread[m]:14.1f}")
     sm = statistics.median(median["numpy"]) / statistics.median(median["kernels"])
-    print(f"speed-up of a step: {sm:.1f}x")
+    print(f"speed-up: {sm:.1f}x a step, {spread['numpy'] / spread['kernels']:.1f}x with the "
+          "rebuilds spread over the steps")
 
 
 if __name__ == "__main__":

@@ -278,6 +278,31 @@ def test_a_sphere_sliding_across_coplanar_triangles_keeps_one_history():
 
 
 @needs_numba
+@pytest.mark.parametrize("tolerance", [1e-3, 1e-5])
+def test_a_rebuild_finds_the_same_candidates(tolerance):
+    """The pair search of a candidate rebuild: the same pairs in the same order, and the
+    same candidate geometry, for spheres everywhere in and around the die."""
+    rng = np.random.default_rng(6)
+    n = 200
+    bed = random_bed(300, seed=6)
+    x = np.concatenate([bed.x, np.column_stack([rng.uniform(-0.013, 0.013, (n, 2)),
+                                                rng.uniform(-0.003, 0.033, n)])])  # fmt: skip
+    radius = np.concatenate([bed.radius, R * rng.uniform(0.5, 1.5, n)])
+    for name, t in die_triangles(tolerance).items():
+        got = []
+        for method in ("numpy", "kernels"):
+            wall = make_walls({name: t}, PLAIN, method)[0]
+            wall.offset = np.array([1e-4, -2e-4, 3e-4])
+            wall._rebuild(x, radius, kernels=method == "kernels")
+            got.append((wall._cand_s, wall._cand_t, wall._cand_flat))
+        (s1, t1, g1), (s2, t2, g2) = got
+        assert s1.size > 30
+        np.testing.assert_array_equal(s1, s2)
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(g1, g2)
+
+
+@needs_numba
 def test_a_dry_evaluation_changes_nothing():
     bed = random_bed(90, seed=2)
     tri = die_triangles()
@@ -312,7 +337,8 @@ def test_each_method_runs_its_own_code(monkeypatch):
         raise AssertionError("the other method's code was called")
 
     with monkeypatch.context() as m:
-        for name in ("displacement", "find_contacts", "contact_forces", "pairwise_sum"):
+        for name in ("displacement", "candidate_pairs", "find_contacts", "contact_forces",
+                     "pairwise_sum"):
             m.setattr(wk, name, refuse)
         run("numpy")
     with monkeypatch.context() as m:
@@ -363,10 +389,12 @@ def kernel_arguments() -> dict:
               group._hist_shear, material, law, cap, clip, DT, len(walls))  # fmt: skip
     m0 = walls[0]
     moved = (bed.x, m0._ref_x, m0.offset + 1e-7, m0._ref_offset)
+    pairs = (bed.x - m0.offset, bed.radius + m0.skin, m0._lo, m0._hi, m0._tri)
     rng = np.random.default_rng(1)
     sphere = rng.integers(0, 50, 400)
     key = sphere * 7 + rng.integers(0, 3, 400)  # with ties
     return {"find_contacts": find, "contact_forces": forces, "displacement": moved,
+            "candidate_pairs": pairs,
             "pairwise_sum": (rng.normal(size=300),), "_stable_key_order": (key, sphere, 50)}
 
 

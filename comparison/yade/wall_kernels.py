@@ -6,7 +6,8 @@ bed that costs as much as a YADE step. These kernels do the same per-step work i
 pass each over flat contiguous arrays:
 
 * :func:`displacement`: how far the spheres and a wall have moved since its last
-  candidate rebuild (the rebuild itself stays numpy, in ``MeshWall._rebuild``);
+  candidate rebuild, and :func:`candidate_pairs`, the rebuild's sphere–triangle pairs
+  (``MeshWall._rebuild``; the candidates' geometry stays numpy);
 * :func:`find_contacts`: the LIGGGHTS contacts among the candidate rows (projection,
   closest point, feature activity, one contact per sphere and coplanar surface);
 * :func:`contact_forces`: Hertz + damping + shear history (looked up and updated by
@@ -143,6 +144,82 @@ def displacement(
     o1 = offset[1] - ref_offset[1]
     o2 = offset[2] - ref_offset[2]
     return math.sqrt(big) + math.sqrt((o0 * o0 + o1 * o1) + o2 * o2)
+
+
+@_kernel
+def candidate_pairs(
+    p: np.ndarray, reach: np.ndarray, lo: np.ndarray, hi: np.ndarray, tri: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sphere–triangle pairs within ``reach`` (r + skin) of the triangle, as ``_rebuild``.
+
+    ``p`` (n, 3) sphere centres in the mesh's frame, ``lo``, ``hi`` (m, 3) the triangles'
+    bounding boxes, ``tri`` (m, 3, 3). A pair within reach of the box is kept if the
+    triangle's closest point (Ericson's, :func:`comparison.yade.mesh.closest_points`) is
+    within reach too. Returns the spheres and triangles, sphere-major (``np.nonzero``'s
+    order of the (n, m) mask).
+    """
+    n, m = p.shape[0], lo.shape[0]
+    keep = np.zeros((n, m), np.uint8)
+    total = 0
+    for i in range(n):
+        p0, p1, p2 = p[i, 0], p[i, 1], p[i, 2]
+        r = reach[i]
+        r2 = r * r
+        for j in range(m):
+            o0 = max(max(lo[j, 0] - p0, 0.0), p0 - hi[j, 0])
+            o1 = max(max(lo[j, 1] - p1, 0.0), p1 - hi[j, 1])
+            o2 = max(max(lo[j, 2] - p2, 0.0), p2 - hi[j, 2])
+            if not (o0 * o0 + o2 * o2) + o1 * o1 < r2:
+                continue
+            a0, a1, a2 = tri[j, 0, 0], tri[j, 0, 1], tri[j, 0, 2]
+            b0, b1, b2 = tri[j, 1, 0], tri[j, 1, 1], tri[j, 1, 2]
+            c0, c1, c2 = tri[j, 2, 0], tri[j, 2, 1], tri[j, 2, 2]
+            ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
+            ac0, ac1, ac2 = c0 - a0, c1 - a1, c2 - a2
+            ap0, ap1, ap2 = p0 - a0, p1 - a1, p2 - a2
+            bp0, bp1, bp2 = p0 - b0, p1 - b1, p2 - b2
+            cp0, cp1, cp2 = p0 - c0, p1 - c1, p2 - c2
+            d1 = (ab0 * ap0 + ab2 * ap2) + ab1 * ap1
+            d2 = (ac0 * ap0 + ac2 * ap2) + ac1 * ap1
+            d3 = (ab0 * bp0 + ab2 * bp2) + ab1 * bp1
+            d4 = (ac0 * bp0 + ac2 * bp2) + ac1 * bp1
+            d5 = (ab0 * cp0 + ab2 * cp2) + ab1 * cp1
+            d6 = (ac0 * cp0 + ac2 * cp2) + ac1 * cp1
+            vc = d1 * d4 - d3 * d2
+            vb = d5 * d2 - d1 * d6
+            va = d3 * d6 - d5 * d4
+            if d1 <= 0 and d2 <= 0:
+                ss, tt = 0.0, 0.0
+            elif d3 >= 0 and d4 <= d3:
+                ss, tt = 1.0, 0.0
+            elif vc <= 0 and d1 >= 0 and d3 <= 0:
+                ss, tt = d1 / (d1 - d3), 0.0
+            elif d6 >= 0 and d5 <= d6:
+                ss, tt = 0.0, 1.0
+            elif vb <= 0 and d2 >= 0 and d6 <= 0:
+                ss, tt = 0.0, d2 / (d2 - d6)
+            elif va <= 0 and d4 - d3 >= 0 and d5 - d6 >= 0:
+                t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+                ss, tt = 1.0 - t_bc, t_bc
+            else:
+                denom = 1.0 / (va + vb + vc)
+                ss, tt = vb * denom, vc * denom
+            g0 = p0 - ((a0 + ab0 * ss) + ac0 * tt)
+            g1 = p1 - ((a1 + ab1 * ss) + ac1 * tt)
+            g2 = p2 - ((a2 + ab2 * ss) + ac2 * tt)
+            if math.sqrt((g0 * g0 + g1 * g1) + g2 * g2) < r:  # np.linalg.norm's order
+                keep[i, j] = 1
+                total += 1
+    s = np.empty(total, np.int64)
+    t = np.empty(total, np.int64)
+    k = 0
+    for i in range(n):
+        for j in range(m):
+            if keep[i, j]:
+                s[k] = i
+                t[k] = j
+                k += 1
+    return s, t
 
 
 @_kernel

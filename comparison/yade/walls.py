@@ -4,9 +4,10 @@ Hertz + shear-history forces of the contacts :mod:`comparison.yade.mesh` finds, 
 that the die of a YADE scene meets the particles exactly as the LIGGGHTS mesh does
 (the force model: ``docs/yade-cohesion.md``). Two implementations of the per-step work
 (``method``): ``"numpy"``, the reference (numpy only), and ``"kernels"``, the compiled
-kernels of :mod:`comparison.yade.wall_kernels` (numba; the same numbers, ~20x faster);
-``"auto"`` (the default) takes the kernels when numba imports. The candidate rebuild is
-numpy in both. It runs inside YADE; unit-tested without it (``tests/test_walls.py``,
+kernels of :mod:`comparison.yade.wall_kernels` (numba; the same numbers, ~14x faster a
+step); ``"auto"`` (the default) takes the kernels when numba imports. The candidate
+rebuild's pair search is a kernel too, the candidates' geometry numpy in both. It runs
+inside YADE; unit-tested without it (``tests/test_walls.py``,
 ``tests/test_wall_kernels.py``).
 """
 
@@ -94,8 +95,9 @@ class MeshWall:
     def __post_init__(self) -> None:
         self.method = resolve_method(self.method)
         tri = self.topo.triangles
-        self._lo = tri.min(axis=1)
-        self._hi = tri.max(axis=1)
+        self._lo = _f64(tri.min(axis=1))
+        self._hi = _f64(tri.max(axis=1))
+        self._tri = _f64(tri).reshape(-1, 3, 3)
         self._n_surfaces = int(self.topo.surface.max()) + 1 if len(tri) else 0
         # the kernels' flat copies: candidate rows (set by _rebuild) and topology
         self._cand_flat = np.zeros((0, wk.GEOM_COLUMNS))
@@ -106,25 +108,30 @@ class MeshWall:
 
     # ---------------------------------------------------------- candidates
 
-    def _rebuild(self, x: np.ndarray, radius: np.ndarray) -> None:
+    def _rebuild(self, x: np.ndarray, radius: np.ndarray, *, kernels: bool = False) -> None:
         """Sphere–triangle pairs closer than r + skin (x: (n, 3) sphere centres).
 
         Also keeps each candidate's triangle in the mesh's own frame (the STL
         position): node a, edges ab and ac, unit normal and the inverse of the
         edges' Gram determinant, so that a step needs only the sphere centres.
+        ``kernels``: the pairs by :func:`~comparison.yade.wall_kernels.candidate_pairs`
+        (``x`` and ``radius`` then C-contiguous float64), else numpy.
         """
         p = x - self.offset  # sphere centres in the mesh's frame
-        # pairs within r + skin of the triangle's bounding box (tall die-wall triangles
-        # have bounding spheres as large as the die)
-        out = np.maximum(self._lo[None, :, :] - p[:, None, :], 0.0)
-        out = np.maximum(out, p[:, None, :] - self._hi[None, :, :])
         reach = radius + self.skin
-        s, t = np.nonzero(np.einsum("ijk,ijk->ij", out, out) < (reach * reach)[:, None])
-        if s.size:
-            tri = self.topo.triangles[t]
-            q, _ = closest_points(p[s], tri[:, 0], tri[:, 1], tri[:, 2])
-            keep = np.linalg.norm(p[s] - q, axis=1) < radius[s] + self.skin
-            s, t = s[keep], t[keep]
+        if kernels:
+            s, t = wk.candidate_pairs(p, reach, self._lo, self._hi, self._tri)
+        else:
+            # pairs within r + skin of the triangle's bounding box (tall die-wall triangles
+            # have bounding spheres as large as the die)
+            out = np.maximum(self._lo[None, :, :] - p[:, None, :], 0.0)
+            out = np.maximum(out, p[:, None, :] - self._hi[None, :, :])
+            s, t = np.nonzero(np.einsum("ijk,ijk->ij", out, out) < (reach * reach)[:, None])
+            if s.size:
+                tri = self.topo.triangles[t]
+                q, _ = closest_points(p[s], tri[:, 0], tri[:, 1], tri[:, 2])
+                keep = np.linalg.norm(p[s] - q, axis=1) < radius[s] + self.skin
+                s, t = s[keep], t[keep]
         tri = self.topo.triangles[t]
         a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
         bb = np.einsum("ij,ij->i", ab, ab)
@@ -149,7 +156,7 @@ class MeshWall:
         if kernels is None:
             kernels = self.method == "kernels"
         if self._ref_x is None or self._ref_offset is None:
-            self._rebuild(x, radius)
+            self._rebuild(x, radius, kernels=kernels)
         else:
             if kernels:
                 moved = wk.displacement(
@@ -160,7 +167,7 @@ class MeshWall:
                 moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
                 moved += float(np.linalg.norm(self.offset - self._ref_offset))
             if moved > 0.5 * self.skin:
-                self._rebuild(x, radius)
+                self._rebuild(x, radius, kernels=kernels)
         assert self._cand_s is not None and self._cand_t is not None
         return self._cand_s, self._cand_t
 
