@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 
 LAWS = ("sjkr", "sjkr2", "sjkr2_paper", "linear")
+#: The mesh-wall variant with the walls' numpy code (the others: the numba kernels).
+NUMPY_WALLS = "none + mesh walls, numpy walls"
 CAPS = ("hertz", "hertz_minus_cohesion")
 
 
@@ -118,6 +120,7 @@ def inner_compacted(inp: Path, out: Path) -> None:
     from comparison.yade.model import ContactModel
     from comparison.yade.options import parse_options
     from comparison.yade.scene import Scene  # the job's own scene
+    from comparison.yade.walls import MeshGroup
 
     # (inside yade, __file__ is yade's own: find the scripts from the package)
     sys.path.insert(0, str(Path(comparison.__file__).resolve().parent.parent / "yade_scripts"))
@@ -151,6 +154,7 @@ def inner_compacted(inp: Path, out: Path) -> None:
         "plain (YADE facets, no callback)": (plain, "stl"),
         "floor (the per-body YADE calls alone)": (None, "stl"),
         "none + mesh walls": (plain, "mesh"),
+        NUMPY_WALLS: (plain, "mesh"),  # the walls' numpy code instead of the kernels
     }
     for law in LAWS:
         for cap in CAPS:
@@ -164,7 +168,8 @@ def inner_compacted(inp: Path, out: Path) -> None:
         model("sjkr2", "hertz_minus_cohesion"), "stl",
     )  # fmt: skip
     steps, warmup, reps = int(cfg["steps"]), int(cfg["warmup"]), int(cfg["reps"])
-    names = list(variants)
+    only = cfg.get("variants") or []
+    names = [n for n in variants if not only or any(n.startswith(o) for o in only)]
     pmats = [m for m in O.materials if m.label != "wall"]
     wmats = [m for m in O.materials if m.label == "wall"]
     report_rows = []
@@ -178,6 +183,9 @@ def inner_compacted(inp: Path, out: Path) -> None:
                 job.model = plain if chosen is None else chosen
                 job.punch.velocity = 0.0
                 job.install()
+                if name == NUMPY_WALLS:
+                    group = job.callback._wall_group
+                    job.callback._wall_group = MeshGroup(group.walls, method="numpy")
                 yc.set_friction_angles(job.model, pmats, wmats)
                 if chosen is None:  # the floor: YADE's walls only, the per-body calls
                     _floor(job)

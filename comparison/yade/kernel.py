@@ -12,7 +12,8 @@ callback reads the bodies once and adds one force and one torque per body.
 
 The arithmetic follows YADE's order of operations, so that a step from the same state
 gives YADE's forces to rounding (``docs/yade-cohesion.md``, "The compiled pass").
-Compiled with numba (``@njit(cache=True)``) where it imports; without numba the same
+Compiled with numba where it imports, by the decorator and cache of the mesh walls'
+kernels (:func:`comparison.yade.wall_kernels.compiled`); without numba the same
 functions run as plain Python (:data:`COMPILED` is False), tested to give the same
 numbers, and :func:`require_compiled` says how to install it.
 """
@@ -21,17 +22,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
 
 import numpy as np
 
-try:  # Debian's python3-numba inside yade; numba from PyPI in the virtualenv
-    from numba import njit as _njit
-except ImportError:  # pragma: no cover - exercised by tests through py_func
-    _njit = None
+from comparison.yade.wall_kernels import NUMBA, compiled
 
 #: Whether the kernels are compiled (numba imported).
-COMPILED = _njit is not None
+COMPILED = NUMBA
 
 #: How to get numba, for the error and warning messages.
 INSTALL_HINT = (
@@ -49,13 +46,6 @@ CAP_HERTZ, CAP_REDUCED = 0, 1
 HISTORY_INCREMENTAL, HISTORY_SECANT = 0, 1
 
 
-def _jit(fn: Any) -> Any:
-    if _njit is None:
-        fn.py_func = fn
-        return fn
-    return _njit(cache=True, nogil=True, error_model="numpy")(fn)
-
-
 def require_compiled(where: str) -> None:
     """Warn (once per call site) that the kernels run as plain Python: slow, same numbers."""
     if not COMPILED:
@@ -67,7 +57,7 @@ def require_compiled(where: str) -> None:
         )
 
 
-@_jit
+@compiled
 def pair_forces(
     x: np.ndarray,
     v: np.ndarray,
@@ -306,7 +296,7 @@ def pair_forces(
     return touching
 
 
-@_jit
+@compiled
 def max_step(x: np.ndarray, ref: np.ndarray) -> float:
     """max |x - ref| over every component (the Verlet list's rebuild test)."""
     best = 0.0
