@@ -109,6 +109,12 @@ class CohesionCallback:
         self.model = model
         self.omega = O
         self._coords = utils.coordsAndDisplacements
+        try:  # one call for every sphere's state (YADE built with MPI, as Debian's)
+            from yade.wrapper import Subdomain
+
+            self._bulk: Any = Subdomain().getStateValuesFromIds
+        except (ImportError, AttributeError):
+            self._bulk = None
         #: seconds of ``seconds`` spent reading YADE (positions, spins: ``read``),
         #: on single wall interactions (``contacts``: YADE's own facets only), adding
         #: forces (``apply``) and in the compiled pair pass (``kernel``); the rest is
@@ -136,6 +142,7 @@ class CohesionCallback:
         #: the spheres' State objects (reading ``states[i].angVel`` costs a third of
         #: ``O.bodies[i].state.angVel``)
         self._states = [O.bodies[i].state for i in range(self.n)]
+        self._ids = list(range(self.n))
         #: bodies that exist at the last :meth:`positions` (drops when a facet is erased)
         self.live = -1
         #: kept for the frozen-state tool (the velocities are always read from the bodies)
@@ -207,9 +214,8 @@ class CohesionCallback:
     def __call__(self) -> None:
         """After the InteractionLoop: the pairs, the mesh walls, the facets; apply."""
         t0 = time.perf_counter()
-        x3 = self.positions()
-        x = np.ascontiguousarray(x3.T)
-        v, w = self.motion()
+        x, v, w = self.state()
+        x3 = x.T
         n = self.n
         fx = np.zeros((self.bodies.size, 3))  # one row per body
         tq = np.zeros((n, 3))
@@ -335,35 +341,44 @@ class CohesionCallback:
     # ---------------------------------------------------------- state and forces
 
     def positions(self) -> np.ndarray:
-        """Sphere centres as a (3, n) array, read in bulk (the spheres are bodies 0..n-1)."""
-        t0 = time.perf_counter()
-        n = self.n
-        cad = self._coords
-        out = np.empty((3, n))
-        xs = cad(0)[0]
-        self.live = len(xs)  # bodies that exist: it drops when a facet is erased
-        out[0] = np.fromiter(xs, float, n)
-        out[1] = np.fromiter(cad(1)[0], float, n)
-        out[2] = np.fromiter(cad(2)[0], float, n)
-        self.split["read"] += time.perf_counter() - t0
-        return out
+        """Sphere centres as a (3, n) array (the spheres are bodies 0..n-1)."""
+        return np.ascontiguousarray(self.state()[0].T)
 
-    def motion(self) -> tuple[np.ndarray, np.ndarray]:
-        """v(n − 1/2) and ω(n − 1/2) of every sphere, (n, 3) each: one pass over the States.
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x(n), v(n − 1/2) and ω(n − 1/2) of every sphere, (n, 3) each, in one YADE call.
 
-        Read rather than derived from the positions: (x(n) − x(n−1))/dt loses the
-        velocity's last digits to the positions' (10^-12 of the force in a contact at rest).
+        ``Subdomain.getStateValuesFromIds`` (Debian's YADE is built with MPI) returns 13
+        floats per body (position, velocity, spin, orientation); without it, the
+        positions come in bulk per axis and v, ω from one pass over the States. The
+        velocities are read, not derived from the positions: (x(n) − x(n−1))/dt loses
+        their last digits to the positions' (10^-12 of the force in a contact at rest).
         """
         t0 = time.perf_counter()
-        flat: list[float] = []
-        add = flat.extend
-        for s in self._states:
-            u = s.vel
-            a = s.angVel
-            add((u[0], u[1], u[2], a[0], a[1], a[2]))
-        both = np.asarray(flat, dtype=float).reshape(self.n, 6)
+        n = self.n
+        if self._bulk is not None:
+            flat = self._bulk(self._ids)
+            a = np.fromiter(flat, float, 13 * n).reshape(n, 13)
+            x = np.ascontiguousarray(a[:, 0:3])
+            v = np.ascontiguousarray(a[:, 3:6])
+            w = np.ascontiguousarray(a[:, 6:9])
+        else:
+            cad = self._coords
+            x = np.empty((n, 3))
+            for axis in range(3):
+                x[:, axis] = np.fromiter(cad(axis)[0], float, n)
+            vals: list[float] = []
+            add = vals.extend
+            for st in self._states:
+                u = st.vel
+                r = st.angVel
+                add((u[0], u[1], u[2], r[0], r[1], r[2]))
+            both = np.asarray(vals, dtype=float).reshape(n, 6)
+            v = np.ascontiguousarray(both[:, :3])
+            w = np.ascontiguousarray(both[:, 3:])
+        if self.bodies.facet_ids:  # bodies that exist: it drops when a facet is erased
+            self.live = len(self._coords(0)[0])
         self.split["read"] += time.perf_counter() - t0
-        return np.ascontiguousarray(both[:, :3]), np.ascontiguousarray(both[:, 3:])
+        return x, v, w
 
     def apply(self, fx: np.ndarray, tq: np.ndarray, walls: bool) -> None:
         """One ``addF`` and one ``addT`` per sphere with a force (and per facet with one)."""
