@@ -36,7 +36,7 @@ $(VENV)/.installed: pyproject.toml
 	  exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q -e '.[test,docs]'
 	touch $@
 
 venv: system-packages $(VENV)/.installed

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from tiny import tiny_study
 
-from comparison import jobs
+from comparison import jobs, targets
 from comparison.cli import main as cli
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
@@ -82,8 +82,8 @@ def test_table_changes_and_verdicts():
     assert set(verdicts([failed, levels[1]]).values()) == {"not converged", "not judged"}
     assert C.within("absolute", 0.005, 0.204, 0.2) and not C.within("absolute", 0.005, 0.21, 0.2)
     # the force tolerance sits above the measured stable scatter (1.9 %), below 4 % losses
-    assert C.within("relative", C.TOLERANCES["max_punch_force"][1], 3884.0, 3961.0)
-    assert not C.within("relative", C.TOLERANCES["max_punch_force"][1], 3708.0, 3862.0)
+    assert C.within("relative", targets.CONVERGE["max_punch_force"][1], 3884.0, 3961.0)
+    assert not C.within("relative", targets.CONVERGE["max_punch_force"][1], 3708.0, 3862.0)
 
 
 @pytest.mark.liggghts
@@ -143,7 +143,7 @@ def test_converge_a_tiny_yade_job(tmp_path):
     assert rows["stable"]["values"] == [True, True] and rows["stable"]["verdict"] == "converged"
     # porosity of a tens-of-spheres bed moves by about half a point between dt and dt/2:
     # check that the verdict is the tolerance's, whichever it is
-    kind, tol = C.TOLERANCES["porosity_final"]
+    kind, tol = targets.CONVERGE["porosity_final"]
     assert kind == "absolute"
     coarse, fine_value = rows["porosity_final"]["values"]
     within = abs(fine_value - coarse) <= tol

@@ -24,7 +24,7 @@ import pytest
 from tiny import tiny_study
 
 from comparison import jobs as J
-from comparison import laws
+from comparison import laws, targets
 from comparison.backends import RunOptions, load_setup, run_job
 from comparison.cli import main as cli
 from comparison.config.errors import InputError
@@ -263,14 +263,14 @@ def test_at_rest_particles_and_punches_agree(at_rest, law):
     assert r["particles"]["at_die"]["n"] >= 8 and r["particles"]["away_from_die"]["n"] >= 5
     assert r["punch_z"]["yade"] == pytest.approx(GAP, rel=1e-14)
     assert r["punch_z"]["liggghts"] == pytest.approx(GAP, rel=1e-14)
-    tol = F.TOLERANCES["particles_at_rest"]
+    tol = targets.FROZEN["particles_at_rest"]
     away = r["particles"]["away_from_die"]
     assert away["max_dF_relative"] <= tol, _describe(r)
     assert away["max_dT_relative"] <= tol, _describe(r)
     for key in ("punch_force", "lower_punch_force"):
         w = r["walls"][key]
         assert w["liggghts"] > 10.0, _describe(r)
-        assert w["relative_difference"] <= F.TOLERANCES["walls"], _describe(r)
+        assert w["relative_difference"] <= targets.FROZEN["walls"], _describe(r)
 
 
 @pytest.mark.yade
@@ -296,12 +296,12 @@ def test_forces_balance(at_rest, code):
 def test_moving_particles_and_punches_agree(moving, law):
     r = moving[law]
     assert r["velocities"] and r["steps"] == (1 if law.endswith("first_step") else F.HISTORY_STEPS)
-    tol = F.TOLERANCES["particles_moving"]
+    tol = targets.FROZEN["particles_moving"]
     away = r["particles"]["away_from_die"]
     assert away["max_dF_relative"] <= tol, _describe(r)
     assert away["max_dT_relative"] <= tol, _describe(r)
     for key in ("punch_force", "lower_punch_force"):
-        assert r["walls"][key]["relative_difference"] <= F.TOLERANCES["walls"], _describe(r)
+        assert r["walls"][key]["relative_difference"] <= targets.FROZEN["walls"], _describe(r)
 
 
 @pytest.mark.yade
@@ -347,14 +347,14 @@ def test_die_wall_forces(at_rest, moving):
     """Die-wall forces per particle and the radial die force, at rest and moving."""
     failures = []
     for name, r, tol in (
-        ("at rest", at_rest["sjkr2"], F.TOLERANCES["particles_at_rest"]),
-        ("moving", moving["sjkr2"], F.TOLERANCES["particles_moving"]),
+        ("at rest", at_rest["sjkr2"], targets.FROZEN["particles_at_rest"]),
+        ("moving", moving["sjkr2"], targets.FROZEN["particles_moving"]),
     ):
         at_die = r["particles"]["at_die"]["max_dF_relative"]
         radial = r["walls"]["die_radial_force"]
         if at_die > tol:
             failures.append(f"{name}: max |dF| at the die {at_die:.3g} of the mean force")
-        if radial["relative_difference"] > F.TOLERANCES["walls"]:
+        if radial["relative_difference"] > targets.FROZEN["walls"]:
             failures.append(
                 f"{name}: radial die force YADE {radial['yade']:.6g} N, LIGGGHTS "
                 f"{radial['liggghts']:.6g} N ({radial['relative_difference']:.3g} relative)"
@@ -373,9 +373,10 @@ def test_state_from_a_yade_run(tmp_path):
         r = _frozen(job, tmp_path / f"v{velocities:d}", velocities=velocities, histories=velocities)
         assert r["state"].endswith("snapshot_max_compaction.csv")
         assert r["particles"]["at_die"]["n"] >= 5 and r["particles"]["away_from_die"]["n"] >= 5
-        assert r["particles"]["away_from_die"]["max_dF_relative"] <= F.TOLERANCES[tol], _describe(r)
+        worst = r["particles"]["away_from_die"]["max_dF_relative"]
+        assert worst <= targets.FROZEN[tol], _describe(r)
         for key in ("punch_force", "lower_punch_force"):
-            assert r["walls"][key]["relative_difference"] <= F.TOLERANCES["walls"], _describe(r)
+            assert r["walls"][key]["relative_difference"] <= targets.FROZEN["walls"], _describe(r)
 
 
 @pytest.mark.yade

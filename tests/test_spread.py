@@ -16,6 +16,7 @@ import pytest
 from tiny import tiny_study
 
 from comparison import jobs as J
+from comparison import targets
 from comparison.backends import RunOptions, load_setup, run_job
 from comparison.cli import main as cli
 from comparison.config.study import load_study
@@ -106,7 +107,7 @@ def test_spread_of_a_tiny_job_against_the_other_code(shared, tmp_path):
         assert np.count_nonzero(dx) == 1 and moved.loc[pid, "x"] != original.loc[pid, "x"]
         assert dx.max() == pytest.approx(S.DISPLACEMENT, rel=1e-3)
     against = report["against"]
-    assert against["simulator"] == "yade" and set(against["metrics"]) == set(S.TARGETS)
+    assert against["simulator"] == "yade" and set(against["metrics"]) == set(targets.BULK)
     assert all(isinstance(c["within"], bool) for c in against["metrics"].values())
     # a second call keeps the finished runs (nothing is simulated again)
     again = S.run(job, S.Options(runs=2, against=other, out=out))

@@ -3,20 +3,20 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``frozen`` subcommand."""
+    from comparison.targets import frozen_text
+
     p = sub.add_parser(
         "frozen",
         help="forces of one frozen state in both simulators, and their differences",
         description="Compute one step of contact forces of one state (the job's snapshot "
         "at the gap, or --state FILE) in YADE and in LIGGGHTS, nothing moving, and write "
         "DIR/frozen.json and DIR/frozen_particles.csv (see comparison/diagnostics/frozen/). Exit 0 "
-        "when every difference is within the parity tolerances (per particle |ΔF| <= 1e-5 of "
-        "the mean contact force at rest, 1e-4 moving; punch and die forces 1e-4 relative), "
+        f"when every difference is within the parity tolerances ({frozen_text()}), "
         "1 when not (or a simulator failed), 2 on bad input.",
     )
     p.add_argument("jobdir", type=Path, help="a prepared job directory (its setup.json)")
@@ -51,18 +51,12 @@ def add_state_options(p: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from comparison.config.errors import SimulationFailed
     from comparison.diagnostics.frozen import FROZEN_JSON, Options, run
 
     options = Options(
         gap=args.gap, velocities=args.velocities, histories=args.histories, state=args.state
     )
-    try:
-        report = run(args.jobdir, args.out, options)
-    except SimulationFailed as err:
-        log = f" (log: {err.log})" if err.log else ""
-        print(f"cohesion-study: frozen: {err.reason}{log}", file=sys.stderr)
-        return 1
+    report = run(args.jobdir, args.out, options)  # a failed simulator: cli.py's error line
     g = report["particles"]
     w = report["walls"]
     print(

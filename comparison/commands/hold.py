@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from comparison.commands.frozen import add_state_options
@@ -37,17 +36,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from comparison.config.errors import SimulationFailed
     from comparison.diagnostics.hold import HOLD_JSON, Options, run
 
     options = Options(gap=args.gap, state=args.state, timestep=args.timestep,
                       ratio=args.ratio, steps=args.steps, rest_steps=args.rest_steps)
-    try:
-        report = run(args.jobdir, args.out, options)
-    except SimulationFailed as err:
-        log = f" (log: {err.log})" if err.log else ""
-        print(f"cohesion-study: hold: {err.reason}{log}", file=sys.stderr)
-        return 1
+    report = run(args.jobdir, args.out, options)  # a failed simulator: cli.py's error line
     p = report["predicted"]
     parts = []
     for code in ("liggghts", "yade"):

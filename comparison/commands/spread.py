@@ -8,6 +8,8 @@ from pathlib import Path
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``spread`` subcommand."""
+    from comparison.targets import bulk_text
+
     p = sub.add_parser(
         "spread",
         help="rerun a job with its bed moved by a picometre: its metrics' own spread",
@@ -15,9 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "moved by 1e-12 m (a different one each run) and write each metric's values, mean "
         "and standard deviation to DIR/spread.json and DIR/spread.csv (see "
         "comparison/diagnostics/spread.py); with --against, compare another job of the "
-        "same bed (the other simulator, another law) with that ensemble: max force within "
-        "2 %, eliminated contacts within 0.5 points, final porosity within 0.005 of the "
-        "mean. Exit 0 when every run finished (and the other job is within the targets), "
+        f"same bed (the other simulator, another law) with that ensemble: {bulk_text()} of "
+        "the mean. Exit 0 when every run finished (and the other job is within the targets), "
         "1 when not, 2 on bad input.",
     )
     p.add_argument("jobdir", type=Path, help="a job directory whose bed was settled apart "

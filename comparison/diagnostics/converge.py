@@ -11,8 +11,9 @@ results). ``DIR/converge.json`` and ``DIR/converge.csv`` then hold every metric 
 each level, its change against the next finer level and a verdict.
 
 Verdict per metric: ``converged`` when every change between neighbouring levels is
-within the metric's tolerance (:data:`TOLERANCES`), ``not converged`` otherwise (also
-when a level failed or lacks the value), ``not judged`` for the cost. The tolerances:
+within the metric's tolerance (:data:`comparison.targets.CONVERGE`), ``not converged``
+otherwise (also when a level failed or lacks the value), ``not judged`` for the cost.
+The tolerances:
 
 * max punch force: 3 % relative. Measured (LIGGGHTS, MP, linear, seed 1): between
   stable runs the peak moves by up to 1.9 % (2e-6 -> 1e-6 s at 0.2 m/s: 3884 -> 3961 N;
@@ -40,26 +41,14 @@ from comparison.inputs.stepplan import with_step_plan
 from comparison.io import content_id, write_json_atomic, write_text_atomic
 from comparison.layout import PARTICLE_FILE, SETUP_FILE, STL_FILES
 from comparison.measure import results
+from comparison.targets import CONVERGE
 
 CONVERGE_DIR = "_converge"
 CONVERGE_JSON = "converge.json"
 CONVERGE_CSV = "converge.csv"
 #: Timestep divisors per number of levels.
 LEVELS = {2: (1, 2), 3: (1, 2, 4)}
-#: metric -> (kind, tolerance): ``relative`` |a - b| <= tol |b|; ``absolute``
-#: |a - b| <= tol; ``equal``; ``none`` (reported, not judged).
-TOLERANCES: dict[str, tuple[str, float]] = {
-    "max_punch_force": ("relative", 0.03),
-    "eliminated_contacts_percent": ("absolute", 1.0),
-    "porosity_initial": ("absolute", 0.005),
-    "porosity_final": ("absolute", 0.005),
-    "stable": ("equal", 0.0),
-    "instability_gap": ("absolute", 0.5e-3),
-    "peak_kinetic_energy": ("relative", 0.5),
-    "peak_kinetic_energy_rotational": ("relative", 0.5),
-    "wall_time": ("none", 0.0),
-}
-METRICS = tuple(TOLERANCES)
+METRICS = tuple(CONVERGE)
 
 
 def default_dir(jobdir: Path) -> Path:
@@ -143,7 +132,7 @@ def table(levels: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ``levels`` are results.json dicts, coarsest first (a failed level: status failed).
     """
     rows = []
-    for metric, (kind, tol) in TOLERANCES.items():
+    for metric, (kind, tol) in CONVERGE.items():
         values = [lv.get(metric) if lv.get("status") == "ok" else None for lv in levels]
         changes = [change(kind, a, b) for a, b in itertools.pairwise(values)]
         if kind == "none":
@@ -192,7 +181,7 @@ def converge(jobdir: Path, levels: int = 2, out: Path | None = None,
                    for f, d, r in zip(factors, dirs, recs, strict=True)],
         "metrics": rows,
         "converged": all(r["verdict"] != "not converged" for r in rows),
-        "tolerances": {k: {"kind": k2, "tolerance": t} for k, (k2, t) in TOLERANCES.items()},
+        "tolerances": {k: {"kind": k2, "tolerance": t} for k, (k2, t) in CONVERGE.items()},
     }
     write_json_atomic(out / CONVERGE_JSON, record)
     write_text_atomic(out / CONVERGE_CSV, csv_text(record))

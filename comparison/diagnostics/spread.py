@@ -10,7 +10,8 @@ itself. ``cohesion-study spread JOBDIR [--runs N] [--against OTHER] [--out DIR]`
 mean and standard deviation (``DIR/spread.json``, ``DIR/spread.csv``). With
 ``--against`` another job of the same bed (the other code, another law) is compared
 with that ensemble: its difference from the ensemble mean, in standard deviations too,
-and whether that difference is within the parity targets (:data:`TARGETS`).
+and whether that difference is within the parity targets
+(:data:`comparison.targets.BULK`).
 
 The job must start from a settled bed (``creation: shared``, or ``per-simulator`` with
 ``settling_cohesion: false``): the perturbed bed replaces it in a copy of the job's
@@ -38,6 +39,7 @@ from comparison.config.errors import InputError
 from comparison.io import finite, write_json_atomic, write_text_atomic
 from comparison.layout import INPUT_FILES, RESULTS_FILE, SETTLED_FILE, SETUP_FILE
 from comparison.measure import results
+from comparison.targets import BULK
 
 SPREAD_DIR = "_spread"
 SPREAD_JSON = "spread.json"
@@ -47,13 +49,6 @@ DISPLACEMENT = 1e-12
 #: The metrics of the ensemble.
 METRICS = ("max_punch_force", "eliminated_contacts_percent", "porosity_initial",
            "porosity_final", "contacts_t1", "contacts_t2")
-#: The bulk-parity targets (here against the ensemble mean; the report's job-by-job
-#: parity uses the same ones): metric -> (kind, tolerance in the metric's units).
-TARGETS: dict[str, tuple[str, float]] = {
-    "max_punch_force": ("relative", 0.02),
-    "eliminated_contacts_percent": ("absolute", 0.5),
-    "porosity_final": ("absolute", 0.005),
-}
 
 
 @dataclass(frozen=True)
@@ -113,7 +108,7 @@ def summary(values: pd.DataFrame) -> dict[str, dict[str, Any]]:
 def against(stats: dict[str, dict[str, Any]], other: dict[str, Any]) -> dict[str, Any]:
     """The other job's difference from the ensemble mean, per target metric."""
     out = {}
-    for m, (kind, tol) in TARGETS.items():
+    for m, (kind, tol) in BULK.items():
         value, mean, sd = other.get(m), stats[m]["mean"], stats[m]["sd"]
         if value is None or mean is None:
             out[m] = {"value": value, "difference": None, "within": None}

@@ -10,17 +10,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from comparison.diagnostics.spread import TARGETS
 from comparison.report.html import escape, table
+from comparison.targets import BULK
 
 #: Bulk-parity targets, YADE against LIGGGHTS on the same job (same law, setup, PSD,
 #: seed and creation): metric -> (unit of the difference, tolerance), in the page's units
 #: (force in % of LIGGGHTS's, porosity in points) from the one definition,
-#: :data:`comparison.diagnostics.spread.TARGETS`.
+#: :data:`comparison.targets.BULK`.
 PARITY = {
-    "max_punch_force": ("% of LIGGGHTS", 100.0 * TARGETS["max_punch_force"][1]),
-    "eliminated_contacts_percent": ("points", TARGETS["eliminated_contacts_percent"][1]),
-    "porosity_final": ("points", 100.0 * TARGETS["porosity_final"][1]),
+    "max_punch_force": ("% of LIGGGHTS", 100.0 * BULK["max_punch_force"][1]),
+    "eliminated_contacts_percent": ("points", BULK["eliminated_contacts_percent"][1]),
+    "porosity_final": ("points", 100.0 * BULK["porosity_final"][1]),
 }
 PAIR_KEY = ["creation", "setup", "psd", "law", "seed"]
 

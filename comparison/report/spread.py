@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from comparison.diagnostics.spread import SPREAD_DIR, SPREAD_JSON, TARGETS
+from comparison.diagnostics.spread import SPREAD_DIR, SPREAD_JSON
 from comparison.report.html import escape, table
+from comparison.targets import BULK
 
 #: Short names of the metrics in the table.
 NAMES = {"max_punch_force": "max force (N)", "eliminated_contacts_percent":
@@ -55,7 +56,7 @@ def spread_section(spreads: pd.DataFrame) -> str:
                        "job with one particle moved by 1e-12 m and compares the other job "
                        "with that ensemble.</p>")
     tol = "; ".join(f"{NAMES[m]} within {t:g}{' relative' if k == 'relative' else ''}"
-                    for m, (k, t) in TARGETS.items())
+                    for m, (k, t) in BULK.items())
     text = (head + "<p>Each job rerun from its settled bed with one particle moved by "
             "1e-12 m, a different one each run: the spread of a code against itself, the "
             "floor under any comparison of single runs. The other job is compared with the "

@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from comparison.report.data import FACTORS, model_name
+from comparison.targets import CONVERGE
 
 
 def flagged_unstable(df: pd.DataFrame) -> pd.Series:
@@ -117,7 +118,6 @@ def timestep_convergence(df: pd.DataFrame, out: Path) -> pd.DataFrame:
 
 def figure5_paragraph(tc: pd.DataFrame) -> str:
     """What stability and dt convergence say about the paper's Figure 5 finding."""
-    from comparison.diagnostics import converge
     lead = ("The paper's Figure 5 finds that the max punch force falls as the timestep grows "
             "beyond ~15 % of the Rayleigh time. ")
     if tc.empty:
@@ -151,7 +151,7 @@ def figure5_paragraph(tc: pd.DataFrame) -> str:
         parts.append(f"{len(failed)} failed outright (at {', '.join(f'{x:g}' for x in pct)} % "
                      "Rayleigh; their reasons are listed above). ")
     if len(measured):
-        tol = 100.0 * converge.TOLERANCES["max_punch_force"][1]
+        tol = 100.0 * CONVERGE["max_punch_force"][1]
         verb = "has" if len(not_conv) == 1 else "have"
         parts.append(f"Of {len(measured)} jobs rerun at dt/2, {len(not_conv)} {verb} a max "
                      f"force that is not dt-converged ({tol:g} % tolerance). ")

@@ -17,7 +17,6 @@ from comparison.diagnostics.frozen.command import (
 )
 from comparison.diagnostics.frozen.parity import (
     FORCE_COLUMNS,
-    TOLERANCES,
     ContactScale,
     compare,
     mean_contact_force,
@@ -40,7 +39,6 @@ __all__ = [
     "PARTICLES_CSV",
     "SETTLED_COLUMNS",
     "STATE_FILE",
-    "TOLERANCES",
     "ContactScale",
     "Options",
     "check_gap",

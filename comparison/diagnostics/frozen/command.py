@@ -31,10 +31,11 @@ from typing import Any
 from comparison import simulators
 from comparison.backends import load_setup
 from comparison.config.errors import InputError, SimulationFailed
-from comparison.diagnostics.frozen.parity import TOLERANCES, compare, mean_contact_force
+from comparison.diagnostics.frozen.parity import compare, mean_contact_force
 from comparison.diagnostics.frozen.runs import run_liggghts_frozen, run_yade_frozen
 from comparison.diagnostics.frozen.state import frozen_state, state_at_gap, state_csv
 from comparison.io import finite, write_json_atomic, write_text_atomic
+from comparison.targets import FROZEN
 
 FROZEN_JSON = "frozen.json"
 PARTICLES_CSV = "frozen_particles.csv"
@@ -91,7 +92,7 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
             file=source,
             fix="take a compacted state (e.g. the max_compaction snapshot)",
         )
-    tolerance = TOLERANCES["particles_moving" if options.velocities else "particles_at_rest"]
+    tolerance = FROZEN["particles_moving" if options.velocities else "particles_at_rest"]
     summary, frame = compare(state, forces, walls, scale, tolerance)
     report = {
         "job": str(jobdir),

@@ -14,7 +14,7 @@ What is compared (``DIR/frozen.json``, ``DIR/frozen_particles.csv``):
   particle: the force pushing the die outwards, measured the same way in both codes
   whatever the wall's contact model.
 
-The tolerances (:data:`TOLERANCES`): per-particle |ΔF| ≤ 1e-5 of the
+The tolerances (:data:`comparison.targets.FROZEN`): per-particle |ΔF| ≤ 1e-5 of the
 mean contact force at rest, ≤ 1e-4 with velocities; punch, lower-punch and die forces
 ≤ 1e-4 relative (:func:`compare`'s ``checks`` and ``passed``, in ``frozen.json``).
 """
@@ -29,10 +29,9 @@ import numpy as np
 import pandas as pd
 
 from comparison import laws
+from comparison.targets import FROZEN
 
 FORCE_COLUMNS = ["fx", "fy", "fz", "tx", "ty", "tz"]
-#: per-particle |ΔF| / mean contact force at rest and moving; walls relative.
-TOLERANCES = {"particles_at_rest": 1e-5, "particles_moving": 1e-4, "walls": 1e-4}
 #: A particle whose die force exceeds this fraction of the mean contact force touches
 #: the die (in either code); below it the difference of two evaluations is round-off.
 AT_DIE_FRACTION = 1e-9
@@ -154,7 +153,7 @@ def compare(
         "away_from_die": group(~at_die),
         "at_die": group(at_die),
     }
-    wt = TOLERANCES["walls"]
+    wt = FROZEN["walls"]
     checks = {
         "particles_away_from_die": _check(groups["away_from_die"]["max_dF_relative"], tolerance),
         "particles_at_die": _check(groups["at_die"]["max_dF_relative"], tolerance),

@@ -1,0 +1,70 @@
+"""The parity targets and the tolerances, defined once (standard library only).
+
+Every judgement the harness passes on a difference reads its bound here: the report's
+job-by-job parity and ``cohesion-study spread --against`` (:data:`BULK`, and a pair's
+distance from a spread ensemble, :data:`SPREAD_SDS`), ``cohesion-study frozen``
+(:data:`FROZEN`) and ``cohesion-study converge`` (:data:`CONVERGE`). The help texts and
+the report's prose are written from the same numbers (:func:`bulk_text`,
+:func:`frozen_text`), so a tolerance changed here changes every sentence that states it.
+"""
+
+from __future__ import annotations
+
+#: Bulk parity, YADE against LIGGGHTS on the same job (same law, setup, PSD, seed and
+#: creation), or a job against a spread ensemble's mean: metric -> (kind, tolerance in
+#: the metric's units; ``relative``: of the reference value).
+BULK: dict[str, tuple[str, float]] = {
+    "max_punch_force": ("relative", 0.02),
+    "eliminated_contacts_percent": ("absolute", 0.5),
+    "porosity_final": ("absolute", 0.005),
+}
+
+#: A pair judged against a measured spread: YADE lies within the spread when its
+#: difference from the other code's ensemble mean is at most this many of the ensemble's
+#: standard deviations, or within the :data:`BULK` target (whichever is wider).
+SPREAD_SDS = 3.0
+
+#: Frozen-state force parity: per-particle |ΔF| / mean contact force at rest and with
+#: velocities; punch, lower-punch and die forces relative.
+FROZEN: dict[str, float] = {"particles_at_rest": 1e-5, "particles_moving": 1e-4, "walls": 1e-4}
+
+#: Timestep convergence: metric -> (kind, tolerance): ``relative`` |a - b| <= tol |b|;
+#: ``absolute`` |a - b| <= tol; ``equal``; ``none`` (reported, not judged). Why each
+#: value: :mod:`comparison.diagnostics.converge`.
+CONVERGE: dict[str, tuple[str, float]] = {
+    "max_punch_force": ("relative", 0.03),
+    "eliminated_contacts_percent": ("absolute", 1.0),
+    "porosity_initial": ("absolute", 0.005),
+    "porosity_final": ("absolute", 0.005),
+    "stable": ("equal", 0.0),
+    "instability_gap": ("absolute", 0.5e-3),
+    "peak_kinetic_energy": ("relative", 0.5),
+    "peak_kinetic_energy_rotational": ("relative", 0.5),
+    "wall_time": ("none", 0.0),
+}
+
+#: How a person reads each bulk metric's target.
+_BULK_WORDS = {"max_punch_force": "max force", "eliminated_contacts_percent":
+               "eliminated contacts", "porosity_final": "final porosity"}
+
+
+def bulk_text() -> str:
+    """``max force within 2 %, eliminated contacts within 0.5 points, final porosity
+    within 0.005``: :data:`BULK` in words."""
+    parts = []
+    for metric, (kind, tol) in BULK.items():
+        if kind == "relative":
+            value = f"{100.0 * tol:g} %"
+        elif metric.endswith("_percent"):
+            value = f"{tol:g} points"
+        else:
+            value = f"{tol:g}"
+        parts.append(f"{_BULK_WORDS[metric]} within {value}")
+    return ", ".join(parts)
+
+
+def frozen_text() -> str:
+    """:data:`FROZEN` in words (the ``frozen`` command's help)."""
+    return (f"per particle |ΔF| <= {FROZEN['particles_at_rest']:g} of the mean contact force "
+            f"at rest, {FROZEN['particles_moving']:g} moving; punch and die forces "
+            f"{FROZEN['walls']:g} relative")
