@@ -184,12 +184,12 @@ def test_only_the_simulator_module_starts_simulators():
     """
     starts = [s for d in ("comparison", "bench", "yade_scripts") for p in
               sorted((ROOT / d).rglob("*.py")) for s in _process_starts(p)]
-    allowed = {"comparison/simulators.py", "comparison/backends/__init__.py",
+    allowed = {"comparison/simulators.py", "comparison/backends/run.py",
                "comparison/campaigns/batch.py"}
     assert {s.split(":")[0] for s in starts} <= allowed, starts
     batch = (ROOT / "comparison" / "campaigns" / "batch.py").read_text()
     assert "env=env" in batch and 'simulator_env("yade-batch"' in batch
-    backends = (ROOT / "comparison" / "backends" / "__init__.py").read_text()
+    backends = (ROOT / "comparison" / "backends" / "run.py").read_text()
     assert backends.count("subprocess.run(") == 2 and backends.count('"git"') == 2
 
 
