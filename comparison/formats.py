@@ -8,6 +8,10 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
+# raw/settling.json's name is comparison.layout's, with every raw file name; it is handed
+# on here for comparison/yade/, which imports it from this module (to be moved there).
+from comparison.layout import SETTLING_FILE  # noqa: F401
+
 #: particles.txt (:data:`comparison.layout.PARTICLE_FILE`): one particle a line;
 #: blank lines and ``#`` comments are skipped.
 PARTICLE_COLUMNS = ("id", "radius", "density", "material", "x", "y", "z")
@@ -31,9 +35,6 @@ SETTLED_COLUMNS = ["id", "radius", "density", "material", "x", "y", "z", "vx", "
 #: Run modes: the whole process; settling only; the process from a settled bed.
 Mode = Literal["full", "settle", "from_settled"]
 MODES: tuple[str, ...] = get_args(Mode)
-#: raw/settling.json: how settling ended (step, time, kinetic energy, whether at rest),
-#: written by every run; a from_settled run copies it from its initial state's directory.
-SETTLING_FILE = "settling.json"
 #: Exit codes of the YADE scripts (0 ok, 1 any other error): bad input; non-finite state.
 EXIT_INPUT, EXIT_NAN = 2, 3
 

@@ -25,6 +25,9 @@ RAW_TIMESERIES = "timeseries.csv"
 #: The settled state a "settle" run leaves under RAW_DIR (columns: id radius density
 #: material x y z vx vy vz wx wy wz) and a "from_settled" run starts from.
 SETTLED_FILE = "settled.csv"
+#: How settling ended (step, time, kinetic energy, whether at rest) under RAW_DIR, written
+#: by every run; a from_settled run copies it from its initial state's directory.
+SETTLING_FILE = "settling.json"
 
 
 def snapshot_file(name: str) -> str:

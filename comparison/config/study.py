@@ -33,6 +33,7 @@ from comparison.config.sections import (
     SimulatorName,
 )
 from comparison.laws import CapName, LawName
+from comparison.polygon import segments_for_tolerance
 
 
 @dataclass(frozen=True)
@@ -230,8 +231,6 @@ def _check_psd(name: str, psd: PSD, doc: Located) -> None:
 
 def _check_factory_in_polygon(s: Study, setup: Setup, path: tuple, doc: Located) -> None:
     """The factory must fit inside the die polygon (its apothem) at this tolerance."""
-    from comparison.inputs.geometry import segments_for_tolerance
-
     r_die = s.geometry.die_diameter / 2.0
     if setup.tolerance >= r_die:
         raise doc.error(path, f"tolerance {setup.tolerance:g} m is not below the die radius "

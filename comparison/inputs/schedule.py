@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from comparison.formats import SETTLING_FILE
+from comparison.layout import SETTLING_FILE
 
 
 @dataclass(frozen=True)

@@ -22,10 +22,10 @@ import pandas as pd
 
 from comparison.backends import SETTLED_FILE, RunOptions
 from comparison.config.errors import InputError, ReadError, SimulationFailed
-from comparison.formats import SETTLING_FILE
 from comparison.inputs import schedule
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
 from comparison.io import write_json_atomic, write_text_atomic
+from comparison.layout import SETTLING_FILE
 from comparison.liggghts import deck as lr
 from comparison.liggghts.io import (
     LOG,

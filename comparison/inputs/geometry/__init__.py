@@ -1,7 +1,7 @@
 """Die-compaction geometry: matrix (die), lower punch and upper punch as triangle meshes.
 
 The three tools are inscribed polygons of a chordal tolerance
-(:mod:`~comparison.inputs.geometry.polygon`) of the set-up's circles
+(:mod:`comparison.polygon`) of the set-up's circles
 (:mod:`~comparison.inputs.geometry.die`), built as :mod:`trimesh` meshes
 (:mod:`~comparison.inputs.geometry.meshes`) and written as ASCII STL files that both
 YADE's ``ymport.stl`` and LIGGGHTS's ``fix mesh/surface`` read
@@ -24,8 +24,8 @@ from comparison.inputs.geometry.meshes import (
     facet_counts,
     min_angle_degrees,
 )
-from comparison.inputs.geometry.polygon import polygon_area, sagitta, segments_for_tolerance
 from comparison.inputs.geometry.stl import stl_text, write_die_stls, write_stl
+from comparison.polygon import polygon_area, sagitta, segments_for_tolerance
 
 __all__ = [
     "LIGGGHTS_DEFAULT_CURVATURE_DEG",

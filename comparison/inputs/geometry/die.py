@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comparison.inputs.geometry.polygon import polygon_area, segments_for_tolerance
+from comparison.polygon import polygon_area, segments_for_tolerance
 
 
 def _check_length(name: str, value: float, *, positive: bool = True) -> None:

@@ -3,7 +3,8 @@
 A CAD exporter turns a cylinder into facets so that the polygon vertices lie on the
 circle and the largest distance between a chord and the arc (the *sagitta*) is at most
 the tolerance; :func:`segments_for_tolerance` gives the fewest sides that do. All
-lengths in metres.
+lengths in metres. Standard library only: the study's checks (:mod:`comparison.config`)
+and the die geometry (:mod:`comparison.inputs.geometry`) both stand on it.
 """
 
 from __future__ import annotations
