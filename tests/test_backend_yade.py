@@ -450,11 +450,11 @@ def test_yade_batch_runs_a_table(tmp_path):
         ts = timeseries(d)
         assert list(ts.columns) == results.TIMESERIES_COLUMNS
         assert len(ts) == len(ts["time"].unique())
-        res = batch.collect(d)
+        res = batch.batch_results(d)
         assert res["status"] == "ok", res["failure_reason"]
         assert set(results.RESULT_KEYS) <= set(res) and res["max_punch_force"] > 1.0
         assert json.loads((d / "results.json").read_text())["status"] == "ok"
-    bad = batch.collect(dirs["sjkr"])
+    bad = batch.batch_results(dirs["sjkr"])
     assert bad["status"] == "failed"
     assert bad["failure_reason"].startswith("bad input") and "matrix.stl" in bad["failure_reason"]
     # the same job through run_job gives the same numbers, bit for bit

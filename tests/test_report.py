@@ -17,7 +17,7 @@ import pytest
 from conftest import STUDY
 
 from comparison import jobs as J
-from comparison.campaigns.aggregate import collect
+from comparison.campaigns.aggregate import job_table
 from comparison.config.sections import Margins
 from comparison.config.study import load_study
 from comparison.report import write_report as report
@@ -152,7 +152,7 @@ def campaign(tmp_path_factory):
 
 def test_collect_lists_every_job(campaign):
     out, sel = campaign
-    df = collect(out)
+    df = job_table(out)
     assert len(df) == len(sel)
     assert set(df["status"]) == {"ok", "failed", "missing"}
     assert (df["status"] == "failed").sum() == 1 and (df["status"] == "missing").sum() == 1
@@ -163,7 +163,7 @@ def test_collect_lists_every_job(campaign):
 
 def test_equivalence_finds_the_papers_pairs(campaign):
     out, _ = campaign
-    ok = ok_jobs(collect(out))
+    ok = ok_jobs(job_table(out))
     eq = equivalence_table(ok, Margins())
     force = eq[eq["metric"] == "max_punch_force"].set_index(["model_a", "model_b"])
     assert force.loc[("linear/liggghts", "sjkr2/liggghts"), "verdict"] == "equivalent"
@@ -175,7 +175,7 @@ def test_equivalence_finds_the_papers_pairs(campaign):
 
 def test_paper_findings(campaign):
     out, _ = campaign
-    found = {(f.statement, f.simulator): f for f in paper_findings(ok_jobs(collect(out)))}
+    found = {(f.statement, f.simulator): f for f in paper_findings(ok_jobs(job_table(out)))}
     for sim in ("liggghts", "yade"):
         assert found[("Fig. 8a: SJKR2 and linear max forces differ by < 150 N", sim)].verdict \
             == "agree"

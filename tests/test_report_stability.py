@@ -14,7 +14,7 @@ from conftest import STUDY
 from test_report import fake_results
 
 from comparison import jobs as J
-from comparison.campaigns.aggregate import collect
+from comparison.campaigns.aggregate import job_table
 from comparison.config.study import load_study
 from comparison.report import write_report as report
 from comparison.report.data import ok_jobs
@@ -66,7 +66,7 @@ def test_unstable_jobs_are_listed(timestep_campaign):
     from comparison.report.stability import flagged_unstable, unstable_sentence
 
     out, ids = timestep_campaign
-    ok = ok_jobs(collect(out))
+    ok = ok_jobs(job_table(out))
     assert sorted(ok.loc[flagged_unstable(ok), "setup"]) == [5, 6]
     text = unstable_sentence(ok)
     assert text.startswith("2 of 4 finished jobs are flagged unstable")
@@ -81,7 +81,7 @@ def test_jobs_beyond_their_timestep_limit_are_listed(timestep_campaign):
     from comparison.report.stability import beyond_limit, limit_sentence, unstable_sentence
 
     out, _ = timestep_campaign
-    ok = ok_jobs(collect(out))
+    ok = ok_jobs(job_table(out))
     assert sorted(ok.loc[beyond_limit(ok), "setup"]) == [5, 6]
     text = limit_sentence(ok)
     assert text.startswith("2 of 4 finished jobs ran beyond their bed's timestep limit")
@@ -99,7 +99,7 @@ def test_timestep_convergence_table_and_figure5_paragraph(timestep_campaign):
     from comparison.report.stability import figure5_paragraph, timestep_convergence
 
     out, _ = timestep_campaign
-    tc = timestep_convergence(collect(out), out).set_index("setup")
+    tc = timestep_convergence(job_table(out), out).set_index("setup")
     assert list(tc.index) == [1, 2, 4, 5, 6]
     assert tc.loc[4, "status"] == "failed" and tc.loc[4, "stable"] == "unstable"
     assert tc.loc[6, "max force dt-converged"] == "not converged"

@@ -14,7 +14,7 @@ from tiny import tiny_study
 
 from comparison import jobs
 from comparison.backends import run_job
-from comparison.campaigns.aggregate import collect
+from comparison.campaigns.aggregate import job_table
 from comparison.config.study import load_study
 from comparison.measure import results, stability
 
@@ -216,7 +216,7 @@ def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_campaign,
     stored = json.loads((jobdir / results.RESULTS_FILE).read_text())
     old = {k: v for k, v in stored.items() if k not in stability.RESULT_KEYS}
     (jobdir / results.RESULTS_FILE).write_text(json.dumps(old))
-    row = collect(camp).iloc[0]
+    row = job_table(camp).iloc[0]
     assert bool(row["stable"]) is True
     assert row["peak_kinetic_energy"] == pytest.approx(res["peak_kinetic_energy"], rel=1e-12)
 

@@ -1,6 +1,6 @@
 """One tidy table of every job: what defined it, what it measured, where it ran.
 
-``collect(DIR)`` reads every ``DIR/<job_id>/setup.json`` and, where present,
+``job_table(DIR)`` reads every ``DIR/<job_id>/setup.json`` and, where present,
 ``results.json``; a job without results is listed with status ``missing``, a
 failed one with its reason — nothing is dropped. A finished job whose results.json
 predates the stability keys gets them evaluated from its timeseries. The table is written to
@@ -65,7 +65,7 @@ def job_row(jobdir: Path) -> dict[str, Any] | None:
     return row
 
 
-def collect(out: Path, *, write: bool = True) -> pd.DataFrame:
+def job_table(out: Path, *, write: bool = True) -> pd.DataFrame:
     """The table of every job under ``out`` (sorted), written to ``out/results.csv``."""
     rows = [r for d in sorted(Path(out).iterdir()) if d.is_dir() and not d.name.startswith("_")
             for r in [job_row(d)] if r is not None]

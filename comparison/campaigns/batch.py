@@ -20,7 +20,7 @@ absolute job directory). yade-batch runs each line as
 ``YADE_BATCH=TABLE:LINE yade-double --threads=N --nice=10 -x SCRIPT > LOG``
 from its own working directory; the table and the job directories are given
 as absolute paths, so the working directory does not matter. Afterwards
-:func:`collect` turns each job directory's raw output into ``results.json``
+:func:`batch_results` turns each job directory's raw output into ``results.json``
 (as :func:`comparison.backends.run_job` would; failed jobs get their reason).
 yade-batch's own exit status is 0 whatever its jobs did.
 
@@ -270,7 +270,7 @@ def run_batch(
     return proc.returncode
 
 
-def collect(jobdir: Path) -> dict[str, Any]:
+def batch_results(jobdir: Path) -> dict[str, Any]:
     """results.json of a job that yade-batch ran, as run_job would write it; returned.
 
     The run info comes from ``raw/yade_run.json`` (``wall_time`` is the script's loop

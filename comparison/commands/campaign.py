@@ -110,7 +110,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions
-    from comparison.campaigns.aggregate import collect
+    from comparison.campaigns.aggregate import job_table
     from comparison.campaigns.campaign import record_campaign, run_campaign
     from comparison.commands.common import EXIT_FAILED, EXIT_OK, EXIT_UNSTABLE
     from comparison.jobs import prepare
@@ -134,7 +134,7 @@ def _run(args: argparse.Namespace) -> int:
         options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk),
         retry_failed=args.retry_failed, progress=not args.no_progress,
     )
-    table = collect(out)
+    table = job_table(out)
     print(f"{args.out}: {summary.total} jobs, {summary.skipped} already finished, "
           f"{summary.ran} run ({summary.ok} ok, {summary.failed} failed); "
           f"table {args.out / 'results.csv'} ({len(table)} rows)")
@@ -216,7 +216,12 @@ def _run_job(args: argparse.Namespace) -> int:
 def _batch_table(args: argparse.Namespace) -> int:
     import shlex
 
-    from comparison.campaigns.batch import batch_command, collect, run_batch, write_batch_table
+    from comparison.campaigns.batch import (
+        batch_command,
+        batch_results,
+        run_batch,
+        write_batch_table,
+    )
     from comparison.commands.common import EXIT_FAILED
     from comparison.jobs import prepare
 
@@ -237,7 +242,7 @@ def _batch_table(args: argparse.Namespace) -> int:
             table, jobs=args.jobs, job_threads=args.threads, loopback=False)))
         return 0
     run_batch(table, jobs=args.jobs, job_threads=args.threads)
-    records = {d: collect(d) for d in dirs}
+    records = {d: batch_results(d) for d in dirs}
     statuses = [r["status"] for r in records.values()]
     print(f"yade-batch: {statuses.count('ok')} ok, {len(statuses) - statuses.count('ok')} "
           f"failed (log {table.with_suffix('.log')})")
@@ -250,11 +255,11 @@ def _batch_table(args: argparse.Namespace) -> int:
 
 
 def _collect(args: argparse.Namespace) -> int:
-    from comparison.campaigns.aggregate import collect
+    from comparison.campaigns.aggregate import job_table
 
     _need_dir(args.dir)
     _verify_campaign(args.dir)
-    df = collect(args.dir)
+    df = job_table(args.dir)
     print(f"{args.dir / 'results.csv'}: {len(df)} jobs "
           + ", ".join(f"{k} {v}" for k, v in df["status"].value_counts().items()))
     return 0

@@ -20,7 +20,7 @@ import pandas as pd
 
 from comparison.campaigns.campaign import campaign_record
 from comparison.io import write_text_atomic
-from comparison.report import Report, build, render_html
+from comparison.report.document import Report, build, render_html
 from comparison.report.page import ANSWER_A_NOTE, ANSWER_B_NOTE, QUESTION_A, QUESTION_B
 
 #: Files of the report folder a gallery takes.

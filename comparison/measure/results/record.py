@@ -2,7 +2,7 @@
 
 :func:`failed_results` is the failure record of every path that ends a job without
 measurements (:func:`comparison.backends.run_job`, yade-batch's
-:func:`comparison.campaigns.batch.collect`, a worker that crashed in a campaign):
+:func:`comparison.campaigns.batch.batch_results`, a worker that crashed in a campaign):
 every key of :data:`RESULT_KEYS`, status ``failed`` and the reason, and what is known
 of the job filled in. :func:`results_or_failure` tells a failed run from a measured one.
 """
