@@ -65,6 +65,12 @@ def bulk_text() -> str:
 
 def frozen_text() -> str:
     """:data:`FROZEN` in words (the ``frozen`` command's help)."""
-    return (f"per particle |ΔF| <= {FROZEN['particles_at_rest']:g} of the mean contact force "
-            f"at rest, {FROZEN['particles_moving']:g} moving; punch and die forces "
-            f"{FROZEN['walls']:g} relative")
+    return (f"per particle |ΔF| <= {_sci(FROZEN['particles_at_rest'])} of the mean contact "
+            f"force at rest, {_sci(FROZEN['particles_moving'])} moving; punch and die forces "
+            f"{_sci(FROZEN['walls'])} relative")
+
+
+def _sci(x: float) -> str:
+    """``1e-5`` for 1e-05."""
+    mantissa, exponent = f"{x:e}".split("e")
+    return f"{float(mantissa):g}e{int(exponent)}"

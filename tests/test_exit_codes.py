@@ -99,3 +99,22 @@ def test_contact_bad_scenario_is_exit_2(tmp_path):
     res = cli("contact", bad, "--simulator", "liggghts", "--out", tmp_path / "o")
     assert res.returncode == 2 and "Rayleigh time" in res.stderr and f"{bad}:7:" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", ["frozen", "hold"])
+def test_frozen_and_hold_fail_through_the_cli(command, monkeypatch, capsys):
+    """A simulator that fails in `frozen` or `hold` ends in cli.py's one error line, exit 1,
+    as in every other command (they used to print `cohesion-study: frozen: ...`)."""
+    from comparison import cli as cli_module
+    from comparison.config.errors import SimulationFailed
+    from comparison.diagnostics import frozen, hold
+
+    def failing(*_args, **_kwargs):
+        raise SimulationFailed("LIGGGHTS exited with 1", log="/x/liggghts.log")
+
+    monkeypatch.setattr(frozen if command == "frozen" else hold, "run", failing)
+    code = cli_module.main([command, "JOBDIR", "--gap", "0.008", "--out", "OUT"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.strip() == ("cohesion-study: error: LIGGGHTS exited with 1 "
+                           "(log: /x/liggghts.log)")
