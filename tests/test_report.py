@@ -378,3 +378,83 @@ def test_gallery_copies_the_report_and_writes_its_provenance(campaign, tmp_path)
     table = markdown_table(pd.DataFrame({"a": [1.5, math.nan], "b": ["x|y", "z"]}),
                            {"a": "{:.2f}"})
     assert table.splitlines() == ["| a | b |", "|---|---|", "| 1.50 | x\\|y |", "| – | z |"]
+
+
+def _demo_pairs() -> pd.DataFrame:
+    """The demo's sjkr pairs (setup 17, MP, shared bed, seeds 1 and 2), percent porosity:
+    each outside the 0.5-point contacts target, as a single pair."""
+    rows = [("shared", 17, "MP", "sjkr", 1, "liggghts", 4130.0, -13.92, 22.28),
+            ("shared", 17, "MP", "sjkr", 1, "yade", 4169.0, -12.25, 22.09),
+            ("shared", 17, "MP", "sjkr", 2, "liggghts", 4145.0, -12.28, 22.09),
+            ("shared", 17, "MP", "sjkr", 2, "yade", 4220.0, -11.74, 22.20)]
+    ok = _parity_frame(rows)
+    ok["job_id"] = ["lig1", "yade1", "lig2", "yade2"]
+    return ok
+
+
+#: The 7-run LIGGGHTS ensemble of seed 1 (spread.json's units: porosity as a fraction),
+#: as report.spread.spread_ensembles hands it on (porosity in percent).
+_ENSEMBLE = {"max_punch_force": {"mean": 4149.0, "sd": 30.0, "n": 7},
+             "eliminated_contacts_percent": {"mean": -12.41, "sd": 1.03, "n": 7},
+             "porosity_final": {"mean": 22.20, "sd": 0.06, "n": 7}}
+
+
+def test_a_single_pair_cannot_decide_and_the_cell_says_how_to():
+    from comparison.report.parity import cross_simulator, parity_by_law
+
+    cross = cross_simulator(_demo_pairs())
+    assert list(cross["parity"]) == ["outside", "outside"]  # each pair alone misses a target
+    cell = parity_by_law(cross, "out/demo")["sjkr"]
+    assert "0 of 2" not in cell and "a single pair cannot decide" in cell
+    assert ("cohesion-study spread out/demo/lig1 --runs 6 --against out/demo/yade1" in cell)
+    assert cell.endswith("force +0.9 to +1.8 %")
+
+
+def test_pairs_with_a_spread_are_judged_against_it():
+    from comparison.report.parity import cross_simulator, judge_spreads, parity_by_law
+
+    cross = judge_spreads(cross_simulator(_demo_pairs()), {"lig1": _ENSEMBLE})
+    one, two = cross.iloc[0], cross.iloc[1]
+    assert one["spread"] == "within" and one["spread_of"] == "liggghts"
+    assert one["spread_runs"] == 7
+    assert one["sd_max_punch_force"] == pytest.approx((4169 - 4149) / 30)
+    assert two["spread"] is None  # seed 2 has no spread
+    cell = parity_by_law(cross, "out/demo")["sjkr"]
+    assert cell.startswith("1 of 1 pairs within 3 s.d. of their spread; 1 pair without a "
+                           "spread: a single pair cannot decide")
+    assert "out/demo/lig2 --runs 6 --against out/demo/yade2" in cell
+    # a YADE job far outside the ensemble is a miss
+    far = {**_ENSEMBLE, "eliminated_contacts_percent": {"mean": -16.0, "sd": 0.5, "n": 7}}
+    cross = judge_spreads(cross_simulator(_demo_pairs()), {"lig1": far})
+    assert cross.iloc[0]["spread"] == "outside"
+    assert parity_by_law(cross)["sjkr"].startswith("0 of 1 pairs within 3 s.d.")
+
+
+def test_an_ensemble_of_the_yade_job_serves_too():
+    from comparison.report.parity import cross_simulator, judge_spreads
+
+    ens = {"max_punch_force": {"mean": 4160.0, "sd": 20.0, "n": 5},
+           "eliminated_contacts_percent": {"mean": -12.5, "sd": 0.8, "n": 5},
+           "porosity_final": {"mean": 22.2, "sd": 0.1, "n": 5}}
+    cross = judge_spreads(cross_simulator(_demo_pairs()), {"yade1": ens})
+    assert cross.iloc[0]["spread_of"] == "yade"
+    assert cross.iloc[0]["spread"] == "within"  # LIGGGHTS's -13.92 is 1.8 s.d. from -12.5
+    assert cross.iloc[0]["sd_eliminated_contacts_percent"] == pytest.approx((-13.92 + 12.5) / 0.8)
+
+
+def test_per_simulator_pairs_point_to_the_seeds():
+    from comparison.report.parity import cross_simulator, parity_by_law
+
+    ok = _demo_pairs().assign(creation="per-simulator")
+    cell = parity_by_law(cross_simulator(ok), "out")["sjkr"]
+    assert "a single pair cannot decide" in cell and "TOST over seeds" in cell
+    assert "cohesion-study spread" not in cell
+
+
+def test_the_page_does_not_call_an_undecided_pair_a_miss(campaign):
+    out, _ = campaign
+    html = report(out).read_text()
+    assert "bulk parity (job by job)" in html
+    assert "a single pair cannot decide" in html
+    assert "pairs within every target;" not in html  # the old cell, read as a verdict
+    assert "No pair has a measured spread" in html

@@ -22,9 +22,14 @@ from comparison.report.data import FACTORS, REPORT_DIR, ok_jobs, single_simulato
 from comparison.report.findings import paper_findings
 from comparison.report.html import escape, figure, paragraph, table
 from comparison.report.html import page as html_page
-from comparison.report.parity import cross_simulator, parity_by_law, parity_section
+from comparison.report.parity import (
+    cross_simulator,
+    judge_spreads,
+    parity_by_law,
+    parity_section,
+)
 from comparison.report.porosity import porosity_section
-from comparison.report.spread import spread_section, spread_table
+from comparison.report.spread import spread_ensembles, spread_section, spread_table
 from comparison.report.stability import (
     figure5_paragraph,
     flagged_unstable,
@@ -171,12 +176,12 @@ def _analyse(rep: Report, ok: pd.DataFrame, df: pd.DataFrame, study: dict | None
     flags = flagged_unstable(ok)
     eq = equivalence_table(ok, margins)
     write_text_atomic(folder / "equivalence.csv", eq.to_csv(index=False))
-    cross = cross_simulator(ok)
+    cross = judge_spreads(cross_simulator(ok), spread_ensembles(rep.out))
     if len(cross):
         write_text_atomic(folder / "parity.csv", cross.to_csv(index=False))
     summary = page.summary(ok, flags)
     write_text_atomic(folder / "summary.csv", summary.to_csv(index=False))
-    rep.answer_a = page.answer_a(same_law_across_simulators(eq), parity_by_law(cross),
+    rep.answer_a = page.answer_a(same_law_across_simulators(eq), parity_by_law(cross, str(rep.out)),
                                  page.unstable_counts(ok, flags))
     rep.answer_b = page.answer_b(laws_within_simulator(eq))
     rep.margins = (f"Margins: max force ±{margins.max_punch_force_percent:g} % of the pair's "

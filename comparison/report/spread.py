@@ -22,14 +22,38 @@ NAMES = {"max_punch_force": "max force (N)", "eliminated_contacts_percent":
          "eliminated contacts (%)", "porosity_final": "final porosity"}
 
 
+def spread_records(out: Path) -> list[dict]:
+    """Every readable spread.json under ``out/_spread/`` (sorted by path)."""
+    recs = []
+    for path in sorted((Path(out) / SPREAD_DIR).glob(f"*/{SPREAD_JSON}")):
+        try:
+            recs.append(json.loads(path.read_text()))
+        except (OSError, json.JSONDecodeError):
+            continue
+    return recs
+
+
+def spread_ensembles(out: Path) -> dict[str, dict]:
+    """Job id -> its ensemble's ``metrics`` (mean, sd, n per metric) in the page's units
+    (porosities in percent, as :func:`comparison.report.data.ok_jobs` has them), for the
+    job-by-job parity (:func:`comparison.report.parity.judge_spreads`)."""
+    out_map = {}
+    for rec in spread_records(out):
+        if not rec.get("job_id"):
+            continue
+        metrics = {}
+        for m, s in rec.get("metrics", {}).items():
+            scale = 100.0 if m.startswith("porosity") else 1.0
+            metrics[m] = {**s, **{k: scale * s[k] for k in ("mean", "sd")
+                                  if s.get(k) is not None}}
+        out_map[str(rec["job_id"])] = metrics
+    return out_map
+
+
 def spread_table(out: Path) -> pd.DataFrame:
     """One row per spread.json under ``out/_spread/`` (empty when there is none)."""
     rows = []
-    for path in sorted((Path(out) / SPREAD_DIR).glob(f"*/{SPREAD_JSON}")):
-        try:
-            rec = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
+    for rec in spread_records(out):
         row = {"job_id": rec.get("job_id"), "model": f"{rec.get('law')}/{rec.get('simulator')}",
                "runs": rec.get("finished")}
         for m, name in NAMES.items():
