@@ -2,6 +2,8 @@
 #   make demo   install what is missing (Debian yade + liggghts, a virtualenv with the
 #               package) and run the main job on configs/demo.yaml
 #   make test   install what is missing, lint, run the test suite (real simulators)
+#   make docs   build the documentation site from docs/ into build/docs/ (Sphinx + MyST,
+#               strictly: a warning, a broken link or a page outside the navigation fails)
 #
 # The package runs on Python >= 3.11: by default `python3` on PATH, which on Debian 12 is
 # Debian's own /usr/bin/python3 (3.11); `make PYTHON=/path/to/python3.12` picks another.
@@ -14,7 +16,7 @@ SUDO    = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # python3-venv, without which Debian's python3 cannot create the virtualenv.
 APT_PACKAGES ?= yade liggghts python3-venv
 
-.PHONY: install system-packages venv demo test lint clean
+.PHONY: install system-packages venv demo test lint docs clean
 
 install: system-packages venv
 
@@ -52,6 +54,9 @@ lint: venv
 
 test: install lint
 	$(VENV)/bin/pytest -q
+
+docs: venv
+	$(VENV)/bin/sphinx-build -W --keep-going -n -q -b html docs build/docs
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -3,8 +3,10 @@ and nothing points at a file outside the repository."""
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
+import sys
 
 import pytest
 from conftest import ROOT
@@ -77,3 +79,93 @@ def test_paths_a_page_names_exist(page):
     missing = sorted({p for p in NAMED_PATH.findall(text)
                       if "*" not in p and not (ROOT / p).exists()})
     assert not missing, f"{page} names paths that do not exist: {missing}"
+
+
+# --- the documentation site ------------------------------------------------------------
+
+def test_the_site_builds_strictly(tmp_path):
+    """`make docs`'s build: any warning fails it (a broken link or anchor, a page outside
+    the navigation, a navigation entry without its page)."""
+    res = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-n", "-q",
+                          "-b", "html", str(ROOT / "docs"), str(tmp_path / "html")],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0 and not res.stderr.strip(), res.stdout + res.stderr
+    assert (tmp_path / "html" / "reference" / "cli.html").is_file()
+
+
+def test_make_docs_is_that_build():
+    make = (ROOT / "Makefile").read_text()
+    assert "sphinx-build -W --keep-going -n -q -b html docs build/docs" in make
+    assert "'.[test,docs]'" in make  # the venv installs the generator
+
+
+def test_the_cli_reference_is_the_parsers_help():
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    try:
+        import cli_reference
+    finally:
+        sys.path.remove(str(ROOT / "docs" / "_ext"))
+    from comparison.cli import build_parser
+
+    text = cli_reference.cli_markdown()
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for name in sub.choices:
+        assert f"\n## {name}\n" in text and f"usage: cohesion-study {name}" in text, name
+    assert cli_reference.MARKER in (ROOT / "docs" / "reference" / "cli.md").read_text()
+
+
+def test_the_results_reference_names_every_key_and_column():
+    from comparison.measure import results
+
+    text = (ROOT / "docs" / "reference" / "results.md").read_text()
+    keys, columns = text.split("## `timeseries.csv`")
+    missing = [k for k in results.RESULT_KEYS if f"`{k}`" not in keys]
+    assert not missing, missing
+    written = ["time", "stage", "punch_z", "punch_gap", *results.TIMESERIES_COLUMNS[2:]]
+    missing = [c for c in written if f"`{c}`" not in columns]
+    assert not missing, missing
+
+
+def test_the_exit_codes_page_has_the_cli_codes():
+    from comparison import cli
+
+    text = (ROOT / "docs" / "reference" / "exit-codes.md").read_text()
+    rows = set(re.findall(r"^\| (\d+) \|", text, re.M))
+    codes = {str(getattr(cli, n)) for n in dir(cli) if n.startswith("EXIT_")}
+    assert rows == codes
+
+
+#: pages whose ```console examples run in the tests (cheap: no simulator starts)
+CONSOLE_PAGES = ["README.md", "docs/getting-started.md", "docs/explanation/security.md"]
+#: how the examples name the place they run in, and the command
+HOME = "/home/me/cohesion-study"
+COMMAND = ".venv/bin/cohesion-study"
+
+
+def _console_examples(page: str) -> list[tuple[str, str]]:
+    """(command, expected output) of every ``$ `` line of the page's console blocks."""
+    text = (ROOT / page).read_text()
+    out: list[tuple[str, str]] = []
+    for block in re.findall(r"^```console\n(.*?)^```", text, re.M | re.S):
+        for line in block.splitlines():
+            if line.startswith("$ "):
+                out.append((line[2:], ""))
+            elif line.strip() and out:
+                out[-1] = (out[-1][0], out[-1][1] + line + "\n")
+    return out
+
+
+@pytest.mark.parametrize("page", CONSOLE_PAGES)
+def test_console_examples_print_what_they_show(page, tmp_path):
+    """Each page's examples, run in order in a fresh directory beside the repository's
+    configs: the output (whitespace aside) is the page's."""
+    examples = _console_examples(page)
+    assert examples, f"{page} has no console example"
+    (tmp_path / "configs").symlink_to(ROOT / "configs")
+    python = f"{sys.executable} -m comparison"
+    for command, expected in examples:
+        res = subprocess.run(["bash", "-c", command.replace(COMMAND, python)], cwd=tmp_path,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             timeout=300, env={**os.environ, "COLUMNS": "200"})
+        got = res.stdout.replace(str(tmp_path), HOME)
+        assert got.split() == expected.split(), f"{page}: $ {command}\n{got}"
