@@ -8,7 +8,7 @@ takes the parsed arguments and returns an exit code. Every error ends in one
 simulator that failed (:class:`comparison.config.errors.SimulationFailed`, with its
 log's path) exits 1.
 
-Exit codes (README.md, "Exit codes"):
+Exit codes (docs/reference/exit-codes.md):
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ process:
   creation: shared              # settled once (in settle_simulator), compacted in both
   settle_simulator: liggghts    # who settles the bed when creation is shared
   settling_cohesion: true       # the law acts from creation on, as in the paper
-  settling:                     # settle until the bed is at rest (README, "Settling"), then
+  settling:                     # settle until the bed is at rest (docs/explanation/settling.md), then
     until: rest                 # the punch moves; `until: time` settles exactly max_time
     kinetic_energy_ratio: 1.0e-4  # at rest: kinetic energy <= 1e-4 x sum(m g d) (MP: 2 mm/s rms)
     check_interval: 0.005       # checked every 5 ms of simulated time ...

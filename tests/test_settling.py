@@ -120,7 +120,7 @@ def test_threshold_is_the_ratio_times_the_weight_times_the_diameter():
     sp = J.resolved_setup(job)["derived"]["settling"]
     assert sp["until"] == "rest" and REST_KINETIC_ENERGY_RATIO == 1e-4
     assert sp["kinetic_energy_threshold"] == pytest.approx(1e-4 * total, rel=1e-12)
-    assert total == pytest.approx(1.881e-4, rel=1e-3)  # 556 MP particles: README's number
+    assert total == pytest.approx(1.881e-4, rel=1e-3)  # 556 MP particles (docs: settling)
     assert (sp["check_every"], sp["first_check"], sp["max_step"]) == (2500, 10000, 100000)
     # the schedule settles for max_time: simulated time and steps are upper bounds
     row = J.plan_row(job)

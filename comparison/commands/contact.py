@@ -19,7 +19,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "DIR/work-SIMULATOR/. Exit 2 on a bad scenario, 1 when the simulation fails.",
     )
     p.add_argument("scenario", type=Path,
-                   help="scenario YAML file (keys: README.md, 'Contact scenarios')")
+                   help="scenario YAML file (keys: docs/how-to/contact-scenarios.md)")
     p.add_argument("--simulator", required=True, choices=["yade", "liggghts"],
                    help="which simulator runs it")
     p.add_argument("--out", required=True, type=Path, metavar="DIR",

@@ -109,7 +109,7 @@ class Factory:
 
 
 #: Default of ``process.settling.kinetic_energy_ratio``, chosen from LIGGGHTS settles of
-#: the demo's MP bed (README, "Settling"): below 1e-4 the pour is over in every law
+#: the demo's MP bed (docs/explanation/settling.md): below 1e-4 the pour is over in every law
 #: (lower punch load constant, rms particle speed ~2 mm/s, 1-2 % of the slowest demo
 #: punch speed) and what still moves are a few rattlers.
 REST_KINETIC_ENERGY_RATIO = 1e-4

@@ -83,7 +83,7 @@ def load_study(path: str | Path) -> Study:
 
 
 def schema_reference() -> str:
-    """The study file's key reference (used in README and ``validate --schema``)."""
+    """The study file's key reference (docs/study-file.md and ``validate --schema``)."""
     return describe(Study)
 
 

@@ -1,7 +1,7 @@
 """The contact scenario file: two bodies, one law, one timestep.
 
 Units are SI throughout: metres, seconds, kilograms, pascals, J/m³.
-See ``configs/contact/`` for examples and README.md for the key reference.
+See ``configs/contact/`` for examples and docs/how-to/contact-scenarios.md for the key reference.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Particle lists from a PSD: exact counts per size class, a material per particle.
 
 The 2018 study gives only the totals (MP 556, UD 922, ND 698) and Figure 3's
-bar charts. We reconstruct the classes (README, "Particle lists"):
+bar charts. We reconstruct the classes (docs/explanation/jobs.md, "Particle lists"):
 the count of class i is proportional to its mass fraction divided by the mass
 of one particle (w_i / d_i³), scaled to the stated total and rounded by the
 largest-remainder method so the total is exact. With ten classes 1.2–3.0 mm and

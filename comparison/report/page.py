@@ -120,7 +120,7 @@ def materials_sentence(df: pd.DataFrame, study: dict[str, Any] | None) -> str:
 
 def caveats(ok: pd.DataFrame, study: dict[str, Any] | None, unstable: str,
             only: dict[str, dict[str, list[str]]]) -> list[str]:
-    """README's caveats where they apply to this campaign."""
+    """The documentation's caveats where they apply to this campaign."""
     out = [unstable]
     inter = (study or {}).get("interactions", {})
     if inter:
@@ -129,7 +129,8 @@ def caveats(ok: pd.DataFrame, study: dict[str, Any] | None, unstable: str,
             if inter.get("clip_normal_force") else
             "Hertz + damping is not clipped (clip_normal_force: false): the viscous part may "
             "attract at the end of a contact, as LIGGGHTS 3.8 and EDEM compute it; YADE's "
-            "Mindlin would clip it, the harness does not let it (README, \"Normal force\")."))
+            "Mindlin would clip it, the harness does not let it (docs/explanation/parity.md, "
+            "\"Normal force\")."))
     process = (study or {}).get("process", {})
     gap = process.get("compaction_gap")
     if gap and {"solid_volume", "cross_section_area"} <= set(ok.columns) and len(ok):

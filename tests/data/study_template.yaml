@@ -49,14 +49,14 @@ process:
                                 # same initial packing); `shared` settles once for both
   settle_simulator: liggghts    # who settles the bed when creation is shared
   settling_cohesion: true       # the law acts from creation on, as in the paper
-  settling:                     # settle until the bed is at rest (README, "Settling"), then
+  settling:                     # settle until the bed is at rest (docs/explanation/settling.md), then
     until: rest                 # the punch moves; `until: time` settles exactly max_time
     kinetic_energy_ratio: 1.0e-4  # at rest: kinetic energy <= 1e-4 x sum(m g d) (MP: 2 mm/s rms)
     check_interval: 0.005       # checked every 5 ms of simulated time ...
     min_time: 0.02              # ... from 0.02 s on (the pour has started) ...
     max_time: 0.2               # ... until 0.2 s at the latest (recorded as not at rest)
 
-psds:                           # reconstructed from the paper: README, "Particle lists"
+psds:                           # reconstructed from the paper: docs/explanation/jobs.md, "Particle lists"
   MP:
     diameters: [0.0021]
     mass_fractions: [1.0]
