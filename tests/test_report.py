@@ -458,3 +458,38 @@ def test_the_page_does_not_call_an_undecided_pair_a_miss(campaign):
     assert "a single pair cannot decide" in html
     assert "pairs within every target;" not in html  # the old cell, read as a verdict
     assert "No pair has a measured spread" in html
+
+
+def test_the_page_judges_a_pair_against_its_spread(campaign):
+    """A spread.json of one LIGGGHTS job (the command's default place) turns that law's
+    cell from "cannot decide" into a judgement against the ensemble."""
+    out, _ = campaign
+    from comparison.report.parity import cross_simulator
+
+    pair = cross_simulator(ok_jobs(job_table(out, write=False)))
+    pair = pair[pair["law"] == "sjkr"].iloc[0]
+    lig = {"job_id": pair["job_id_liggghts"]}
+    # spread.json's units: porosity as a fraction (the page's pairs are in percent)
+    rec = {"job_id": lig["job_id"], "simulator": "liggghts", "law": "sjkr", "finished": 7,
+           "metrics": {"max_punch_force": {"mean": pair["max_punch_force_yade"] + 5.0,
+                                           "sd": 10.0, "n": 7},
+                       "eliminated_contacts_percent": {
+                           "mean": pair["eliminated_contacts_percent_yade"], "sd": 1.0,
+                           "n": 7},
+                       "porosity_final": {"mean": pair["porosity_final_yade"] / 100.0,
+                                          "sd": 0.001, "n": 7}}}
+    folder = out / "_spread" / lig["job_id"]
+    folder.mkdir(parents=True)
+    (folder / "spread.json").write_text(json.dumps(rec))
+    try:
+        html = report(out).read_text()
+        assert "1 of 1 pairs within 3 s.d. of their spread" in html
+        parity = pd.read_csv(out / "report" / "parity.csv")
+        judged = parity[parity["spread"].notna()]
+        assert list(judged["job_id_liggghts"]) == [lig["job_id"]]
+        assert judged["spread"].item() == "within" and judged["spread_of"].item() == "liggghts"
+        assert judged["sd_max_punch_force"].item() == pytest.approx(-0.5)
+    finally:
+        (folder / "spread.json").unlink()
+        folder.rmdir()
+        (out / "_spread").rmdir()
