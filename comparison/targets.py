@@ -3,7 +3,8 @@
 Every judgement the harness passes on a difference reads its bound here: the report's
 job-by-job parity and ``cohesion-study spread --against`` (:data:`BULK`, and a pair's
 distance from a spread ensemble, :data:`SPREAD_SDS`), ``cohesion-study frozen``
-(:data:`FROZEN`) and ``cohesion-study converge`` (:data:`CONVERGE`). The help texts and
+(:data:`FROZEN`), ``cohesion-study hold`` (:data:`HOLD`) and ``cohesion-study converge``
+(:data:`CONVERGE`). The help texts and
 the report's prose are written from the same numbers (:func:`bulk_text`,
 :func:`frozen_text`), so a tolerance changed here changes every sentence that states it.
 """
@@ -27,6 +28,11 @@ SPREAD_SDS = 3.0
 #: Frozen-state force parity: per-particle |ΔF| / mean contact force at rest and with
 #: velocities; punch, lower-punch and die forces relative.
 FROZEN: dict[str, float] = {"particles_at_rest": 1e-5, "particles_moving": 1e-4, "walls": 1e-4}
+
+#: The held state (``cohesion-study hold``): a hold "grows" when its rotational energy ends
+#: ``grown`` times above its start; the fitted growth per step must be within
+#: ``rate_factor`` of the predicted one (either way).
+HOLD: dict[str, float] = {"grown": 1e6, "rate_factor": 1.5}
 
 #: Timestep convergence: metric -> (kind, tolerance): ``relative`` |a - b| <= tol |b|;
 #: ``absolute`` |a - b| <= tol; ``equal``; ``none`` (reported, not judged). Why each

@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 from test_frozen import GAP, _jobs
 
+from comparison import targets
 from comparison.backends import RunOptions, run_job
 from comparison.cli import main as cli
 from comparison.diagnostics import hold as H
@@ -123,7 +124,8 @@ def test_above_the_limit_both_codes_grow_at_the_same_rate(held):
     assert rates[0] == pytest.approx(rates[1], rel=0.05), rates
     # ... near the linear model's (measured: 0.27 against 0.20 predicted)
     predicted = r["predicted"]["growth_per_step"]
-    assert predicted / H.RATE_FACTOR <= min(rates) <= max(rates) <= predicted * H.RATE_FACTOR
+    factor = targets.HOLD["rate_factor"]
+    assert predicted / factor <= min(rates) <= max(rates) <= predicted * factor
     # and it saturates at the same level, both energies taken at the full step (YADE's
     # half-step spins of a mode that flips sign every step read ~20x more)
     sat = [r[code]["saturation"] for code in ("liggghts", "yade")]

@@ -29,3 +29,10 @@ def test_the_report_reads_the_bulk_targets():
     assert parity.PARITY["porosity_final"][1] == 100.0 * targets.BULK["porosity_final"][1]
     assert parity.PARITY["eliminated_contacts_percent"][1] == \
         targets.BULK["eliminated_contacts_percent"][1]
+
+
+def test_hold_reads_its_tolerance():
+    from comparison.diagnostics import hold
+
+    assert not hasattr(hold, "RATE_FACTOR") and not hasattr(hold, "GROWN")
+    assert f"within a factor {targets.HOLD['rate_factor']:g}" in _help("hold")

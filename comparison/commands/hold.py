@@ -10,6 +10,8 @@ from comparison.commands.frozen import add_state_options
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``hold`` subcommand."""
+    from comparison.targets import HOLD
+
     p = sub.add_parser(
         "hold",
         help="hold one compacted state in both simulators: does its spin grow as predicted?",
@@ -17,7 +19,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "both punches, bring it to rest at half its predicted timestep limit, then run it "
         "at the timestep in YADE and LIGGGHTS and compare each code's rotational kinetic "
         "energy with the linear prediction (comparison/measure/results/limit.py): at rest "
-        "below the limit, growing at the predicted rate above it. Writes DIR/hold.json and "
+        "below the limit, growing at the predicted rate above it (within a factor "
+        f"{HOLD['rate_factor']:g}). Writes DIR/hold.json and "
         "DIR/hold.csv. Exit 0 when both codes behave as predicted, 1 when not (or a "
         "simulator failed), 2 on bad input.",
     )

@@ -38,6 +38,7 @@ from comparison.diagnostics.frozen.state import state_at_gap, state_csv
 from comparison.io import finite, write_json_atomic, write_text_atomic
 from comparison.liggghts import io as lio
 from comparison.measure.results import limit as lim
+from comparison.targets import HOLD
 from comparison.yade.frozen import HOLD_COLUMNS, HOLD_EVERY
 
 HOLD_JSON = "hold.json"
@@ -45,10 +46,6 @@ HOLD_CSV = "hold.csv"
 STATE_FILE = "state.csv"
 #: The rest steps run at this fraction of the predicted limit.
 REST_FRACTION = 0.5
-#: A hold "grows" when its rotational energy ends this many times above its start.
-GROWN = 1e6
-#: The fitted growth must be within this factor of the predicted one.
-RATE_FACTOR = 1.5
 LIGGGHTS_ENERGY_FILE = "hold_energy.txt"
 LIGGGHTS_REST_DUMP = "hold_rest.dump"
 
@@ -101,7 +98,8 @@ def summary(series: pd.DataFrame) -> dict[str, Any]:
         "growth_per_step": rate,
         "saturation": float(np.median(rot[len(rot) // 2:])),
         # grown: a million-fold, exponentially (round-off near zero rises by as much)
-        "grew": bool(np.max(rot) > GROWN * start and rate is not None and rate > lim.GROWING),
+        "grew": bool(np.max(rot) > HOLD["grown"] * start and rate is not None
+                     and rate > lim.GROWING),
     }
 
 
@@ -151,7 +149,8 @@ def run(jobdir: Path, out: Path, options: Options) -> dict[str, Any]:
         checks[code] = {
             "as_predicted": s["grew"] == grows,
             "rate_as_predicted": None if not grows or rate is None
-            else bool(predicted / RATE_FACTOR <= rate <= predicted * RATE_FACTOR),
+            else bool(predicted / HOLD["rate_factor"] <= rate
+                      <= predicted * HOLD["rate_factor"]),
         }
     passed = all(c["as_predicted"] and c["rate_as_predicted"] is not False
                  for c in checks.values())
