@@ -8,9 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from comparison.formats import SETTLING_FILE
 from comparison.inputs.schedule import shift_stages
-from comparison.layout import RAW_DIR
+from comparison.layout import RAW_DIR, SETTLING_FILE
 
 #: results.json key -> raw/settling.json key.
 SETTLING_KEYS = {
