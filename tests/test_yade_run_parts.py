@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from tiny import tiny_study
 
-from comparison import backends, formats
+from comparison import backends, formats, layout
 from comparison import jobs as J
 from comparison.config.study import load_study
 from comparison.domain import BOX_MARGIN_DIAMETERS, domain_box
@@ -115,9 +115,9 @@ def test_start_record_reads_the_settling_file_beside_the_state(tiny, tmp_path):
     planned = start_record(setup, state)
     assert planned["source"] is None
     assert planned["step"] == stepplan.step_plan_of(setup).settling.max_step
-    (state.parent / formats.SETTLING_FILE).write_text(json.dumps({**planned, "step": 7}))
+    (state.parent / layout.SETTLING_FILE).write_text(json.dumps({**planned, "step": 7}))
     assert start_record(setup, state)["step"] == 7
-    (state.parent / formats.SETTLING_FILE).write_text("[1, 2]")
+    (state.parent / layout.SETTLING_FILE).write_text("[1, 2]")
     with pytest.raises(exits.InputProblem, match="not a settling record"):
         start_record(setup, state)
 
@@ -266,7 +266,7 @@ def test_a_scene_plans_from_the_settled_step(tiny, tmp_path, monkeypatch):
     settled.parent.mkdir()
     record = start_record(setup, settled)
     step = stepplan.step_plan_of(setup).settling.first_check
-    (settled.parent / formats.SETTLING_FILE).write_text(json.dumps({**record, "step": step}))
+    (settled.parent / layout.SETTLING_FILE).write_text(json.dumps({**record, "step": step}))
     scene = Scene(options.parse_options([str(tmp_path), "--mode", "from_settled",
                                          "--initial-state", str(settled)]))
     assert scene.plan == plan(setup, "from_settled", step)
