@@ -37,8 +37,9 @@ def cross_simulator(ok: pd.DataFrame) -> pd.DataFrame:
     """YADE − LIGGGHTS per matched job (same creation, setup, PSD, law and seed).
 
     Columns ``<metric>_yade``, ``<metric>_liggghts``, ``d_<metric>`` (the force in
-    percent of LIGGGHTS's, the others in points) and ``parity`` (every difference
-    within :data:`PARITY`).
+    percent of LIGGGHTS's, the others in points), ``parity`` (every difference
+    within :data:`PARITY`) and, where the table has them, ``job_id_yade`` and
+    ``job_id_liggghts``.
     """
     if ok.empty or not {"yade", "liggghts"} <= set(ok["simulator"]):
         return pd.DataFrame()
