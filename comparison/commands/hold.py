@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from comparison.commands.frozen import add_state_options
@@ -11,6 +10,8 @@ from comparison.commands.frozen import add_state_options
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``hold`` subcommand."""
+    from comparison.targets import HOLD
+
     p = sub.add_parser(
         "hold",
         help="hold one compacted state in both simulators: does its spin grow as predicted?",
@@ -18,7 +19,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "both punches, bring it to rest at half its predicted timestep limit, then run it "
         "at the timestep in YADE and LIGGGHTS and compare each code's rotational kinetic "
         "energy with the linear prediction (comparison/measure/results/limit.py): at rest "
-        "below the limit, growing at the predicted rate above it. Writes DIR/hold.json and "
+        "below the limit, growing at the predicted rate above it (within a factor "
+        f"{HOLD['rate_factor']:g}). Writes DIR/hold.json and "
         "DIR/hold.csv. Exit 0 when both codes behave as predicted, 1 when not (or a "
         "simulator failed), 2 on bad input.",
     )
@@ -37,17 +39,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from comparison.config.errors import SimulationFailed
     from comparison.diagnostics.hold import HOLD_JSON, Options, run
 
     options = Options(gap=args.gap, state=args.state, timestep=args.timestep,
                       ratio=args.ratio, steps=args.steps, rest_steps=args.rest_steps)
-    try:
-        report = run(args.jobdir, args.out, options)
-    except SimulationFailed as err:
-        log = f" (log: {err.log})" if err.log else ""
-        print(f"cohesion-study: hold: {err.reason}{log}", file=sys.stderr)
-        return 1
+    report = run(args.jobdir, args.out, options)  # a failed simulator: cli.py's error line
     p = report["predicted"]
     parts = []
     for code in ("liggghts", "yade"):
