@@ -28,7 +28,7 @@ from comparison.campaigns import batch
 from comparison.config.errors import InputError
 from comparison.config.study import load_study
 from comparison.measure import results
-from comparison.yade import compaction as yade_backend
+from comparison.yade_backend import compaction as yade_backend
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 REGEN = os.environ.get("COHESION_STUDY_REGEN_GOLDEN") == "1"

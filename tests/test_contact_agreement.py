@@ -90,7 +90,7 @@ from comparison.contact.runner import run_contact
 from comparison.contact.scenario import Scenario, SphereBody, load_scenario
 from comparison.liggghts import contact as liggghts_contact
 from comparison.simulators import run_yade
-from comparison.yade import contact as yade_backend
+from comparison.yade_backend import contact as yade_backend
 
 ROOT = Path(__file__).resolve().parent.parent
 

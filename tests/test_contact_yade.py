@@ -21,7 +21,7 @@ from comparison import laws
 from comparison.config.errors import ReadError, SimulationFailed
 from comparison.contact.runner import run_contact
 from comparison.contact.scenario import load_scenario
-from comparison.yade import contact as yade_backend
+from comparison.yade_backend import contact as yade_backend
 
 GLASS = {"young": 4.8e10, "poisson": 0.25, "density": 2500.0}
 STEEL = {"young": 2.0e11, "poisson": 0.3, "density": 7800.0}

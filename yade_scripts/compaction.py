@@ -1,6 +1,6 @@
 """One die-compaction job in YADE 2023.02a, from a prepared job directory.
 
-Run directly (what :mod:`comparison.yade.compaction` does)::
+Run directly (what :mod:`comparison.yade_backend.compaction` does)::
 
     yade -n -x yade_scripts/compaction.py JOBDIR [--mode full|settle|from_settled]
          [--initial-state FILE] [--vtk] [--surfaces mesh|stl] [--verlet-radii X]

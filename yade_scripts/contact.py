@@ -1,6 +1,6 @@
 """One two-body contact scenario in YADE: ``yade -n -x contact.py SCENARIO.json WORKDIR``.
 
-Run by :mod:`comparison.yade.contact`, which writes SCENARIO.json; the scene, its
+Run by :mod:`comparison.yade_backend.contact`, which writes SCENARIO.json; the scene, its
 recorder and its output: :mod:`comparison.yade.contact_scene`. Any error, or a
 non-finite value, ends the run with a non-zero code.
 """

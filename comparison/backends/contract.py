@@ -1,7 +1,7 @@
 """The backend contract: what a simulator's backend module is, and how a job is handed to it.
 
 A backend is a module (:data:`BACKENDS`: ``comparison.liggghts.compaction``,
-``comparison.yade.compaction``) satisfying :class:`Backend`, one function::
+``comparison.yade_backend.compaction``) satisfying :class:`Backend`, one function::
 
     run(jobdir: Path, setup: dict, options: RunOptions) -> dict
 
@@ -58,7 +58,10 @@ class Backend(Protocol):
 
 
 #: The backend module of each simulator.
-BACKENDS = {"liggghts": "comparison.liggghts.compaction", "yade": "comparison.yade.compaction"}
+BACKENDS = {
+    "liggghts": "comparison.liggghts.compaction",
+    "yade": "comparison.yade_backend.compaction",
+}
 
 
 def backend(simulator: str) -> Backend:

@@ -3,7 +3,7 @@
 :func:`write_batch_table` writes a parameter table for prepared YADE job
 directories; each line runs ``yade_scripts/compaction.py`` on one job, which
 reads its line with ``readParamsFromTable`` and leaves the same raw output as
-:mod:`comparison.yade.compaction` (``JOBDIR/raw/...``). Run it with Debian's
+:mod:`comparison.yade_backend.compaction` (``JOBDIR/raw/...``). Run it with Debian's
 ``yade-batch`` (2023.02a)::
 
     yade-batch --executable='/usr/bin/yade -L comparison.yade.loopback' \\
@@ -283,9 +283,9 @@ def batch_results(jobdir: Path) -> dict[str, Any]:
     from comparison.integrity import write_results
     from comparison.measure import results
     from comparison.simulators import version
-    from comparison.yade import compaction as yade_backend
     from comparison.yade.exits import failure_reason
     from comparison.yade.io import LOG_FILE, RUN_FILE
+    from comparison.yade_backend import compaction as yade_backend
 
     jobdir = Path(jobdir)
     setup = backends.load_setup(jobdir)

@@ -1,6 +1,6 @@
 """Run a contact scenario in one simulator and write ``contact.csv`` + ``meta.json``.
 
-A backend module (:data:`BACKENDS`: ``comparison.yade.contact``,
+A backend module (:data:`BACKENDS`: ``comparison.yade_backend.contact``,
 ``comparison.liggghts.contact``) provides
 ``simulate(scenario, workdir) -> ContactRun``: it runs the simulator in
 ``workdir`` and returns the history as a DataFrame with :data:`COLUMNS` and the
@@ -21,7 +21,7 @@ from comparison.contact.scenario import Scenario, load_scenario
 from comparison.io import write_json_atomic, write_text_atomic
 
 #: The contact-scenario backend module of each simulator.
-BACKENDS = {"liggghts": "comparison.liggghts.contact", "yade": "comparison.yade.contact"}
+BACKENDS = {"liggghts": "comparison.liggghts.contact", "yade": "comparison.yade_backend.contact"}
 BASE_COLUMNS = ["time", "overlap", "normal_force", "tangential_force"]
 BODY_COLUMNS = ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"]
 #: Column order of contact.csv: the contact, then sphere 1, then sphere 2

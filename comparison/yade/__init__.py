@@ -1,16 +1,14 @@
-"""The YADE side of the study: the scenes, the cohesion callback, LIGGGHTS mesh walls.
+"""What runs inside ``yade``: the scenes, the cohesion callback, LIGGGHTS mesh walls.
 
-Harness side (run by the study's Python, may import pandas and the rest of the
-package): :mod:`~comparison.yade.compaction` (the compaction backend, as
-:mod:`comparison.liggghts.compaction`) and :mod:`~comparison.yade.contact` (the
-contact-scenario backend, as :mod:`comparison.liggghts.contact`).
+The harness side of YADE (the compaction and contact-scenario backends, which may import
+pandas) is :mod:`comparison.yade_backend`.
 
-Every other module is used inside ``yade`` (``yade_scripts/`` call them): the
+Every module here is used inside ``yade`` (``yade_scripts/`` call them): the
 compaction scene (:mod:`~comparison.yade.options`, :mod:`~comparison.yade.plan`,
 :mod:`~comparison.yade.io`, :mod:`~comparison.yade.scene`,
 :mod:`~comparison.yade.stages`, :mod:`~comparison.yade.frozen`), the contact scene
-(:mod:`~comparison.yade.contact_scene`), the cohesion callback (callback, caps, pairs,
-walls, mesh, model, bodies, engines, contacts, facets, batch), how a script ends
+(:mod:`~comparison.yade.contact_scene`), the cohesion callback (callback, kernel, pairs,
+walls, wall_kernels, mesh, model, bodies, engines, facets, sliding), how a script ends
 (:mod:`~comparison.yade.exits`, also read by the harness) and the loopback servers
 (:mod:`~comparison.yade.loopback`). They import at module level only the standard
 library, numpy and package modules that do the same (:mod:`comparison.laws`,

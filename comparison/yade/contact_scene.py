@@ -1,13 +1,13 @@
 """One two-body contact scenario inside YADE (``yade_scripts/contact.py SCENARIO.json WORKDIR``).
 
-SCENARIO.json is written by :mod:`comparison.yade.contact` (the
+SCENARIO.json is written by :mod:`comparison.yade_backend.contact` (the
 resolved scenario plus the derived run numbers: output schedule, wall facets).
 Writes ``WORKDIR/<raw_output>`` (one row per output step: step, sphere states
 at that step, the contact force on each sphere, and diagnostics of YADE's
 Hertz–Mindlin interaction) and ``WORKDIR/<summary>`` (callback cost, wall
 time). Any error, or a non-finite value, ends the run with a non-zero code.
 
-Timing (YADE's leapfrog, see :mod:`comparison.yade.contact`): the recorder runs at step n
+Timing (YADE's leapfrog, see :mod:`comparison.yade_backend.contact`): the recorder runs at step n
 between the cohesion callback and the NewtonIntegrator, so it sees x(n), the
 complete contact force F(n) computed from x(n), and v(n-1/2); it writes
 v(n) = v(n-1/2) + (F(n)/m + g) dt/2 (and omega likewise). At step 0 the
