@@ -8,10 +8,6 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
-# raw/settling.json's name is comparison.layout's, with every raw file name; it is handed
-# on here for comparison/yade/, which imports it from this module (to be moved there).
-from comparison.layout import SETTLING_FILE  # noqa: F401
-
 #: particles.txt (:data:`comparison.layout.PARTICLE_FILE`): one particle a line;
 #: blank lines and ``#`` comments are skipped.
 PARTICLE_COLUMNS = ("id", "radius", "density", "material", "x", "y", "z")

@@ -28,6 +28,11 @@ SETTLED_FILE = "settled.csv"
 #: How settling ended (step, time, kinetic energy, whether at rest) under RAW_DIR, written
 #: by every run; a from_settled run copies it from its initial state's directory.
 SETTLING_FILE = "settling.json"
+#: raw/yade_run.json: steps, loop wall time, engine timings, interaction counts at the
+#: snapshots, callback statistics, how settling ended.
+YADE_RUN_FILE = "yade_run.json"
+#: YADE's log in a job (or a diagnostic's work) directory.
+YADE_LOG_FILE = "yade.log"
 
 
 def snapshot_file(name: str) -> str:

@@ -20,11 +20,6 @@ from comparison.formats import PARTICLE_COLUMNS, SETTLED_COLUMNS, particle_lines
 from comparison.io import write_text_atomic
 from comparison.yade.exits import InputProblem
 
-#: raw/yade_run.json: steps, loop wall time, engine timings, interaction counts at the
-#: snapshots, callback statistics, how settling ended.
-RUN_FILE = "yade_run.json"
-LOG_FILE = "yade.log"
-
 Particle = dict[str, Any]
 
 

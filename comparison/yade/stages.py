@@ -40,10 +40,10 @@ from typing import Any
 
 import numpy as np
 
-from comparison.formats import SETTLED_COLUMNS, SETTLING_FILE, SNAPSHOT_COLUMNS, TIMESERIES_COLUMNS
+from comparison.formats import SETTLED_COLUMNS, SNAPSHOT_COLUMNS, TIMESERIES_COLUMNS
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
 from comparison.io import write_json_atomic
-from comparison.layout import RAW_TIMESERIES, SETTLED_FILE, snapshot_file
+from comparison.layout import RAW_TIMESERIES, SETTLED_FILE, SETTLING_FILE, snapshot_file
 from comparison.yade.exits import NonFinite
 from comparison.yade.io import RUN_FILE, write_csv
 from comparison.yade.options import parse_options

@@ -25,8 +25,7 @@ from typing import Any
 
 from comparison import simulators
 from comparison.config.errors import SimulationFailed
-from comparison.formats import SETTLING_FILE
-from comparison.layout import SETTLED_FILE, snapshot_file
+from comparison.layout import SETTLED_FILE, SETTLING_FILE, snapshot_file
 from comparison.measure import results
 from comparison.yade.exits import failure_reason
 from comparison.yade.io import LOG_FILE, RUN_FILE
@@ -53,7 +52,7 @@ def expected_outputs(mode: str) -> list[str]:
     files = [f"{raw}/{results.RAW_TIMESERIES}", f"{raw}/{RUN_FILE}", f"{raw}/{SETTLING_FILE}"]
     if mode == "settle":
         files.append(f"{raw}/{SETTLED_FILE}")
-        files.append(f"{raw}/snapshot_compaction_start.csv")
+        files.append(f"{raw}/{snapshot_file('compaction_start')}")
     else:
         files += [f"{raw}/{snapshot_file(name)}" for name in results.SNAPSHOTS]
     return files

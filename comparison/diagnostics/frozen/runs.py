@@ -29,7 +29,7 @@ import pandas as pd
 from comparison import simulators
 from comparison.config.errors import ReadError, SimulationFailed
 from comparison.diagnostics.frozen.parity import FORCE_COLUMNS
-from comparison.layout import STL_FILES
+from comparison.layout import STL_FILES, YADE_LOG_FILE
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.plan import plan
@@ -149,7 +149,7 @@ def run_script(jobdir: Path, state_file: Path, workdir: Path, gap: float, extra:
     """Run ``yade_scripts/frozen.py`` on the state at ``gap`` with ``extra`` options, in
     ``workdir``; the log. A YADE failure raises SimulationFailed with its reason."""
     workdir.mkdir(parents=True, exist_ok=True)
-    log = workdir / "yade.log"
+    log = workdir / YADE_LOG_FILE
     args = [str(Path(jobdir).resolve()), "--state", str(state_file.resolve()),
             "--gap", repr(float(gap)), "--out", str(workdir.resolve()), *extra]
     outcome = simulators.run_yade(YADE_SCRIPT, args, workdir, log=log, timeout=timeout)
