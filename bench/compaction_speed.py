@@ -126,9 +126,24 @@ def print_breakdown(rows: dict[str, dict[str, Any]]) -> None:
             print(f"{'':18s} steps/s: {stages}")
 
 
-def study_variant(study: Path, out: Path, axial: int, laws: list[str] | None) -> Path:
-    """The study with ``axial_divisions`` and (optionally) the law list replaced."""
+def study_variant(
+    study: Path, out: Path, axial: int, laws: list[str] | None, *, plain: bool = False
+) -> Path:
+    """The study with ``axial_divisions`` and (optionally) the law list replaced.
+
+    ``plain``: YADE's own Hertz–Mindlin with no callback (law ``none``, the normal force
+    clipped, YADE's shear history), the reference of the YADE/LIGGGHTS ratios.
+    """
     text = study.read_text()
+    if plain:
+        laws = ["none"]
+        text, n = re.subn(
+            r"^interactions:.*$",
+            "interactions:\n  clip_normal_force: true\n  yade_secant_shear: false",
+            text, count=1, flags=re.M,
+        )  # fmt: skip
+        if n != 1:
+            raise SystemExit(f"{study}: no interactions section")
     text, n = re.subn(r"axial_divisions: *\d+", f"axial_divisions: {axial}", text, count=1)
     if n != 1:
         raise SystemExit(f"{study}: no geometry.axial_divisions key")
@@ -138,7 +153,7 @@ def study_variant(study: Path, out: Path, axial: int, laws: list[str] | None) ->
         )
         if n != 1:
             raise SystemExit(f"{study}: no top-level laws list")
-    path = out / f"study_ax{axial}.yaml"
+    path = out / f"study_ax{axial}{'_plain' if plain else ''}.yaml"
     path.write_text(text)
     return path
 
@@ -212,15 +227,19 @@ def main(argv: list[str] | None = None) -> int:
     setup_id = 17 if args.quick else 16
     args.out.mkdir(parents=True, exist_ok=True)
 
-    # (column, simulator, axial_divisions, runner, jobs directory)
-    variants = [] if args.no_liggghts else [("liggghts", "liggghts", 1, run_default, "jobs")]
-    variants.append(("yade", "yade", 1, run_default, "jobs"))
+    # (column, simulator, axial_divisions, runner, jobs directory, plain)
+    variants = [] if args.no_liggghts else [
+        ("liggghts", "liggghts", 1, run_default, "jobs", False)]  # fmt: skip
+    variants.append(("yade", "yade", 1, run_default, "jobs", False))
+    # plain YADE: no law, YADE's facets, no callback (the reference of the ratios)
+    variants.append(("yade_plain", "yade", 1, run_yade_stl, "jobs_plain", True))
     variants += [
-        (f"yade_stl_ax{a}", "yade", a, run_yade_stl, f"jobs_stl_ax{a}") for a in args.axial
+        (f"yade_stl_ax{a}", "yade", a, run_yade_stl, f"jobs_stl_ax{a}", False)
+        for a in args.axial
     ]
     rows: dict[str, dict[str, Any]] = {}
-    for column, sim, axial, runner, where in variants:
-        study = load_study(study_variant(args.study, args.out, axial, args.laws))
+    for column, sim, axial, runner, where, plain in variants:
+        study = load_study(study_variant(args.study, args.out, axial, args.laws, plain=plain))
         sel = jobs.select(
             jobs.expand(study), setup=[setup_id], psd=["MP"], seed=[study.seeds[0]],
             simulator=[sim],
@@ -240,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                 "eliminated_contacts_percent": res.get("eliminated_contacts_percent"),
                 "jobdir": str(jobdir),
             }
-            if res["status"] == "ok" and column in ("liggghts", "yade"):
+            if res["status"] == "ok" and column in ("liggghts", "yade", "yade_plain"):
                 try:
                     rows[job.law][column]["breakdown"] = (
                         liggghts_breakdown(jobdir) if sim == "liggghts" else yade_breakdown(jobdir)
@@ -255,7 +274,14 @@ def main(argv: list[str] | None = None) -> int:
 
     columns = [v[0] for v in variants]
     print(f"\nsetup {setup_id} MP, seed 1, YADE threads {args.threads}; wall time [s]")
-    print(f"{'law':12s} " + " ".join(f"{c:>14s}" for c in columns) + f" {'yade/liggghts':>14s}")
+    print(f"{'law':12s} " + " ".join(f"{c:>14s}" for c in columns)
+          + f" {'yade/liggghts':>14s} {'/ plain ratio':>14s}")  # fmt: skip
+    plain_row = rows.get("none", {})
+    plain_ratio = None
+    if plain_row.get("yade_plain", {}).get("status") == "ok" and plain_row.get(
+        "liggghts", {}
+    ).get("status") == "ok":
+        plain_ratio = plain_row["yade_plain"]["wall_time"] / plain_row["liggghts"]["wall_time"]
     for law, r in rows.items():
 
         def wall(x: dict[str, Any]) -> str:
@@ -268,8 +294,15 @@ def main(argv: list[str] | None = None) -> int:
         if lig.get("status") == "ok" and yade.get("status") == "ok":
             ratio = yade["wall_time"] / lig["wall_time"]
         r["ratio_yade_liggghts"] = ratio
+        rel = None if ratio is None or plain_ratio is None else ratio / plain_ratio
+        r["ratio_over_plain_ratio"] = rel
         cells = " ".join(f"{wall(r.get(c, {})):>14s}" for c in columns)
-        print(f"{law:12s} {cells} {'-' if ratio is None else f'{ratio:.2f}':>14s}")
+        print(f"{law:12s} {cells} {'-' if ratio is None else f'{ratio:.2f}':>14s}"
+              f" {'-' if rel is None else f'{rel:.2f}':>14s}")  # fmt: skip
+    if plain_ratio is not None:
+        worst = max((r["ratio_over_plain_ratio"] or 0.0) for r in rows.values())
+        print(f"plain YADE / LIGGGHTS (law none) x{plain_ratio:.2f}; worst law's ratio over it "
+              f"x{worst:.2f} (target <= x1.5: {'met' if worst <= 1.5 else 'NOT met'})")
     print_breakdown(rows)
     summary = {"setup": setup_id, "threads": args.threads, "columns": columns, "laws": rows}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
