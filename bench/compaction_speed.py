@@ -42,10 +42,11 @@ from comparison.backends import RunOptions, run_job  # noqa: E402
 from comparison.config.errors import SimulationFailed  # noqa: E402
 from comparison.config.study import load_study  # noqa: E402
 from comparison.inputs.stepplan import step_plan_of  # noqa: E402
+from comparison.layout import YADE_LOG_FILE as LOG_FILE  # noqa: E402
+from comparison.layout import YADE_RUN_FILE as RUN_FILE  # noqa: E402
 from comparison.liggghts import io as liggghts_io  # noqa: E402
 from comparison.measure import results  # noqa: E402
 from comparison.yade.exits import failure_reason  # noqa: E402
-from comparison.yade.io import LOG_FILE, RUN_FILE  # noqa: E402
 from comparison.yade_backend import compaction as yade_backend  # noqa: E402
 
 STUDY = ROOT / "configs" / "study_2018.yaml"
