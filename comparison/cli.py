@@ -14,6 +14,7 @@ Exit codes (README.md, "Exit codes"):
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ from comparison.commands.common import (  # noqa: F401  (cli.EXIT_* are the exit
     EXIT_FAILED,
     EXIT_INPUT,
     EXIT_INTERRUPTED,
+    EXIT_NO_SPACE,
     EXIT_OK,
     EXIT_UNSTABLE,
     HelpFormatter,
@@ -40,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Comparative DEM studies of cohesive powders in YADE and LIGGGHTS.",
         epilog="exit codes: 0 ok; 1 a job or simulation failed, or a reproduction "
         "mismatched; 2 bad input (file, option, path, tampered job directory); 3 a "
-        "result flagged unstable; 130 interrupted; 141 output pipe closed",
+        "result flagged unstable; 4 no space left on the device (or quota); 130 "
+        "interrupted; 141 output pipe closed",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -85,6 +88,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         # a path that cannot be read or written (permissions, a file in the way, disk full)
         where = f"{err.filename}: " if err.filename else ""
+        if err.errno in (errno.ENOSPC, errno.EDQUOT):
+            return _error(f"{where}{err.strerror or err}: free space there and run again",
+                          EXIT_NO_SPACE)
         return _error(f"{where}{err.strerror or err}", EXIT_INPUT)
     except KeyboardInterrupt:
         print("cohesion-study: interrupted", file=sys.stderr)

@@ -32,6 +32,7 @@ import shutil
 import socket
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -120,8 +121,12 @@ def check_escapes(jobdir: Path, setup: dict[str, Any]) -> None:
         )
 
 
-def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
+def run_job(jobdir: Path, options: RunOptions | None = None,
+            before_write: Callable[[], None] | None = None) -> dict[str, Any]:
     """Run one prepared job; always leaves a results.json and returns it.
+
+    ``before_write`` is called just before results.json is written; it may raise to
+    keep the record from being written (a campaign whose claim on the job was lost).
 
     The creation protocol of the job's process decides how the bed is settled:
     ``per-simulator`` with ``settling_cohesion`` runs the whole process in one
@@ -161,6 +166,8 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
                 if res.get(k) is None})
     from comparison.integrity import write_results
 
+    if before_write is not None:
+        before_write()
     write_results(jobdir, res)  # sealed: reproduce and run check its digest
     return res
 

@@ -19,29 +19,65 @@ remaining modelled cost over the rate observed so far, not a job count.
 
 from __future__ import annotations
 
+import errno
 import json
+import shutil
 import sys
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from comparison.backends import RunOptions, run_job
-from comparison.campaigns import cost
+from comparison.campaigns import claims, cost
 from comparison.jobs import Job, prepare
+from comparison.layout import CLAIM_FILE, INPUT_FILES, SETUP_FILE
 from comparison.measure import results
 
 
 @dataclass(frozen=True)
 class CampaignSummary:
-    """What a campaign did."""
+    """What a campaign did (this writer's share of it, when several share the directory).
+
+    ``ran`` counts the jobs this writer ran (``ok`` + ``failed``); ``elsewhere`` those
+    another writer finished while this one ran; ``held`` the claims of live writers
+    this one left alone (job id -> claim, :mod:`comparison.campaigns.claims`);
+    ``taken_over`` the stale claims it took over (job id -> the old claim and why);
+    ``not_run`` the jobs left because the disk is full (job id -> the path that could
+    not be written, with the error), ``lost`` the jobs whose claim was taken over
+    while they ran (job id -> why; their records are the other writer's).
+    """
 
     total: int
     skipped: int
     ran: int
     ok: int
     failed: int
+    elsewhere: int = 0
+    held: dict[str, dict[str, Any]] = field(default_factory=dict)
+    taken_over: dict[str, dict[str, Any]] = field(default_factory=dict)
+    not_run: dict[str, str] = field(default_factory=dict)
+    lost: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a worker did with one job (picklable: it comes back from pool or Dask workers).
+
+    ``status``: ``ok`` | ``failed`` (it ran), ``held`` (a live writer holds it:
+    ``claim``), ``elsewhere`` (another writer finished it first), ``nospace`` (not
+    run, the disk is full: ``path``, ``reason``), ``lost`` (its claim was taken over
+    while it ran, nothing recorded).
+    """
+
+    jobdir: str
+    status: str
+    wall_time: float | None = None
+    claim: dict[str, Any] | None = None
+    took_over: dict[str, Any] | None = None
+    path: str | None = None
+    reason: str | None = None
 
 
 #: The study a campaign directory was last run with (``run`` writes it).
@@ -81,10 +117,72 @@ def job_status(jobdir: Path) -> str:
     return job_status_file(jobdir / results.RESULTS_FILE)
 
 
-def _run_one(jobdir: str, options: RunOptions) -> tuple[str, str, float | None]:
-    """Worker entry point (picklable): run a job and report its status."""
-    res = run_job(Path(jobdir), options)
-    return jobdir, str(res["status"]), res.get("wall_time")
+def fingerprint(jobdir: Path) -> str | None:
+    """What a job's record is now: its digest, None without one (to tell whether another
+    writer wrote it since)."""
+    path = Path(jobdir) / results.RESULTS_FILE
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    try:
+        return str(json.loads(text).get("record_sha256"))
+    except (json.JSONDecodeError, AttributeError):
+        return f"unreadable {path.stat().st_mtime_ns}"
+
+
+#: Errors of a full file system (or of a full quota).
+DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+
+
+def _run_one(jobdir: str, options: RunOptions, writer: str = "",
+             stale_after: float = claims.STALE_AFTER, seen: str | None = None,
+             room: float = 0.0) -> Outcome:
+    """Worker entry point (picklable): claim a job, run it unless another writer holds or
+    finished it, report what happened (:class:`Outcome`).
+
+    ``seen`` is the job's record when the campaign planned it (:func:`fingerprint`),
+    ``room`` the bytes it needs by the cost model: a job that failed with less free
+    space than that, or could not write, was not run, and its directory is put back
+    as ``prepare`` left it.
+    """
+    d = Path(jobdir)
+    got = claims.try_claim(d, writer or claims.this_writer(), stale_after)
+    if isinstance(got, claims.Claim):
+        return Outcome(jobdir, "held", claim=got.as_dict())
+    with got:
+        if fingerprint(d) != seen:
+            return Outcome(jobdir, "elsewhere", reason=job_status(d))
+        took_over = got.claim.took_over
+        try:
+            res = run_job(d, options, before_write=got.check)
+        except claims.ClaimLost as err:
+            return Outcome(jobdir, "lost", reason=str(err), took_over=took_over)
+        except OSError as err:
+            if err.errno not in DISK_FULL_ERRNOS:
+                raise
+            _unrun(d)
+            return Outcome(jobdir, "nospace", path=str(err.filename or d),
+                           reason=err.strerror or str(err), took_over=took_over)
+        free = shutil.disk_usage(d).free
+        if res["status"] != "ok" and free < room:
+            _unrun(d)
+            return Outcome(jobdir, "nospace", path=str(d), took_over=took_over,
+                           reason=f"failed with {free / 1e6:.2f} MB free on its file system "
+                           f"({res.get('failure_reason')})")
+    return Outcome(jobdir, str(res["status"]), res.get("wall_time"), took_over=took_over)
+
+
+def _unrun(jobdir: Path) -> None:
+    """Put a job directory back as prepared: its inputs and setup.json, nothing else."""
+    keep = {*INPUT_FILES, SETUP_FILE, CLAIM_FILE}
+    for p in Path(jobdir).iterdir():
+        if p.name in keep or p.name.startswith(f".{CLAIM_FILE}."):
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
 
 
 def pending(directories: Iterable[Path], retry_failed: bool) -> list[Path]:
@@ -108,46 +206,111 @@ def run_campaign(
     retry_failed: bool = False,
     progress: bool = True,
     on_done: Callable[[str, str], None] | None = None,
+    stale_after: float = claims.STALE_AFTER,
+    on_takeover: Callable[[str, dict[str, Any]], None] | None = None,
 ) -> CampaignSummary:
-    """Prepare every job in ``out`` and run those not finished yet."""
+    """Prepare every job in ``out`` and run those not finished yet.
+
+    Each job is claimed before it runs (:mod:`comparison.campaigns.claims`), so several
+    campaigns on one directory split its jobs: a job a live writer holds is skipped, and
+    looked at again when this writer's own jobs are done (taken over if its writer is
+    gone by then); a job another writer finished meanwhile is left as it is. When a job
+    cannot be written for a full disk, no further job is started.
+    """
     options = options or RunOptions()
     dirs = [d for _, d, _ in prepare(jobs, out)]
     todo = pending(dirs, retry_failed)
+    seen = {d.name: fingerprint(d) for d in todo}
     model = modelled_costs(jobs, out)
+    room = disk_rates(jobs, out)
     # longest first (by the cost model), so parallel workers finish together; ties by id
     rank = {name: i for i, name in
             enumerate(cost.longest_first({d.name: model.jobs[d.name] for d in todo}))}
     todo.sort(key=lambda d: rank[d.name])
     remaining = model.remaining(d.name for d in todo)
     bar = _progress(remaining, len(todo), progress)
-    ok = failed = 0
+    writer = claims.this_writer()
+    counts = {"ok": 0, "failed": 0, "elsewhere": 0}
+    held: dict[str, dict[str, Any]] = {}
+    taken: dict[str, dict[str, Any]] = {}
+    not_run: dict[str, str] = {}
+    lost: dict[str, str] = {}
     settled: set[str] = set()
 
-    def done(jobdir: str, status: str) -> None:
-        nonlocal ok, failed
-        ok += status == "ok"
-        failed += status != "ok"
-        name = Path(jobdir).name
+    def task(d: Path) -> tuple[Any, ...]:
+        return (str(d), options, writer, stale_after, seen[d.name], room.get(d.name, 0.0))
+
+    def done(outcome: Outcome) -> None:
+        name = Path(outcome.jobdir).name
+        held.pop(name, None)
+        if outcome.took_over:
+            taken[name] = outcome.took_over
+            if on_takeover:
+                on_takeover(name, outcome.took_over)
+        if outcome.status == "held":
+            held[name] = outcome.claim or {}
+            return
+        if outcome.status == "nospace":
+            not_run[name] = f"{outcome.path}: {outcome.reason}"
+            return
+        if outcome.status == "lost":
+            lost[name] = outcome.reason or ""
+            return
+        key_ = "ok" if outcome.status == "ok" else \
+            "elsewhere" if outcome.status == "elsewhere" else "failed"
+        counts[key_] += 1
         step = model.jobs[name]
         key = model.settle_of.get(name)
         if key in model.settles and key not in settled:  # its bed is settled by now
             settled.add(key)
             step += model.settles[key]
-        bar.set_postfix_str(_postfix(ok + failed, len(todo), ok, failed), refresh=False)
+        bar.set_postfix_str(_postfix(sum(counts.values()), len(todo), counts["ok"],
+                                     counts["failed"]), refresh=False)
         bar.update(step)
-        if on_done:
-            on_done(jobdir, status)
+        if on_done and outcome.status != "elsewhere":
+            on_done(outcome.jobdir, outcome.status)
+
+    def again() -> list[Path]:
+        """Held jobs to try once more now: not held by a live writer any longer, and
+        not finished by it (those count as finished elsewhere). None after a full disk."""
+        if not_run:
+            return []
+        retry = []
+        for name in sorted(held, key=lambda n: rank[n]):
+            d = out / name
+            if fingerprint(d) != seen[name]:
+                done(Outcome(str(d), "elsewhere"))
+                continue
+            claim = claims.read_claim(d)
+            if claim is None or claims.gone(claim) is not None:
+                retry.append(d)
+        return retry
+
+    def stop() -> bool:
+        return bool(not_run)
 
     try:
         if executor == "local":
-            _run_local(todo, workers, options, done)
+            _run_local(todo, workers, task, done, again, stop)
         elif executor == "dask":
-            _run_dask(todo, workers, scheduler, options, done)
+            _run_dask(todo, workers, scheduler, task, done, again, stop)
         else:
             raise ValueError(f"unknown executor {executor!r}; allowed: local, dask")
     finally:
         bar.close()
-    return CampaignSummary(len(dirs), len(dirs) - len(todo), len(todo), ok, failed)
+    if not_run:  # the jobs not started after a full disk
+        for d in todo:
+            if d.name not in not_run and d.name not in held and fingerprint(d) == seen[d.name] \
+                    and claims.read_claim(d) is None:
+                not_run[d.name] = "not started: the disk is full"
+    return CampaignSummary(len(dirs), len(dirs) - len(todo), counts["ok"] + counts["failed"],
+                           counts["ok"], counts["failed"], counts["elsewhere"], held, taken,
+                           not_run, lost)
+
+
+def disk_rates(jobs: list[Job], out: Path) -> dict[str, float]:
+    """Bytes each of ``jobs`` needs in ``out`` by the cost model (:func:`cost.disk_bytes`)."""
+    return cost.disk_bytes(jobs, cost.disk_rates_from(out / j.job_id for j in jobs))
 
 
 @dataclass(frozen=True)
@@ -211,32 +374,44 @@ def _progress(total: float, n_jobs: int, enabled: bool) -> Any:
                 postfix=_postfix(0, n_jobs, 0, 0))
 
 
-def _run_local(todo: list[Path], workers: int, options: RunOptions,
-               done: Callable[[str, str], None]) -> None:
+def _run_local(todo: list[Path], workers: int, task: Callable[[Path], tuple[Any, ...]],
+               done: Callable[[Outcome], None], again: Callable[[], list[Path]],
+               stop: Callable[[], bool]) -> None:
     if not todo:
         return
     with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-        futures = {pool.submit(_run_one, str(d), options): d for d in todo}
+        futures = {pool.submit(_run_one, *task(d)): d for d in todo}
         try:
             remaining = set(futures)
             while remaining:
                 finished, remaining = wait(remaining, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     d = futures[fut]
+                    if fut.cancelled():
+                        continue
                     try:
-                        jobdir, status, _ = fut.result()
+                        outcome = fut.result()
                     except Exception as err:  # a worker died: record, go on
                         _record_crash(d, err)
-                        jobdir, status = str(d), "failed"
-                    done(jobdir, status)
+                        outcome = Outcome(str(d), "failed")
+                    done(outcome)
+                if stop():
+                    for fut in remaining:
+                        fut.cancel()
+                if not remaining:
+                    for d in again():
+                        fut = pool.submit(_run_one, *task(d))
+                        futures[fut] = d
+                        remaining.add(fut)
         except BaseException:
             for fut in futures:
                 fut.cancel()
             raise
 
 
-def _run_dask(todo: list[Path], workers: int, scheduler: str | None, options: RunOptions,
-              done: Callable[[str, str], None]) -> None:
+def _run_dask(todo: list[Path], workers: int, scheduler: str | None,
+              task: Callable[[Path], tuple[Any, ...]], done: Callable[[Outcome], None],
+              again: Callable[[], list[Path]], stop: Callable[[], bool]) -> None:
     from dask.distributed import Client, LocalCluster, as_completed
 
     if not todo:
@@ -249,16 +424,33 @@ def _run_dask(todo: list[Path], workers: int, scheduler: str | None, options: Ru
                                processes=True, dashboard_address=None, host="127.0.0.1")
         client = Client(cluster)
     try:
-        futures = {client.submit(_run_one, str(d), options, pure=False, key=f"job-{d.name}"): d
-                   for d in todo}
-        for fut in as_completed(list(futures)):
+        def submit(d: Path, attempt: int) -> Any:
+            return client.submit(_run_one, *task(d), pure=False,
+                                 key=f"job-{d.name}-{claims.this_writer()}-{attempt}")
+
+        futures = {submit(d, 0): d for d in todo}
+        queue = as_completed(list(futures))
+        in_flight, attempt = len(futures), 0
+        for fut in queue:
+            in_flight -= 1
             d = futures[fut]
+            if fut.cancelled():
+                continue
             try:
-                jobdir, status, _ = fut.result()
+                outcome = fut.result()
             except Exception as err:
                 _record_crash(d, err)
-                jobdir, status = str(d), "failed"
-            done(jobdir, status)
+                outcome = Outcome(str(d), "failed")
+            done(outcome)
+            if stop():
+                client.cancel([f for f in futures if not f.done()])
+            if in_flight == 0:
+                attempt += 1
+                for d in again():
+                    fut = submit(d, attempt)
+                    futures[fut] = d
+                    queue.add(fut)
+                    in_flight += 1
     finally:
         client.close()
         if cluster is not None:
@@ -276,3 +468,6 @@ def _record_crash(jobdir: Path, err: BaseException) -> None:
     except Exception:  # no usable setup.json: the record names the directory
         res = results.failed_results(jobdir, None, reason)
     write_results(jobdir, res)
+    claim = claims.read_claim(jobdir)  # the dead worker's claim, if it left one
+    if claim is not None and claims.gone(claim) is not None:
+        claims.claim_path(jobdir).unlink(missing_ok=True)

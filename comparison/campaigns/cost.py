@@ -321,3 +321,43 @@ def totals(items: Sequence[Item], by: str) -> list[Total]:
 def longest_first(costs: dict[str, float]) -> list[str]:
     """Names ordered by cost, longest first; ties by name (deterministic)."""
     return sorted(costs, key=lambda name: (-costs[name], name))
+
+
+# ---------------------------------------------------------------- disk space
+
+#: Bytes a finished job directory holds per particle-step, by simulator: the measure of
+#: space the disk-full message uses (``run`` stops on a full disk and says how much the
+#: jobs left need). Measured on the tiny test study (tests/tiny.py: 24 particles, ~18 000
+#: steps; LIGGGHTS 3.8.0 and YADE 2023.02a, no VTK); rated on the campaign's own finished
+#: jobs where there are some (:func:`disk_rates_from`), as the CPU rates are.
+DEFAULT_DISK_RATES: dict[str, float] = {"liggghts": 0.30, "yade": 0.17}
+
+
+def directory_bytes(directory: Path) -> int:
+    """Bytes of the files under ``directory`` (0 when it is missing)."""
+    total = 0
+    for p in Path(directory).rglob("*"):
+        try:
+            if p.is_file() and not p.is_symlink():
+                total += p.stat().st_size
+        except OSError:  # removed meanwhile (another writer)
+            pass
+    return total
+
+
+def disk_rates_from(job_dirs: Iterable[Path]) -> dict[str, float]:
+    """Median bytes per particle-step of the finished (ok) jobs among ``job_dirs``, by
+    simulator, over :data:`DEFAULT_DISK_RATES`."""
+    groups: dict[str, list[float]] = {}
+    for s in samples_of(job_dirs):
+        groups.setdefault(s.simulator, []).append(
+            directory_bytes(s.job_dir) / (s.n_steps * s.n_particles))
+    return {**DEFAULT_DISK_RATES, **{k: statistics.median(v) for k, v in groups.items()}}
+
+
+def disk_bytes(jobs: Sequence[Job], rates: dict[str, float] | None = None) -> dict[str, float]:
+    """Bytes each job's directory needs by the model: steps × particles × its simulator's
+    rate (job id -> bytes)."""
+    rates = {**DEFAULT_DISK_RATES, **(rates or {})}
+    return {j.job_id: j.n_steps * j.setup_particles * rates.get(j.simulator, 0.0)
+            for j in jobs}

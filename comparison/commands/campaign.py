@@ -6,9 +6,14 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from comparison.campaigns.claims import STALE_AFTER
 from comparison.commands.common import DEFAULT_TIMEOUT, STUDY_HELP, add_filters, load_jobs
 from comparison.config.errors import InputError
+
+if TYPE_CHECKING:
+    from comparison.campaigns.campaign import CampaignSummary
 from comparison.layout import RESULTS_FILE, SETUP_FILE
 
 #: Printed beside the yade-batch command of ``batch-table`` without ``--run``.
@@ -28,9 +33,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "run", help="run a study's jobs (skips finished ones), then collect",
         formatter_class=HelpFormatter,
         description="Prepare every selected job in DIR/<job_id>/, run those without a "
-        "results.json, write DIR/results.csv. Exit status: 0 when every selected job is ok, "
+        "results.json, write DIR/results.csv. Several runs may share DIR (other terminals, "
+        "SLURM array tasks, nodes on a shared file system): each job is claimed "
+        "(DIR/<job_id>/claim.json) before it runs, a job a live writer holds is skipped and "
+        "a gone writer's claim taken over (docs/campaigns-on-several-machines.md). "
+        "Exit status: 0 when every selected job is ok (or held by another live writer), "
         "1 when one failed (or --check found a mismatch), 3 when one is flagged unstable, "
-        "2 on bad input or a tampered job directory; --allow-failures keeps 1 and 3 at 0.")
+        "2 on bad input or a tampered job directory, 4 when the disk is full (the job and "
+        "path named, the job left not run); --allow-failures keeps 1 and 3 at 0.")
     p.add_argument("study", type=Path, help=STUDY_HELP)
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="campaign directory (created; one sub-directory per job)")
@@ -53,8 +63,22 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="afterwards reproduce N sampled finished jobs (exit 1 on a mismatch)")
     p.add_argument("--report", action="store_true", help="write the report afterwards")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--stale-after", type=float, default=STALE_AFTER, metavar="SECONDS",
+                   help="a claim whose heartbeat is older than this is taken over (its "
+                   "writer is gone); heartbeats come every tenth of it, at most every 30 s")
     add_filters(p)
     p.set_defaults(func=_run)
+
+    p = sub.add_parser("status", help="what a campaign directory holds: jobs done, failed, "
+                       "running (where, since when), stale and left", formatter_class=HelpFormatter,
+                       description="Read DIR (the --out of run) and list its jobs by state: "
+                       "done, failed, running (the claim's host and pid, since when, its "
+                       "last heartbeat), stale (a claim whose writer is gone: the next run "
+                       "takes it over) and left, with the modelled cost of the jobs left. "
+                       "Reads only; safe while runs write to DIR.")
+    p.add_argument("dir", type=Path, help="campaign directory (the --out of run)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    p.set_defaults(func=_status)
 
     p = sub.add_parser("run-job", help="run one prepared job directory in its simulator",
                        formatter_class=HelpFormatter,
@@ -112,7 +136,7 @@ def _run(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions
     from comparison.campaigns.aggregate import collect
     from comparison.campaigns.campaign import record_campaign, run_campaign
-    from comparison.commands.common import EXIT_FAILED, EXIT_OK, EXIT_UNSTABLE
+    from comparison.commands.common import EXIT_FAILED, EXIT_NO_SPACE, EXIT_OK, EXIT_UNSTABLE
     from comparison.jobs import prepare
 
     if args.jobs < 1 or args.threads < 1:
@@ -124,21 +148,36 @@ def _run(args: argparse.Namespace) -> int:
     if args.scheduler and args.executor != "dask":
         raise InputError("--scheduler is only used with --executor dask",
                          fix="add --executor dask, or drop --scheduler")
+    if not args.stale_after > 0:
+        raise InputError(f"--stale-after must be > 0 seconds (got {args.stale_after:g})")
     study, jobs = load_jobs(args)
     out = args.out.resolve()
     # verifies every existing job directory (TamperedJob, exit 2) before anything is written
     list(prepare(jobs, out))
     record_campaign(out, args.study, study)
+
+    def took_over(job_id: str, old: dict) -> None:
+        print(f"cohesion-study: warning: job {job_id}: took over the claim of {old.get('host')} "
+              f"pid {old.get('pid')} (writer {old.get('writer')}, since "
+              f"{old.get('started_utc')}): {old.get('reason')}", file=sys.stderr)
+
     summary = run_campaign(
         jobs, out, workers=args.jobs, executor=args.executor, scheduler=args.scheduler,
         options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk),
         retry_failed=args.retry_failed, progress=not args.no_progress,
+        stale_after=args.stale_after, on_takeover=took_over,
     )
     table = collect(out)
-    print(f"{args.out}: {summary.total} jobs, {summary.skipped} already finished, "
-          f"{summary.ran} run ({summary.ok} ok, {summary.failed} failed); "
-          f"table {args.out / 'results.csv'} ({len(table)} rows)")
-    failed, unstable = _outcomes(out, [j.job_id for j in jobs])
+    print(f"{args.out}: {summary_text(summary)}; table {args.out / 'results.csv'} "
+          f"({len(table)} rows)")
+    for job_id, claim in sorted(summary.held.items()):
+        print(f"  held by another writer: job {job_id}: {claim.get('host')} pid "
+              f"{claim.get('pid')} (writer {claim.get('writer')}) since "
+              f"{claim.get('started_utc')}")
+    # this writer answers for its own jobs: not those live writers hold or took from it
+    own = [j.job_id for j in jobs if j.job_id not in summary.held
+           and j.job_id not in summary.not_run and j.job_id not in summary.lost]
+    failed, unstable = _outcomes(out, own)
     for line in failed:
         print(f"cohesion-study: error: {line}", file=sys.stderr)
     for line in unstable:
@@ -148,6 +187,10 @@ def _run(args: argparse.Namespace) -> int:
         code = EXIT_FAILED
     elif unstable and not args.allow_failures:
         code = EXIT_UNSTABLE
+    if summary.not_run:
+        print(f"cohesion-study: error: {_disk_full_line(out, jobs, summary.not_run)}",
+              file=sys.stderr)
+        code = EXIT_NO_SPACE
     if args.check:
         code = _check(out, args.check) or code
     if args.report:
@@ -155,6 +198,40 @@ def _run(args: argparse.Namespace) -> int:
 
         print(f"report: {write_report(out)}")
     return code
+
+
+def summary_text(summary: CampaignSummary) -> str:
+    """``N jobs, S already finished, R run (O ok, F failed)`` and, where there were some,
+    the jobs other writers finished or hold, the claims taken over, the jobs not run."""
+    text = (f"{summary.total} jobs, {summary.skipped} already finished, {summary.ran} run "
+            f"({summary.ok} ok, {summary.failed} failed)")
+    extra = [(summary.elsewhere, "finished by other writers"),
+             (len(summary.held), "held by other writers (running)"),
+             (len(summary.taken_over), "claims taken over"),
+             (len(summary.lost), "claims lost while running"),
+             (len(summary.not_run), "not run (disk full)")]
+    return text + "".join(f", {n} {what}" for n, what in extra if n)
+
+
+def _disk_full_line(out: Path, jobs: list, not_run: dict[str, str]) -> str:
+    """The disk-full error: the job and path, and the space the jobs left need."""
+    from comparison.campaigns.campaign import disk_rates, job_status
+
+    first = sorted(not_run)[0]
+    for job_id, what in sorted(not_run.items()):
+        if not what.startswith("not started"):
+            first = job_id
+            break
+    left = [j for j in jobs if job_status(out / j.job_id) == "missing"]
+    need = sum(disk_rates(left, out).values())
+    import shutil
+
+    free = shutil.disk_usage(out).free
+    return (f"job {first}: no space left on the device writing {not_run[first]}; "
+            f"{len(not_run)} job(s) not run (recorded as not run, not failed); the "
+            f"{len(left)} job(s) left need about {need / 1e6:.1f} MB by the cost model "
+            f"(comparison/campaigns/cost.py), {free / 1e6:.1f} MB are free under {out} "
+            "(fix: free space there, then run the same command again)")
 
 
 def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
@@ -247,6 +324,24 @@ def _batch_table(args: argparse.Namespace) -> int:
             print(f"cohesion-study: error: job {d.name} failed: {res.get('failure_reason')}"
                   f"{log}", file=sys.stderr)
     return 0 if all(s == "ok" for s in statuses) else EXIT_FAILED
+
+
+def _status(args: argparse.Namespace) -> int:
+    import time
+
+    from comparison.campaigns.status import STATES, campaign_status, render
+
+    _need_dir(args.dir)
+    now = time.time()
+    states = campaign_status(args.dir)
+    if args.json:
+        json.dump({"dir": str(args.dir),
+                   "counts": {s: sum(j.state == s for j in states) for s in STATES},
+                   "jobs": [j.row(now) for j in states]}, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    print("\n".join(render(args.dir, states, now)))
+    return 0
 
 
 def _collect(args: argparse.Namespace) -> int:

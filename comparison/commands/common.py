@@ -16,6 +16,9 @@ EXIT_FAILED = 1
 EXIT_INPUT = 2
 #: Every job ran, but a result is flagged unstable (``results.json`` ``"stable": false``).
 EXIT_UNSTABLE = 3
+#: The disk (or a quota) is full: ``run`` names the job and the path it could not write,
+#: records the job as not run and says how much space the jobs left need.
+EXIT_NO_SPACE = 4
 #: Interrupted (Ctrl-C).
 EXIT_INTERRUPTED = 130
 #: stdout was closed early (``cohesion-study plan --json | head``): 128 + SIGPIPE.
