@@ -164,6 +164,12 @@ def gone(claim: Claim, now: float | None = None) -> str | None:
     return None
 
 
+def held_live(jobdir: Path) -> bool:
+    """Whether a live writer holds the job now (its files may be changing)."""
+    claim = read_claim(jobdir)
+    return claim is not None and gone(claim) is None
+
+
 def _publish(path: Path, claim: Claim) -> bool:
     """Create ``path`` holding ``claim`` unless it exists (link(2), module doc)."""
     tmp = path.with_name(f".{path.name}.{claim.token}.tmp")

@@ -145,6 +145,7 @@ def samples_of(job_dirs: Iterable[Path]) -> list[Sample]:
 
     A job run with ``threads`` > 1 counts ``wall_time × threads`` core-seconds.
     """
+    from comparison.campaigns.claims import held_live
     from comparison.integrity import (
         RESULTS_FILE,
         SETUP_FILE,
@@ -155,6 +156,8 @@ def samples_of(job_dirs: Iterable[Path]) -> list[Sample]:
     out = []
     for d in job_dirs:
         if not ((d / SETUP_FILE).is_file() and (d / RESULTS_FILE).is_file()):
+            continue
+        if held_live(d):  # being run again by a writer: its files may be changing
             continue
         setup = verify_inputs(d)
         res = verify_results(d)

@@ -236,11 +236,14 @@ def _disk_full_line(out: Path, jobs: list, not_run: dict[str, str]) -> str:
 
 def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
     """One line per failed and per unstable job among ``job_ids`` (results.json verified)."""
+    from comparison.campaigns.claims import held_live
     from comparison.integrity import verify_results
 
     failed, unstable = [], []
     for job_id in job_ids:
         jobdir = out / job_id
+        if held_live(jobdir):  # another writer runs it now (again): its answer, not ours
+            continue
         if not (jobdir / RESULTS_FILE).exists():
             failed.append(f"job {job_id} left no results.json")
             continue
