@@ -20,8 +20,10 @@ How the file system is used (no ``flock``, which NFS does not carry reliably):
   system and on NFS v2 and later (an NFS reply lost on the way back is detected
   by the temporary file's link count, as ``lockfile`` libraries do);
 * a heartbeat replaces the file with ``rename(2)`` (:func:`comparison.io.write_json_atomic`);
-* a takeover renames the stale claim away (``rename(2)`` succeeds for one writer
-  only), checks that it moved the claim it judged stale, then publishes its own;
+* a takeover is judged by one writer at a time: the one that creates the stale
+  claim's takeover marker (``link(2)`` again) removes the claim if it still is the one
+  it judged, then publishes its own claim like any writer (``link(2)``: if a new writer
+  got there first, that one holds the job);
 * times are wall-clock times of the writers' hosts: their clocks must agree to
   well within ``stale_after`` (NTP does), and host names must tell machines apart
   (containers sharing a host name must not share a pid namespace's numbers).
@@ -172,12 +174,18 @@ def held_live(jobdir: Path) -> bool:
 
 def _publish(path: Path, claim: Claim) -> bool:
     """Create ``path`` holding ``claim`` unless it exists (link(2), module doc)."""
-    tmp = path.with_name(f".{path.name}.{claim.token}.tmp")
+    return _create(path, json.dumps(claim.as_dict(), indent=2, sort_keys=True) + "\n",
+                   claim.token)
+
+
+def _create(path: Path, text: str, token: str) -> bool:
+    """Create ``path`` with ``text`` unless it exists: a private temporary file, then
+    ``link(2)``, which fails when ``path`` exists."""
+    tmp = path.with_name(f".{path.name}.{token}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(claim.as_dict(), fh, indent=2, sort_keys=True)
-            fh.write("\n")
+            fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
         try:
@@ -193,28 +201,29 @@ def _publish(path: Path, claim: Claim) -> bool:
         tmp.unlink(missing_ok=True)
 
 
-def _take_away(path: Path, stale: Claim, token: str) -> bool:
-    """Move the stale claim out of the way; False when that was not the claim judged."""
-    moved = path.with_name(f".{path.name}.{token}.stale")
-    try:
-        os.rename(path, moved)
-    except FileNotFoundError:  # removed or taken meanwhile: publishing decides
-        return True
-    try:
-        text = moved.read_text()
+def _take_over(path: Path, stale: Claim, token: str) -> bool:
+    """Remove a stale claim, as the one writer that won its takeover marker.
+
+    The marker (``.claim.json.<stale token>.takeover``, created exclusively) lets one
+    writer at a time judge that claim; it removes the claim only if it still is the one
+    judged stale. A marker older than the claim's limit (its taker died) is removed.
+    """
+    marker = path.with_name(f".{path.name}.{stale.token or 'unreadable'}.takeover")
+    if not _create(marker, f"{socket.gethostname()} {os.getpid()}\n", token):
         try:
-            was = json.loads(text).get("token", "")
-        except (json.JSONDecodeError, AttributeError):
-            was = ""
-        if was == stale.token:
-            return True
-        try:  # a fresh claim published meanwhile: put it back, unless one is there again
-            os.link(moved, path)
-        except FileExistsError:
+            if time.time() - marker.stat().st_mtime > stale.stale_after:
+                marker.unlink(missing_ok=True)
+        except FileNotFoundError:
             pass
         return False
+    try:
+        current = read_claim(path.parent)
+        if current is None or current.token != stale.token:
+            return False
+        path.unlink(missing_ok=True)
+        return True
     finally:
-        moved.unlink(missing_ok=True)
+        marker.unlink(missing_ok=True)
 
 
 class Holder:
@@ -269,10 +278,12 @@ class Holder:
 
 def try_claim(jobdir: Path, writer: str, stale_after: float = STALE_AFTER) -> Holder | Claim:
     """Claim a job: a :class:`Holder` when this process got it, else the live claim
-    that holds it. A stale claim is taken over (the new claim's ``took_over``)."""
+    that holds it (or the stale one another writer is taking over right now). A stale
+    claim is taken over: the new claim's ``took_over`` is the old one, with the reason."""
     path = claim_path(jobdir)
     took_over: dict[str, Any] | None = None
-    for _ in range(5):
+    other: Claim | None = None
+    for _ in range(50):
         now = time.time()
         claim = Claim(uuid.uuid4().hex, Path(jobdir).name, socket.gethostname(), os.getpid(),
                       writer, now, now, float(stale_after), _process_start(os.getpid()),
@@ -285,11 +296,13 @@ def try_claim(jobdir: Path, writer: str, stale_after: float = STALE_AFTER) -> Ho
         reason = gone(other)
         if reason is None:
             return other
-        if _take_away(path, other, claim.token):
+        if _take_over(path, other, claim.token):
             took_over = {**other.as_dict(), "reason": reason}
-    other = read_claim(jobdir)
+        else:
+            time.sleep(0.02)  # another writer is taking the same claim over
+    other = read_claim(jobdir) or other
     if other is None:
-        raise ClaimLost(f"job {Path(jobdir).name}: could not claim it in 5 attempts")
+        raise ClaimLost(f"job {Path(jobdir).name}: could not claim it in 50 attempts")
     return other
 
 
