@@ -284,6 +284,8 @@ def run_campaign(
             claim = claims.read_claim(d)
             if claim is None or claims.gone(claim) is not None:
                 retry.append(d)
+            else:  # held still, maybe by another writer now (one that took it over)
+                held[name] = claim.as_dict()
         return retry
 
     def stop() -> bool:
