@@ -272,10 +272,10 @@ def test_run_starts_longest_first_and_counts_modelled_cost(tiny_jobs, tmp_path, 
     started: list[str] = []
     bars: list[_Bar] = []
 
-    def fake_run(todo, workers, options, done):
+    def fake_run(todo, workers, task, done, again, stop):
         for d in todo:
             started.append(d.name)
-            done(str(d), "ok")
+            done(campaign.Outcome(str(d), "ok"))
 
     def fake_progress(total, n_jobs, enabled):
         bars.append(_Bar(total, n_jobs, enabled))
@@ -306,7 +306,7 @@ def test_run_rates_its_jobs_on_the_campaigns_finished_ones(tiny_jobs, tmp_path, 
     _finish(dirs[17, "linear", "liggghts"], "liggghts", "linear", 24 * 1000 * 1e-3, 1000)
     started: list[str] = []
     monkeypatch.setattr(campaign, "_run_local",
-                        lambda todo, workers, options, done: started.extend(d.name for d in todo))
+                        lambda todo, workers, *rest: started.extend(d.name for d in todo))
     summary = campaign.run_campaign(tiny_jobs, out, progress=False)
     assert summary.skipped == 1 and len(started) == 11
     sims = [{j.job_id: j for j in tiny_jobs}[name].simulator for name in started]
@@ -319,3 +319,20 @@ def test_remaining_cost_counts_each_settling_run_still_due_once():
     assert model.remaining(["a", "b"]) == 8.0  # 1 + 2 + the bed they share, once
     assert model.remaining(["c"]) == 4.0  # its bed is settled already
     assert model.remaining([]) == 0.0
+
+
+def test_disk_space_a_job_needs_is_steps_times_particles_times_its_rate(tiny_jobs, tmp_path):
+    """The figure the disk-full message gives: defaults, or the campaign's finished jobs."""
+    job = tiny_jobs[0]
+    need = cost.disk_bytes([job])[job.job_id]
+    assert need == pytest.approx(job.n_steps * job.setup_particles
+                                 * cost.DEFAULT_DISK_RATES[job.simulator])
+    out = tmp_path / "campaign"
+    dirs = {j.job_id: d for j, d, _ in prepare(tiny_jobs, out)}
+    done = next(j for j in tiny_jobs if j.simulator == "liggghts")
+    _finish(dirs[done.job_id], "liggghts", done.law, 1.0, 1000)
+    rates = cost.disk_rates_from(dirs.values())
+    size = cost.directory_bytes(dirs[done.job_id])
+    assert size > 0
+    assert rates["liggghts"] == pytest.approx(size / (1000 * done.setup_particles))
+    assert rates["yade"] == cost.DEFAULT_DISK_RATES["yade"]  # no finished YADE job
