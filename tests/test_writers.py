@@ -57,8 +57,8 @@ def parse_summary(stdout: str) -> dict[str, int]:
 class Writers:
     """`cohesion-study run` processes on one study and --out, each in its own session."""
 
-    def __init__(self, tmp: Path, select: list[str]) -> None:
-        self.tmp, self.study, self.out = tmp, tiny_study(tmp), tmp / "out"
+    def __init__(self, tmp: Path, select: list[str], extra: list | None = None) -> None:
+        self.tmp, self.study, self.out = tmp, tiny_study(tmp, extra), tmp / "out"
         self.starts = tmp / "starts.txt"
         wrapper = tmp / "liggghts"
         wrapper.write_text(WRAPPER)
@@ -164,6 +164,31 @@ def test_four_writers_split_the_campaign_and_a_killed_one_is_taken_over(tmp_path
     done = subprocess.run([sys.executable, "-m", "comparison", "status", str(w.out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert "12 jobs: 12 done, 0 failed, 0 running, 0 stale, 0 left" in done.stdout
+
+
+@pytest.mark.liggghts
+def test_two_writers_settle_each_shared_bed_once(tmp_path):
+    """With `creation: shared` the jobs of one bed wait for the writer settling it (the
+    bed's claim): two runs started at once settle each of the 6 beds once and compact
+    each of the 12 jobs once."""
+    w = Writers(tmp_path, ["--simulator", "liggghts"],
+                [("creation: per-simulator", "creation: shared")])
+    try:
+        procs = [w.start(), w.start()]
+        ends = [w.finish(p, 240) for p in procs]
+    finally:
+        w.kill_all()
+    for rc, stdout, stderr in ends:
+        assert rc == 0, stdout + stderr
+    assert sum(parse_summary(stdout)["ran"] for _, stdout, _ in ends) == 12
+    runs = Counter(Path(line).relative_to(w.out.resolve()).parts[:2]
+                   for line in w.starts.read_text().split())
+    beds = {k: n for k, n in runs.items() if k[0] == "_settled"}
+    jobs = {k: n for k, n in runs.items() if k[0] != "_settled"}
+    assert len(beds) == 6 and set(beds.values()) == {1}, beds
+    assert len(jobs) == 12 and set(jobs.values()) == {1}, jobs
+    assert all(verify_results(p.parent)["status"] == "ok" for p in w.results())
+    assert not [p for p in w.out.rglob(f"*{CLAIM_FILE}*")]
 
 
 @pytest.mark.liggghts

@@ -22,6 +22,7 @@ failing simulation, so one job cannot take others down.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import fcntl
@@ -32,11 +33,12 @@ import shutil
 import socket
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
+from comparison.campaigns.claims import STALE_AFTER
 from comparison.config.errors import InputError, SimulationFailed
 from comparison.config.sections import spec_process
 from comparison.formats import Mode
@@ -67,6 +69,8 @@ class RunOptions:
     vtk: bool = False
     mode: Mode = "full"
     initial_state: Path | None = None
+    #: Seconds without a heartbeat after which a claim on a shared bed is taken over.
+    stale_after: float = STALE_AFTER
 
 
 @runtime_checkable
@@ -257,13 +261,34 @@ def settle_key(setup: dict[str, Any]) -> str:
     return content_id(settle_spec(setup, spec_process(setup["spec"])["settle_simulator"]))
 
 
+@contextlib.contextmanager
+def _bed_claim(settle_dir: Path, options: RunOptions) -> Iterator[None]:
+    """Hold the shared bed's claim, waiting (up to the job's timeout) while a live writer
+    settles it; a gone writer's claim is taken over."""
+    from comparison.campaigns import claims
+
+    deadline = time.monotonic() + options.timeout
+    while True:
+        got = claims.try_claim(settle_dir, claims.this_writer(), options.stale_after)
+        if isinstance(got, claims.Holder):
+            break
+        if time.monotonic() > deadline:
+            raise SimulationFailed(f"settling: the bed {settle_dir} has been held by "
+                                   f"{got.describe()} for over {options.timeout:g} s")
+        time.sleep(1.0)  # another writer settles this bed: its result is ours then
+    with got:
+        yield
+
+
 def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator: str,
                options: RunOptions) -> tuple[Path, float]:
     """Settle the job's bed in ``settle_dir`` (once, under a lock); returns the state file."""
     settle_dir.mkdir(parents=True, exist_ok=True)
     state = settle_dir / results.RAW_DIR / SETTLED_FILE
     status_file = settle_dir / SETTLE_STATUS_FILE
-    with open(settle_dir / ".lock", "w") as lock:
+    # a claim (comparison.campaigns.claims) keeps writers on other hosts off the bed, where
+    # flock may not reach (NFS); the flock beside it serialises this host's processes
+    with _bed_claim(settle_dir, options), open(settle_dir / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if status_file.exists():
             status = json.loads(status_file.read_text())

@@ -163,7 +163,8 @@ def _run(args: argparse.Namespace) -> int:
 
     summary = run_campaign(
         jobs, out, workers=args.jobs, executor=args.executor, scheduler=args.scheduler,
-        options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk),
+        options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk,
+                           stale_after=args.stale_after),
         retry_failed=args.retry_failed, progress=not args.no_progress,
         stale_after=args.stale_after, on_takeover=took_over,
     )

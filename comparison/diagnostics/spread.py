@@ -36,7 +36,7 @@ from comparison import backends
 from comparison.backends import load_setup, run_job
 from comparison.config.errors import InputError
 from comparison.io import finite, write_json_atomic, write_text_atomic
-from comparison.layout import INPUT_FILES, RESULTS_FILE, SETTLED_FILE, SETUP_FILE
+from comparison.layout import CLAIM_FILE, INPUT_FILES, RESULTS_FILE, SETTLED_FILE, SETUP_FILE
 from comparison.measure import results
 
 SPREAD_DIR = "_spread"
@@ -195,7 +195,7 @@ def _prepare(jobdir: Path, setup: dict[str, Any], settle_dir: Path, state: pd.Da
         target = copy / settle_dir.name
     if target.exists():
         shutil.rmtree(target)
-    shutil.copytree(settle_dir, target, ignore=shutil.ignore_patterns(".lock"))
+    shutil.copytree(settle_dir, target, ignore=shutil.ignore_patterns(".lock", CLAIM_FILE))
     settled = target / results.RAW_DIR / SETTLED_FILE
     write_text_atomic(settled, state.to_csv(index=False, float_format="%.17g"))
     return copy
