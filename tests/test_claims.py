@@ -211,3 +211,22 @@ def test_status_of_a_missing_directory_is_bad_input(tmp_path):
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "not a directory" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_without_hard_links_the_claim_is_created_exclusively(tmp_path, monkeypatch):
+    """A file system that refuses link(2) (some FUSE, SMB mounts): O_EXCL instead."""
+    def no_link(src, dst):
+        raise PermissionError(1, "Operation not permitted", str(src))
+
+    monkeypatch.setattr(os, "link", no_link)
+    job = tmp_path / "job"
+    job.mkdir()
+    first = claims.try_claim(job, "me:1")
+    assert isinstance(first, claims.Holder)
+    assert json.loads((job / CLAIM_FILE).read_text())["token"] == first.claim.token
+    assert isinstance(claims.try_claim(job, "me:2"), claims.Claim)
+    first.release()
+    assert sorted(p.name for p in job.iterdir()) == []
+    # an empty claim (a writer between create and write) is live, not taken over
+    (job / CLAIM_FILE).write_text("")
+    assert claims.gone(claims.read_claim(job)) is None

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import errno
 import json
 import os
 import socket
@@ -192,13 +193,33 @@ def _create(path: Path, text: str, token: str) -> bool:
             os.link(tmp, path)
         except FileExistsError:
             return False
-        except OSError:
+        except OSError as err:
             if os.stat(tmp).st_nlink == 2:  # NFS: the link was made, its reply was lost
                 return True
-            raise
+            if err.errno not in NO_HARD_LINKS:
+                raise
+            return _create_exclusive(path, text)
         return True
     finally:
         tmp.unlink(missing_ok=True)
+
+
+#: link(2) errors of a file system without hard links (some FUSE and SMB mounts).
+NO_HARD_LINKS = (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK)
+
+
+def _create_exclusive(path: Path, text: str) -> bool:
+    """Without hard links: ``O_CREAT | O_EXCL``, then the content. A reader that comes in
+    between reads no claim in the file, which counts as live until the default limit."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    return True
 
 
 def _take_over(path: Path, stale: Claim, token: str) -> bool:
