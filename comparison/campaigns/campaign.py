@@ -147,7 +147,13 @@ def _run_one(jobdir: str, options: RunOptions, writer: str = "",
     as ``prepare`` left it.
     """
     d = Path(jobdir)
-    got = claims.try_claim(d, writer or claims.this_writer(), stale_after)
+    try:
+        got = claims.try_claim(d, writer or claims.this_writer(), stale_after)
+    except OSError as err:
+        if err.errno not in DISK_FULL_ERRNOS:
+            raise
+        return Outcome(jobdir, "nospace", path=str(err.filename or d),
+                       reason=err.strerror or str(err))
     if isinstance(got, claims.Claim):
         return Outcome(jobdir, "held", claim=got.as_dict())
     with got:

@@ -135,7 +135,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from comparison.backends import RunOptions
     from comparison.campaigns.aggregate import collect
-    from comparison.campaigns.campaign import record_campaign, run_campaign
+    from comparison.campaigns.campaign import DISK_FULL_ERRNOS, record_campaign, run_campaign
     from comparison.commands.common import EXIT_FAILED, EXIT_NO_SPACE, EXIT_OK, EXIT_UNSTABLE
     from comparison.jobs import prepare
 
@@ -168,9 +168,13 @@ def _run(args: argparse.Namespace) -> int:
         retry_failed=args.retry_failed, progress=not args.no_progress,
         stale_after=args.stale_after, on_takeover=took_over,
     )
-    table = collect(out)
-    print(f"{args.out}: {summary_text(summary)}; table {args.out / 'results.csv'} "
-          f"({len(table)} rows)")
+    try:
+        table = f"table {args.out / 'results.csv'} ({len(collect(out))} rows)"
+    except OSError as err:
+        if not (summary.not_run and err.errno in DISK_FULL_ERRNOS):
+            raise
+        table = "no table (the disk is full)"
+    print(f"{args.out}: {summary_text(summary)}; {table}")
     for job_id, claim in sorted(summary.held.items()):
         print(f"  held by another writer: job {job_id}: {claim.get('host')} pid "
               f"{claim.get('pid')} (writer {claim.get('writer')}) since "
@@ -231,7 +235,7 @@ def _disk_full_line(out: Path, jobs: list, not_run: dict[str, str]) -> str:
     return (f"job {first}: no space left on the device writing {not_run[first]}; "
             f"{len(not_run)} job(s) not run (recorded as not run, not failed); the "
             f"{len(left)} job(s) left need about {need / 1e6:.1f} MB by the cost model "
-            f"(comparison/campaigns/cost.py), {free / 1e6:.1f} MB are free under {out} "
+            f"(comparison/campaigns/cost.py), {free / 1e6:.2f} MB are free under {out} "
             "(fix: free space there, then run the same command again)")
 
 
