@@ -221,6 +221,27 @@ def test_a_later_run_takes_over_a_dead_writers_claim(tmp_path):
 
 
 @pytest.mark.liggghts
+def test_sigterm_releases_the_claims_of_a_run(tmp_path):
+    """`scancel` or a preemption (SIGTERM to every process of the run): the run stops as on
+    Ctrl-C and leaves no claim, so others need not wait for its heartbeat to go stale."""
+    w = Writers(tmp_path, ["--simulator", "liggghts", "--setup", "17", "--law", "linear"])
+    hang = tmp_path / "hung-in"
+    try:
+        proc = w.start(hang=hang)
+        wait_for(hang.exists, 120, "the run to start a job")
+        jobdir = Path(hang.read_text().strip())
+        assert (jobdir / CLAIM_FILE).exists()
+        os.killpg(proc.pid, signal.SIGTERM)
+        rc, _, stderr = w.finish(proc, 60)
+    finally:
+        w.kill_all()
+    assert rc == 130 and "cohesion-study: interrupted" in stderr, stderr
+    assert "Traceback" not in stderr
+    assert not [p for p in w.out.rglob(f"*{CLAIM_FILE}*")]
+    assert not (jobdir / RESULTS_FILE).exists()
+
+
+@pytest.mark.liggghts
 def test_full_disk_names_the_job_and_path_and_leaves_it_not_run(tmp_path, monkeypatch, capsys):
     """The record of a real LIGGGHTS job cannot be written (ENOSPC, raised on purpose in
     the pool's forked workers): exit 4, one line naming the job, the path and the space

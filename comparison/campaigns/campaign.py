@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import shutil
 import sys
 from collections.abc import Callable, Iterable
@@ -146,7 +147,19 @@ def _run_one(jobdir: str, options: RunOptions, writer: str = "",
     space than that, or could not write, was not run, and its directory is put back
     as ``prepare`` left it.
     """
-    d = Path(jobdir)
+    try:
+        return _claimed_run(Path(jobdir), options, writer, stale_after, seen, room)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (`run` makes it one): the job's claim
+        import multiprocessing  # is released by now; a worker process takes no next job
+
+        if multiprocessing.parent_process() is not None:
+            os._exit(130)
+        raise
+
+
+def _claimed_run(d: Path, options: RunOptions, writer: str, stale_after: float,
+                 seen: str | None, room: float) -> Outcome:
+    jobdir = str(d)
     try:
         got = claims.try_claim(d, writer or claims.this_writer(), stale_after)
     except OSError as err:
@@ -412,8 +425,7 @@ def _run_local(todo: list[Path], workers: int, task: Callable[[Path], tuple[Any,
                         futures[fut] = d
                         remaining.add(fut)
         except BaseException:
-            for fut in futures:
-                fut.cancel()
+            pool.shutdown(wait=False, cancel_futures=True)
             raise
 
 

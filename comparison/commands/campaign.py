@@ -161,6 +161,7 @@ def _run(args: argparse.Namespace) -> int:
               f"pid {old.get('pid')} (writer {old.get('writer')}, since "
               f"{old.get('started_utc')}): {old.get('reason')}", file=sys.stderr)
 
+    _terminate_as_interrupt()
     summary = run_campaign(
         jobs, out, workers=args.jobs, executor=args.executor, scheduler=args.scheduler,
         options=RunOptions(timeout=args.timeout, threads=args.threads, vtk=args.vtk,
@@ -203,6 +204,18 @@ def _run(args: argparse.Namespace) -> int:
 
         print(f"report: {write_report(out)}")
     return code
+
+
+def _terminate_as_interrupt() -> None:
+    """SIGTERM (``scancel``, a SLURM preemption, ``kill``) ends the run as Ctrl-C does: the
+    pool's workers (which inherit the handler) stop their simulators and remove their
+    claims, so other writers take the jobs over at once rather than after --stale-after."""
+    import signal
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, interrupt)
 
 
 def summary_text(summary: CampaignSummary) -> str:
