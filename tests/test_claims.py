@@ -230,3 +230,14 @@ def test_without_hard_links_the_claim_is_created_exclusively(tmp_path, monkeypat
     # an empty claim (a writer between create and write) is live, not taken over
     (job / CLAIM_FILE).write_text("")
     assert claims.gone(claims.read_claim(job)) is None
+
+
+def test_a_stale_after_that_is_not_positive_is_bad_input(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "comparison", "run",
+                          str(ROOT / "configs" / "demo.yaml"), "--out", str(tmp_path / "out"),
+                          "--stale-after", "0"], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2
+    assert res.stderr.strip() == ("cohesion-study: error: --stale-after must be > 0 seconds "
+                                  "(got 0)")
+    assert not (tmp_path / "out").exists()
