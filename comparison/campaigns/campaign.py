@@ -6,6 +6,14 @@ at the very end: a job is finished exactly when that file exists. Killing the
 campaign at any moment therefore loses nothing finished, and the next ``run``
 continues with the jobs that have no results yet.
 
+Several campaigns may share a directory (terminals, SLURM array tasks, nodes on one
+file system, a pool beside a Dask run): a worker claims each job before it runs it
+(:mod:`comparison.campaigns.claims`), skips a job a live writer holds, takes over the
+claim of a writer that is gone, and leaves a job another writer finished meanwhile;
+the summary says which (docs/campaigns-on-several-machines.md). A job that cannot be
+written for a full disk is left not run, its directory as prepared, and no further job
+starts.
+
 Executors: ``local`` (a process pool on this machine, ``--jobs N`` workers)
 and ``dask`` (a Dask distributed scheduler at ``--scheduler ADDRESS``, or a
 LocalCluster of ``--jobs`` workers when no address is given). Each job is one
