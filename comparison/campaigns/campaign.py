@@ -249,7 +249,7 @@ def run_campaign(
     todo = pending(dirs, retry_failed)
     seen = {d.name: fingerprint(d) for d in todo}
     model = modelled_costs(jobs, out)
-    room = disk_rates(jobs, out)
+    room = disk_needs(jobs, out)
     # longest first (by the cost model), so parallel workers finish together; ties by id
     rank = {name: i for i, name in
             enumerate(cost.longest_first({d.name: model.jobs[d.name] for d in todo}))}
@@ -283,9 +283,7 @@ def run_campaign(
         if outcome.status == "lost":
             lost[name] = outcome.reason or ""
             return
-        key_ = "ok" if outcome.status == "ok" else \
-            "elsewhere" if outcome.status == "elsewhere" else "failed"
-        counts[key_] += 1
+        counts[outcome.status if outcome.status in counts else "failed"] += 1
         step = model.jobs[name]
         key = model.settle_of.get(name)
         if key in model.settles and key not in settled:  # its bed is settled by now
@@ -337,7 +335,7 @@ def run_campaign(
                            not_run, lost)
 
 
-def disk_rates(jobs: list[Job], out: Path) -> dict[str, float]:
+def disk_needs(jobs: list[Job], out: Path) -> dict[str, float]:
     """Bytes each of ``jobs`` needs in ``out`` by the cost model (:func:`cost.disk_bytes`)."""
     return cost.disk_bytes(jobs, cost.disk_rates_from(out / j.job_id for j in jobs))
 

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from comparison.campaigns.claims import STALE_AFTER
 from comparison.commands.common import DEFAULT_TIMEOUT, STUDY_HELP, add_filters, load_jobs
@@ -156,7 +156,7 @@ def _run(args: argparse.Namespace) -> int:
     list(prepare(jobs, out))
     record_campaign(out, args.study, study)
 
-    def took_over(job_id: str, old: dict) -> None:
+    def took_over(job_id: str, old: dict[str, Any]) -> None:
         print(f"cohesion-study: warning: job {job_id}: took over the claim of {old.get('host')} "
               f"pid {old.get('pid')} (writer {old.get('writer')}, since "
               f"{old.get('started_utc')}): {old.get('reason')}", file=sys.stderr)
@@ -231,9 +231,11 @@ def summary_text(summary: CampaignSummary) -> str:
     return text + "".join(f", {n} {what}" for n, what in extra if n)
 
 
-def _disk_full_line(out: Path, jobs: list, not_run: dict[str, str]) -> str:
+def _disk_full_line(out: Path, jobs: list[Any], not_run: dict[str, str]) -> str:
     """The disk-full error: the job and path, and the space the jobs left need."""
-    from comparison.campaigns.campaign import disk_rates, job_status
+    import shutil
+
+    from comparison.campaigns.campaign import disk_needs, job_status
 
     first = sorted(not_run)[0]
     for job_id, what in sorted(not_run.items()):
@@ -241,9 +243,7 @@ def _disk_full_line(out: Path, jobs: list, not_run: dict[str, str]) -> str:
             first = job_id
             break
     left = [j for j in jobs if job_status(out / j.job_id) == "missing"]
-    need = sum(disk_rates(left, out).values())
-    import shutil
-
+    need = sum(disk_needs(left, out).values())
     free = shutil.disk_usage(out).free
     return (f"job {first}: no space left on the device writing {not_run[first]}; "
             f"{len(not_run)} job(s) not run (recorded as not run, not failed); the "
