@@ -204,8 +204,11 @@ def git_commit() -> str | None:
                               capture_output=True, text=True, timeout=10)
         if head.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "-C", str(PACKAGE_PARENT), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
+        # --no-optional-locks: concurrent writers (and a status killed by the timeout)
+        # must not take, or leave behind, the checkout's index.lock
+        dirty = subprocess.run(["git", "--no-optional-locks", "-C", str(PACKAGE_PARENT),
+                                "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True,
                                timeout=10)
         return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
