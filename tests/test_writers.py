@@ -104,8 +104,11 @@ class Writers:
 @pytest.mark.liggghts
 def test_four_writers_split_the_campaign_and_a_killed_one_is_taken_over(tmp_path):
     """Three local `run`s and one Dask `run` on the 12 LIGGGHTS jobs of the tiny study; the
-    first is SIGKILLed while it holds a job. Every job runs exactly once (the killed
-    attempt aside), every record is valid, the summaries account for every job."""
+    first is SIGKILLed while it holds a job, and a later run follows. Every job runs
+    exactly once (the killed attempt aside), every record is valid, the summaries account
+    for every job, and the killed writer's claim is taken over once: by one of the three
+    (when it looks at the jobs it skipped again) or, had they all ended first, by the
+    later run."""
     w = Writers(tmp_path, ["--simulator", "liggghts"])
     hang = tmp_path / "hung-in"
     try:
@@ -142,7 +145,7 @@ def test_four_writers_split_the_campaign_and_a_killed_one_is_taken_over(tmp_path
         assert s["skipped"] + s["ran"] + s["elsewhere"] + s["held"] == 12, s
         assert s["failed"] == 0
     assert sum(s["ran"] for s in summaries) == 12, summaries  # together: each job once
-    assert summaries[-1]["skipped"] == 12  # the later run found it finished
+    assert summaries[-1]["held"] == 0  # the later run leaves nothing behind
     # the hung job's claim was taken over, once, and that is said
     warnings = [line for _, _, stderr in ends for line in stderr.splitlines()
                 if "took over the claim" in line]
