@@ -241,3 +241,25 @@ def test_a_stale_after_that_is_not_positive_is_bad_input(tmp_path):
     assert res.stderr.strip() == ("cohesion-study: error: --stale-after must be > 0 seconds "
                                   "(got 0)")
     assert not (tmp_path / "out").exists()
+
+
+def test_run_job_refuses_a_job_a_live_writer_holds(tmp_path):
+    """`run-job` claims its job as `run` does: held by a live writer, it is not run (no
+    simulator starts: this test has no simulator marker)."""
+    from tiny import tiny_study
+
+    from comparison import jobs as J
+    from comparison.config.study import load_study
+
+    study = tiny_study(tmp_path)
+    sel = J.select(J.expand(load_study(study)), simulator=["liggghts"], setup=[17],
+                   law=["linear"], seed=[1])
+    ((_, jobdir, _),) = list(J.prepare(sel, tmp_path / "out"))
+    write_claim(jobdir, host=socket.gethostname(), pid=os.getpid(), writer="vm:1")
+    res = subprocess.run([sys.executable, "-m", "comparison", "run-job", str(jobdir)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 1, res.stdout + res.stderr
+    assert f"job {jobdir.name} is being run by {socket.gethostname()} pid {os.getpid()}" \
+        in res.stderr and "Traceback" not in res.stderr
+    assert not (jobdir / RESULTS_FILE).exists()
+    assert json.loads((jobdir / CLAIM_FILE).read_text())["token"] == "old"  # left alone

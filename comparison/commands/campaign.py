@@ -83,7 +83,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run-job", help="run one prepared job directory in its simulator",
                        formatter_class=HelpFormatter,
                        description="Run one prepared job (verified against its id first) and "
-                       "write JOBDIR/results.json; exit 1 when the job failed.")
+                       "write JOBDIR/results.json; exit 1 when the job failed, or when a live "
+                       "writer (a `run` on its directory) holds the job's claim.")
     p.add_argument("jobdir", type=Path, help="a prepared job directory, DIR/<job_id>")
     p.add_argument("--threads", type=int, default=1, help="OpenMP threads (YADE jobs)")
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="SECONDS",
@@ -294,10 +295,18 @@ def _run_job(args: argparse.Namespace) -> int:
 
     if args.threads < 1 or args.timeout <= 0:
         raise InputError("--threads must be >= 1 and --timeout > 0")
+    from comparison.campaigns import claims
+
     jobdir = args.jobdir.resolve()
     verify_inputs(jobdir)
-    res = run_job(jobdir, RunOptions(timeout=args.timeout, threads=args.threads,
-                                     vtk=args.vtk))
+    got = claims.try_claim(jobdir, claims.this_writer())  # as `run` does, beside its writers
+    if isinstance(got, claims.Claim):
+        print(f"cohesion-study: error: job {jobdir.name} is being run by {got.describe()}: "
+              f"not run twice (see `cohesion-study status {jobdir.parent}`)", file=sys.stderr)
+        return EXIT_FAILED
+    with got:
+        res = run_job(jobdir, RunOptions(timeout=args.timeout, threads=args.threads,
+                                         vtk=args.vtk), before_write=got.check)
     json.dump({k: res.get(k) for k in ("status", "failure_reason", "max_punch_force",
                                        "eliminated_contacts_percent", "porosity_initial",
                                        "porosity_final", "wall_time", "n_steps")},
