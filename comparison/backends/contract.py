@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
+from comparison.campaigns.claims import STALE_AFTER
 from comparison.config.errors import InputError
 from comparison.formats import Mode
 from comparison.layout import SETUP_FILE
@@ -46,6 +47,8 @@ class RunOptions:
     vtk: bool = False
     mode: Mode = "full"
     initial_state: Path | None = None
+    #: Seconds without a heartbeat after which a claim on a shared bed is taken over.
+    stale_after: float = STALE_AFTER
 
 
 @runtime_checkable

@@ -15,6 +15,7 @@ import shutil
 import socket
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -43,8 +44,12 @@ def check_escapes(jobdir: Path, setup: dict[str, Any]) -> None:
         )
 
 
-def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
+def run_job(jobdir: Path, options: RunOptions | None = None,
+            before_write: Callable[[], None] | None = None) -> dict[str, Any]:
     """Run one prepared job; always leaves a results.json and returns it.
+
+    ``before_write`` is called just before results.json is written; it may raise to
+    keep the record from being written (a campaign whose claim on the job was lost).
 
     The creation protocol of the job's process decides how the bed is settled:
     ``per-simulator`` with ``settling_cohesion`` runs the whole process in one
@@ -84,6 +89,8 @@ def run_job(jobdir: Path, options: RunOptions | None = None) -> dict[str, Any]:
                 if res.get(k) is None})
     from comparison.integrity import write_results
 
+    if before_write is not None:
+        before_write()
     write_results(jobdir, res)  # sealed: reproduce and run check its digest
     return res
 
@@ -116,9 +123,11 @@ def git_commit() -> str | None:
                               capture_output=True, text=True, timeout=10)
         if head.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "-C", str(PACKAGE_PARENT), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=10)
+        # --no-optional-locks: concurrent writers (and a status killed by the timeout)
+        # must not take, or leave behind, the checkout's index.lock
+        dirty = subprocess.run(["git", "--no-optional-locks", "-C", str(PACKAGE_PARENT),
+                                "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
         return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return None
