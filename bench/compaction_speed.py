@@ -108,13 +108,13 @@ def print_breakdown(rows: dict[str, dict[str, Any]]) -> None:
     print("engine, the callback [cohesion_before + cohesion] split into bulk reads,")
     print("per-contact reads/writes, numpy and addF/addT; LIGGGHTS: its own timing table)")
     for law, r in rows.items():
-        for column in ("liggghts", "yade"):
+        for column in ("liggghts", "yade", "yade_plain"):
             b = r.get(column, {}).get("breakdown")
             if not b:
                 continue
             total = sum(b["parts"].values()) or 1.0
             parts = "  ".join(f"{k} {100 * v / total:.0f}%" for k, v in b["parts"].items())
-            print(f"{law:8s} {column:9s} {parts}")
+            print(f"{law:8s} {column:10s} {parts}")
             split = b.get("callback_split")
             if split:
                 cb = sum(split.values()) or 1.0
