@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -27,9 +29,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from comparison import simulators
-from comparison.diagnostics.frozen.runs import YADE_SCRIPT
-from comparison.diagnostics.frozen.state import (
+ROOT = Path(__file__).resolve().parent.parent
+
+from comparison import simulators  # noqa: E402
+from comparison.diagnostics.frozen.state import (  # noqa: E402
     SNAPSHOT_GAPS,
     frozen_state,
     snapshot_state,
@@ -37,27 +40,55 @@ from comparison.diagnostics.frozen.state import (
 )
 
 
+def env_of(root: Path) -> dict[str, str]:
+    """YADE's environment with checkout ``root``'s package first on ``PYTHONPATH`` (``yade
+    -L comparison.yade.loopback`` imports the package before any script runs)."""
+    env = simulators.simulator_env("yade")
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env["PYTHONPATH"]])
+    return env
+
+
+def package_of(root: Path, work: Path) -> str:
+    """Where the ``comparison`` package YADE imports with :func:`env_of` ``root`` lives."""
+    work.mkdir(parents=True, exist_ok=True)
+    probe = work / "probe.py"
+    probe.write_text("import comparison, sys\nprint('PKG', comparison.__file__)\nsys.exit(0)\n")
+    cmd = [simulators.executable("yade"), "-n", *simulators.YADE_LOOPBACK_ARGS, "-x", str(probe)]
+    out = subprocess.run(cmd, cwd=work, env=env_of(root), capture_output=True, text=True,
+                         timeout=300, stdin=subprocess.DEVNULL)  # fmt: skip
+    lines = [x for x in out.stdout.splitlines() if x.startswith("PKG ")]
+    return lines[-1][4:] if lines else f"(none: {out.stdout[-300:]} {out.stderr[-300:]})"
+
+
 def run(
-    script: Path, jobdir: Path, state: Path, gap: float, steps: int, work: Path
+    root: Path, jobdir: Path, state: Path, gap: float, steps: int, work: Path
 ) -> pd.DataFrame:
-    """One checkout's frozen forces (``yade_forces.csv``) of ``state``."""
+    """Checkout ``root``'s frozen forces (``yade_forces.csv``) of ``state``."""
     work.mkdir(parents=True, exist_ok=True)
     args = [str(jobdir), "--state", str(state), "--gap", repr(gap), "--out", str(work),
             "--steps", str(steps)]  # fmt: skip
-    out = simulators.run_yade(script, args, work, log=work / "yade.log", timeout=1800)
-    if out.returncode != 0:
-        raise SystemExit(f"{script} failed ({out.returncode}): see {work / 'yade.log'}")
+    script = root / "yade_scripts" / "frozen.py"
+    cmd = [simulators.executable("yade"), "-n", *simulators.YADE_LOOPBACK_ARGS, "-j", "1",
+           "-x", str(script), *args]  # fmt: skip
+    with open(work / "yade.log", "w") as log:
+        rc = subprocess.run(cmd, cwd=work, env=env_of(root), stdout=log, stderr=subprocess.STDOUT,
+                            timeout=1800, stdin=subprocess.DEVNULL).returncode  # fmt: skip
+    if rc != 0:
+        raise SystemExit(f"{script} failed ({rc}): see {work / 'yade.log'}")
     return pd.read_csv(work / "yade_forces.csv").set_index("id").sort_index()
 
 
-def compare(a: pd.DataFrame, b: pd.DataFrame) -> tuple[float, float]:
-    """max |ΔF| / max |F| and max |ΔT| / max |T| over the spheres."""
+def compare(a: pd.DataFrame, b: pd.DataFrame, radius: float) -> tuple[float, float, float]:
+    """max |ΔF| / max |F|, max |ΔT| / max |T| and max |ΔT| / (max |F| r_max) over the
+    spheres (at rest the torques are rounding noise: the last figure scales them by the
+    torque a force makes at a sphere's surface)."""
     out = []
     for cols in (["fx", "fy", "fz"], ["tx", "ty", "tz"]):
         x, y = a[cols].to_numpy(), b[cols].to_numpy()
         scale = max(float(np.abs(x).max()), 1e-300)
-        out.append(float(np.abs(x - y).max()) / scale)
-    return out[0], out[1]
+        out.append((float(np.abs(x - y).max()), scale))
+    (df, fs), (dt, ts) = out
+    return df / fs, dt / ts, dt / (fs * radius)
 
 
 def main(argv: list[str]) -> int:
@@ -67,17 +98,26 @@ def main(argv: list[str]) -> int:
     p.add_argument("--steps", type=int, nargs="+", default=[1, 3])
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    old_script = args.old.resolve() / "yade_scripts" / "frozen.py"
-    if not old_script.is_file():
+    old_root, new_root = args.old.resolve(), ROOT
+    if not (old_root / "yade_scripts" / "frozen.py").is_file():
         p.error(f"--old {args.old}: no yade_scripts/frozen.py there")
     out = args.out or Path(tempfile.mkdtemp(prefix="callback_exactness-"))
-    print(f"{'job':34s} {'snapshot':18s} {'motion':8s} {'steps':>5s} "
-          f"{'max|dF|/max|F|':>15s} {'max|dT|/max|T|':>15s}")  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    pkgs = {name: package_of(root, out / f"probe-{name}")
+            for name, root in (("old", old_root), ("new", new_root))}  # fmt: skip
+    for name, pkg in pkgs.items():
+        print(f"{name}: yade imports {pkg}")
+    if pkgs["old"] == pkgs["new"] or not pkgs["old"].startswith(str(old_root)):
+        raise SystemExit("both runs would import the same package: the comparison is vacuous")
+    print(f"{'job':18s} {'snapshot':18s} {'motion':6s} {'steps':>5s} "
+          f"{'max|dF|/max|F|':>15s} {'max|dT|/max|T|':>15s} {'max|dT|/(F r)':>14s}")  # fmt: skip
     rows = []
     for jobdir in args.jobdirs:
         jobdir = jobdir.resolve()
         setup = json.loads((jobdir / "setup.json").read_text())
         spec = setup["spec"]
+        radius = max(float(line.split()[1]) for line in (jobdir / "particles.txt").read_text(
+        ).splitlines() if line.strip() and not line.startswith("#"))
         for name, key in SNAPSHOT_GAPS.items():
             gap = float(spec["geometry" if key == "initial_gap" else "process"][key])
             state, _ = snapshot_state(jobdir, setup, gap)
@@ -86,13 +126,14 @@ def main(argv: list[str]) -> int:
                 path.write_text(state_csv(frozen_state(state, moving)))
                 for steps in args.steps:
                     tag = f"{jobdir.name}-{name}-{int(moving)}-{steps}"
-                    new = run(YADE_SCRIPT, jobdir, path, gap, steps, out / f"new-{tag}")
-                    old = run(old_script, jobdir, path, gap, steps, out / f"old-{tag}")
-                    df, dt = compare(old, new)
+                    new = run(new_root, jobdir, path, gap, steps, out / f"new-{tag}")
+                    old = run(old_root, jobdir, path, gap, steps, out / f"old-{tag}")
+                    df, dt, dtr = compare(old, new, radius)
                     rows.append({"job": jobdir.name, "snapshot": name, "moving": moving,
-                                 "steps": steps, "force": df, "torque": dt})  # fmt: skip
-                    print(f"{jobdir.name[:34]:34s} {name:18s} {'v' if moving else 'rest':8s} "
-                          f"{steps:5d} {df:15.2e} {dt:15.2e}", flush=True)  # fmt: skip
+                                 "steps": steps, "force": df, "torque": dt,
+                                 "torque_scaled": dtr})  # fmt: skip
+                    print(f"{jobdir.name[:18]:18s} {name:18s} {'v' if moving else 'rest':6s} "
+                          f"{steps:5d} {df:15.2e} {dt:15.2e} {dtr:14.2e}", flush=True)  # fmt: skip
     worst = max((r["force"] for r in rows), default=math.nan)
     print(f"worst force difference {worst:.2e} (target <= 1e-12); outputs in {out}")
     (out / "exactness.json").write_text(json.dumps(rows, indent=2))

@@ -294,9 +294,12 @@ def test_run_starts_longest_first_and_counts_modelled_cost(tiny_jobs, tmp_path, 
     assert (first.simulator, first.setup.id) == ("yade", 16)
     assert (last.simulator, last.setup.id) == ("liggghts", 17)
     assert expected[started[0]] > expected[started[-1]]
-    # the bar counts modelled seconds: ETA = remaining modelled cost / observed rate
-    assert bars[0].total == pytest.approx(sum(expected.values()))
-    assert bars[0].updates == pytest.approx([expected[j] for j in started])
+    # the bar counts modelled milliseconds: ETA = remaining modelled cost / observed rate
+    assert abs(bars[0].total - 1000 * sum(expected.values())) <= len(expected)  # rounding
+    assert bars[0].updates == [campaign.progress_units(expected[j]) for j in started]
+    # whole units: the bar ends at exactly its total (float seconds overshot it by rounding,
+    # and tqdm warned "clamping frac to range [0, 1]" with an ETA of -00:00)
+    assert sum(bars[0].updates) == bars[0].total
 
 
 def test_run_rates_its_jobs_on_the_campaigns_finished_ones(tiny_jobs, tmp_path, monkeypatch):
@@ -319,6 +322,7 @@ def test_remaining_cost_counts_each_settling_run_still_due_once():
     assert model.remaining(["a", "b"]) == 8.0  # 1 + 2 + the bed they share, once
     assert model.remaining(["c"]) == 4.0  # its bed is settled already
     assert model.remaining([]) == 0.0
+    assert model.remaining_units(["a", "b"]) == 8000 and model.remaining_units([]) == 0
 
 
 def test_disk_space_a_job_needs_is_steps_times_particles_times_its_rate(tiny_jobs, tmp_path):

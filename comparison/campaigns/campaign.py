@@ -254,8 +254,7 @@ def run_campaign(
     rank = {name: i for i, name in
             enumerate(cost.longest_first({d.name: model.jobs[d.name] for d in todo}))}
     todo.sort(key=lambda d: rank[d.name])
-    remaining = model.remaining(d.name for d in todo)
-    bar = _progress(remaining, len(todo), progress)
+    bar = _progress(model.remaining_units(d.name for d in todo), len(todo), progress)
     writer = claims.this_writer()
     counts = {"ok": 0, "failed": 0, "elsewhere": 0}
     held: dict[str, dict[str, Any]] = {}
@@ -284,11 +283,11 @@ def run_campaign(
             lost[name] = outcome.reason or ""
             return
         counts[outcome.status if outcome.status in counts else "failed"] += 1
-        step = model.jobs[name]
+        step = progress_units(model.jobs[name])
         key = model.settle_of.get(name)
         if key in model.settles and key not in settled:  # its bed is settled by now
             settled.add(key)
-            step += model.settles[key]
+            step += progress_units(model.settles[key])
         bar.set_postfix_str(_postfix(sum(counts.values()), len(todo), counts["ok"],
                                      counts["failed"]), refresh=False)
         bar.update(step)
@@ -359,6 +358,20 @@ class ModelledCosts:
         keys = {self.settle_of[j] for j in job_ids if j in self.settle_of} & set(self.settles)
         return sum(self.jobs[j] for j in job_ids) + sum(self.settles[k] for k in keys)
 
+    def remaining_units(self, job_ids: Iterable[str]) -> int:
+        """:meth:`remaining` in whole :func:`progress_units`: the progress bar's total, which
+        the units of the jobs and their settling runs add up to exactly (float seconds
+        summed in another order overshoot it by rounding)."""
+        job_ids = list(job_ids)
+        keys = {self.settle_of[j] for j in job_ids if j in self.settle_of} & set(self.settles)
+        return (sum(progress_units(self.jobs[j]) for j in job_ids)
+                + sum(progress_units(self.settles[k]) for k in keys))
+
+
+def progress_units(seconds: float) -> int:
+    """Modelled CPU seconds as the progress bar counts them: whole milliseconds, at least 1."""
+    return max(1, round(1000.0 * seconds))
+
 
 def modelled_costs(jobs: list[Job], out: Path) -> ModelledCosts:
     """The cost model of ``jobs`` in ``out`` (:mod:`comparison.campaigns.cost`).
@@ -392,8 +405,9 @@ def _postfix(n_done: int, n_jobs: int, ok: int, failed: int) -> str:
     return f"{n_done}/{n_jobs} jobs, ok={ok}, failed={failed}"
 
 
-def _progress(total: float, n_jobs: int, enabled: bool) -> Any:
-    """A bar over modelled CPU seconds: its ETA is remaining modelled cost / observed rate."""
+def _progress(total: int, n_jobs: int, enabled: bool) -> Any:
+    """A bar over modelled CPU milliseconds (:func:`progress_units`): its ETA is remaining
+    modelled cost / observed rate, and it ends at exactly its total."""
     from tqdm import tqdm
 
     return tqdm(total=total, disable=not enabled, file=sys.stderr, dynamic_ncols=True,
