@@ -642,15 +642,21 @@ SHEAR_HISTORY_CONTROL = {
 @pytest.mark.parametrize("stem", sorted(SHEAR_HISTORY_CONTROL))
 def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     """Positive control of the onset explanation: YADE with LIGGGHTS's tangential
-    history (secant: k_t(δ)·Σ Δu; the contact script's private test hook) agrees
-    with LIGGGHTS to rounding against the wall and to 2e-4 sphere–sphere, where
-    YADE's own (incremental) history differs by 30 % and 7 %. Clipped, so that the
-    hook's cap, tan(phi)·|F_n| of YADE's (clipped) normal force, is LIGGGHTS's."""
+    history (secant: k_t(δ)·Σ Δu; against the wall the contact script's private test
+    hook on YADE's facet interaction, sphere–sphere the callback's secant rule, the
+    compaction jobs' ``yade_secant_shear``) agrees with LIGGGHTS to rounding against the
+    wall and to 2e-4 sphere–sphere, where YADE's own (incremental) history differs by
+    30 % and 7 %. Clipped, so that the hook's cap, tan(phi)·|F_n| of YADE's (clipped)
+    normal force, is LIGGGHTS's."""
     path = ROOT / "configs" / "contact" / f"{stem}.yaml"
     s = dataclasses.replace(load_scenario(path), clip_normal_force=True)
     lig = liggghts_contact.simulate(s, tmp_path / "liggghts").frame
     own = yade_backend.simulate(s, tmp_path / "yade").frame
-    secant = _yade_private(s, tmp_path / "secant", liggghts_shear_history=True)
+    # the hook replaces the shear force of YADE's own interactions: a wall contact's; the
+    # sphere pair is the callback's, whose secant rule is the compaction jobs' one
+    hook = {"secant_shear": True} if stem.endswith("sphere_sphere") else {
+        "liggghts_shear_history": True}  # fmt: skip
+    secant = _yade_private(s, tmp_path / "secant", **hook)
     peak = float(lig["normal_force"].max())
     w = [c for c in lig.columns if c[:2] in ("wx", "wy", "wz")]
     w_max = float(np.abs(lig[w].to_numpy()).max())
@@ -665,9 +671,4 @@ def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     d_ft_own, d_w_own = diff(own)
     assert d_ft_own > 0.05 and d_w_own > 5e-3, (d_ft_own, d_w_own)
     assert float(np.abs(secant["normal_force"] - lig["normal_force"]).max()) < 1e-8 * peak
-    if stem.endswith("sphere_sphere"):
-        # the compaction jobs' way (yade_secant_shear): the callback rescales YADE's
-        # own elastic shear force by sqrt(δ_now/δ_prev) before each step
-        callback = _yade_private(s, tmp_path / "callback", secant_shear=True)
-        d_ft_cb, d_w_cb = diff(callback)
-        assert d_ft_cb <= ft_tol and d_w_cb <= w_tol, (d_ft_cb, d_w_cb)
+

@@ -36,7 +36,8 @@ def constants(pi, pj, radius, law="sjkr2", k=1e5):
 
 
 def run(x, v, w, radius, pi, pj, *, law="sjkr2", k=1e5, cap=kernel.CAP_REDUCED, clip=False,
-        history=kernel.HISTORY_SECANT, state=None, fresh=False, fn=kernel.pair_forces):  # fmt: skip
+        history=kernel.HISTORY_SECANT, state=None, fresh=False, ratchet=False,
+        fn=kernel.pair_forces):  # fmt: skip
     kno, kso, mstar, code, coh = constants(pi, pj, radius, law, k)
     m = pi.size
     if state is None:
@@ -45,7 +46,7 @@ def run(x, v, w, radius, pi, pj, *, law="sjkr2", k=1e5, cap=kernel.CAP_REDUCED, 
     t = np.zeros_like(x)
     out = np.zeros((m, 6))
     touching = fn(x, v, w, radius, pi, pj, kno, kso, mstar, coh, code, BETA, BETA, MU, cap,
-                  clip, history, DT, fresh, *state, f, t, out)  # fmt: skip
+                  clip, history, ratchet, DT, fresh, *state, f, t, out)  # fmt: skip
     return f, t, out, state, touching
 
 
@@ -202,3 +203,20 @@ def test_max_step_is_the_largest_component_moved():
     b[2, 0] = 0.25
     assert kernel.max_step(b, a) == 0.5
     assert kernel.max_step.py_func(b, a) == 0.5
+
+
+def test_ratcheting_kinematics_scale_the_translation_and_take_the_full_radius():
+    """YADE's default Ig2 (``avoidGranularRatcheting``): the shear increment's translation
+    part times (r1 + r2)/(r1 + r2 − δ), the spins' lever the full radius; the normal
+    damping keeps the plain relative velocity."""
+    delta, vt, spin = 2e-4, 1e-3, 2.0
+    x, v, w, r, pi, pj = pair(delta, v2=(0.0, vt, 0.0))
+    args = {"law": "none", "k": 0.0, "cap": kernel.CAP_HERTZ}
+    _, _, _, plain, _ = run(x, v, w, r, pi, pj, **args)
+    _, _, _, ratch, _ = run(x, v, w, r, pi, pj, ratchet=True, **args)
+    alpha = 2 * R / (2 * R - delta)
+    assert ratch[0][0, 1] == pytest.approx(alpha * plain[0][0, 1], rel=1e-12)
+    x, v, w, r, pi, pj = pair(delta, w1=(0.0, 0.0, spin))  # sphere 1 spins about z
+    _, _, _, plain, _ = run(x, v, w, r, pi, pj, **args)
+    _, _, _, ratch, _ = run(x, v, w, r, pi, pj, ratchet=True, **args)
+    assert ratch[0][0, 1] == pytest.approx(plain[0][0, 1] * R / (R - delta / 2), rel=1e-12)

@@ -221,12 +221,11 @@ def test_real_tiny_run_records_stability_and_collect_re_evaluates(tiny_campaign,
     assert row["peak_kinetic_energy"] == pytest.approx(res["peak_kinetic_energy"], rel=1e-12)
 
 
-#: A timestep at which the tiny bed spins up in each code. LIGGGHTS: 6.25e-6 s (setup 6's
-#: MP timestep, 29 % Rayleigh). YADE sits at the edge there: whether the flag trips depends
-#: on round-off (two versions of the callback that agree to 3.5e-9 in max force at 2e-6 s
-#: gave eta 170, flagged, and eta 51, not flagged), so YADE's is 5e-4/74 s = 6.76e-6 s
-#: (31 %, eta 250, flagged); 7.8e-6 s blows the bed apart.
-COARSE_DT = {"liggghts": 6.25e-6, "yade": 5.0e-4 / 74}
+#: A timestep at which the tiny bed spins up in each code: setup 6's MP timestep, 6.25e-6 s
+#: (29 % Rayleigh), in both. YADE (the compiled pass) measured: 5e-4/84 s = 5.95e-6 s not
+#: flagged, 6.25e-6 and 5e-4/78 s = 6.41e-6 s flagged, 5e-4/74 s = 6.76e-6 s loses a
+#: particle (with the per-contact callback 6.76e-6 s was flagged and 6.25e-6 s at the edge).
+COARSE_DT = {"liggghts": 6.25e-6, "yade": 6.25e-6}
 
 
 @pytest.mark.parametrize("simulator", SIMULATORS)

@@ -227,7 +227,7 @@ class CohesionCallback:
             self.touching = kernel.pair_forces(
                 x, v, w, self.radius, self.pairs.pi, self.pairs.pj, h.kno, h.kso, h.mstar,
                 h.coh, h.law, model.beta, model.beta, model.friction, self._cap_kind,
-                not model.unclip_normal, self._history_rule, self.omega.dt,
+                not model.unclip_normal, self._history_rule, model.ratcheting, self.omega.dt,
                 self.skip_first_increment and self.calls == 0,
                 h.shear, h.normal, h.delta_last, h.live, fx[:n], tq, h.out,
             )  # fmt: skip

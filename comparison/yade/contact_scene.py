@@ -240,6 +240,9 @@ def main(argv: list[str]) -> None:
         # private test hook: the callback's LIGGGHTS shear history (the compaction
         # jobs' yade_secant_shear); not in the scenario schema
         secant_shear=bool(run.get("secant_shear", False)),
+        # private test hook (the agreement tests' negative control): YADE's default
+        # sphere-sphere kinematics instead of LIGGGHTS's; not in the scenario schema
+        ratcheting=bool(run.get("avoid_granular_ratcheting", False)),
     )
     mats = {}
 
@@ -293,8 +296,7 @@ def main(argv: list[str]) -> None:
     if callback is not None:  # LIGGGHTS's step 0 makes no shear increment
         callback.skip_first_increment = True
         recorder.callback = callback
-    # private test hook (the agreement tests' negative control): YADE's default sphere-sphere
-    # kinematics instead of LIGGGHTS's; not in the scenario schema
+    # the same hook for YADE's own sphere contacts (a scene without a callback)
     ratcheting = run.get("avoid_granular_ratcheting")
     if ratcheting is not None:
         loop = next(e for e in engines if type(e).__name__ == "InteractionLoop")

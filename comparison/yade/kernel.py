@@ -76,6 +76,7 @@ def pair_forces(
     cap_kind: int,
     clip: bool,
     history: int,
+    ratchet: bool,
     dt: float,
     fresh: bool,
     shear: np.ndarray,
@@ -94,7 +95,10 @@ def pair_forces(
     of the last step (YADE's ``shearElastic``), ``normal`` (m, 3) the contact normal
     then, ``delta_last`` the overlap then, ``live`` whether the pair was in contact.
     ``x``, ``v``, ``w`` (n, 3): positions x(n), velocities v(n - 1/2) and spins, as
-    YADE's InteractionLoop sees them at step n. ``fresh``: this step makes no shear
+    YADE's InteractionLoop sees them at step n. ``ratchet``: the shear increment with
+    YADE's default ``Ig2_Sphere_Sphere_ScGeom`` kinematics (``avoidGranularRatcheting``:
+    the translation part scaled by (r1 + r2)/(r1 + r2 − δ), the spins' levers the full
+    radii); off, LIGGGHTS's (levers r − δ/2). ``fresh``: this step makes no shear
     increment (LIGGGHTS's setup force at step 0 does not advance the history). ``out``
     (m, 6) gets per pair (0 where apart): the Hertz + damping normal force (positive
     repulsive, unclipped), the cohesion force, |elastic shear force|, |shear force|,
@@ -141,9 +145,23 @@ def pair_forces(
         rv1 = (v[j, 1] + (w[j, 2] * b0 - w[j, 0] * b2)) - (v[i, 1] + (w[i, 2] * a0 - w[i, 0] * a2))
         rv2 = (v[j, 2] + (w[j, 0] * b1 - w[j, 1] * b0)) - (v[i, 2] + (w[i, 0] * a1 - w[i, 1] * a0))
         rvn = rv0 * n0 + rv1 * n1 + rv2 * n2
-        vs0 = rv0 - rvn * n0
-        vs1 = rv1 - rvn * n1
-        vs2 = rv2 - rvn * n2
+        if ratchet:  # YADE's default kinematics for the shear increment only
+            alpha = (r1 + r2) / (r1 + r2 - pd)
+            # w_j x (-r2 n) - w_i x (r1 n)
+            k0 = alpha * (v[j, 0] - v[i, 0]) + (-r2) * (w[j, 1] * n2 - w[j, 2] * n1) - r1 * (
+                w[i, 1] * n2 - w[i, 2] * n1)
+            k1 = alpha * (v[j, 1] - v[i, 1]) + (-r2) * (w[j, 2] * n0 - w[j, 0] * n2) - r1 * (
+                w[i, 2] * n0 - w[i, 0] * n2)
+            k2 = alpha * (v[j, 2] - v[i, 2]) + (-r2) * (w[j, 0] * n1 - w[j, 1] * n0) - r1 * (
+                w[i, 0] * n1 - w[i, 1] * n0)
+            kn_ = k0 * n0 + k1 * n1 + k2 * n2
+            vs0 = k0 - kn_ * n0
+            vs1 = k1 - kn_ * n1
+            vs2 = k2 - kn_ * n2
+        else:
+            vs0 = rv0 - rvn * n0
+            vs1 = rv1 - rvn * n1
+            vs2 = rv2 - rvn * n2
         # normal (Law2_ScGeom_MindlinPhys_Mindlin): kno pd^1.5 along n, less the viscous
         # force cn (n.v) n; clipped to 0 when it would attract, as YADE, unless ``clip`` off
         sq = math.sqrt(pd)

@@ -54,6 +54,11 @@ class ContactModel:
         displacement times the current stiffness (LIGGGHTS) rather than YADE's
         sum of increments at the stiffness of each step, and caps it on the normal
         force applied (unclipped unless clipping is on). Off by default.
+    ratcheting:
+        The sphere–sphere shear increment with YADE's default kinematics
+        (``Ig2_Sphere_Sphere_ScGeom(avoidGranularRatcheting=True)``: translation scaled by
+        (r1 + r2)/(r1 + r2 − δ), the spins' levers the full radii). Off by default:
+        LIGGGHTS's kinematics (levers r − δ/2), as the engines' Ig2 is set.
     callback_cap:
         Run the callback even for plain Hertz–Mindlin (``docs/yade-cohesion.md``).
         None (default): only when the model needs it. True with
@@ -72,6 +77,7 @@ class ContactModel:
     unclip_normal: bool = False
     callback_cap: bool | None = None
     secant_shear: bool = False
+    ratcheting: bool = False
 
     def __post_init__(self) -> None:
         laws.check_law(self.law)
@@ -185,6 +191,7 @@ class ContactModel:
             "betas": self.beta,
             "unclip_normal": self.unclip_normal,
             "secant_shear": self.secant_shear,
+            "ratcheting": self.ratcheting,
             "cap_in_callback": self.caps_in_callback,
             "wall_cap_in_callback": self.caps_walls_in_callback,
         }
