@@ -173,3 +173,14 @@ def test_with_a_callback_the_particles_never_cap_the_walls():
     walls = ContactModel("sjkr", 1e5, 0.4, E, wall_cohesion=True)
     assert walls.caps_walls_in_callback
     assert walls.friction_angle(wall=True) == UNCAPPED_FRICTION_ANGLE
+
+
+def test_ip2_moduli_are_the_laws_effective_moduli():
+    from comparison.yade.callback import ip2_moduli
+
+    ya, va = np.array([1e7, 2.6e8]), np.array([0.3, 0.25])
+    yb, vb = np.array([1e7, 7e10]), np.array([0.3, 0.33])
+    e, g = ip2_moduli(ya, va, yb, vb)
+    for k in range(2):
+        assert e[k] == pytest.approx(laws.effective_young(ya[k], va[k], yb[k], vb[k]), rel=1e-14)
+        assert g[k] == pytest.approx(laws.effective_shear(ya[k], va[k], yb[k], vb[k]), rel=1e-14)
