@@ -268,7 +268,7 @@ def report(res: dict) -> None:
     print(
         f"{'variant':44s} {'cpu ms':>7s} {'ratio':>6s} {'wall ms':>7s} {'ratio':>6s} "
         f"{'cb us':>6s} {'yade%':>5s} {'kern%':>5s} {'reb':>4s} {'slide':>5s} "
-        "  split read/contacts/kernel/numpy/apply [us]"
+        "  split read/contacts/kernel/facets/numpy/apply [us]"
     )
     worst = 0.0
     for name, r in rows.items():
@@ -279,7 +279,7 @@ def report(res: dict) -> None:
         split = r.get("split_us")
         split_txt = shares = ""
         if split:
-            keys = ("read", "contacts", "kernel", "compute", "apply")
+            keys = ("read", "contacts", "kernel", "facets", "compute", "apply")
             split_txt = "  " + "/".join(f"{split.get(k, 0.0):.0f}" for k in keys)
             step_us = 1e3 * statistics.median(r["ms"])
             yade = split.get("read", 0.0) + split.get("contacts", 0.0) + split.get("apply", 0.0)

@@ -1,26 +1,24 @@
 """The parts of the YADE cohesion callback that run without YADE.
 
-The sliding correction of YADE's facet contacts on constructed batches, the Verlet
-pair list, the laws' constants of the compiled pass and the friction angles of the
-materials: each against values worked out by hand (closed forms), with stand-ins for
-YADE's interactions (the compiled pass itself: ``test_kernel.py``). The callback as a
+The bodies' constants, the Verlet pair list, the laws' constants of the compiled pass
+and the friction angles of the materials: each against values worked out by hand
+(closed forms) (the compiled pass itself: ``test_kernel.py``; the sphere–facet pass:
+``test_facet_pass.py``). The callback as a
 whole runs in YADE in ``test_contact_yade.py`` and the backend tests.
 """
 
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from comparison import laws
 from comparison.yade import kernel
-from comparison.yade.bodies import FACET_REF_RADIUS_FACTOR, Bodies
+from comparison.yade.bodies import Bodies
 from comparison.yade.model import UNCAPPED_FRICTION_ANGLE, ContactModel
 from comparison.yade.pairs import VerletPairs, law_constants, pairs_bruteforce
-from comparison.yade.sliding import ContactBatch, slide
 
 E = 0.5
 
@@ -30,64 +28,13 @@ def bodies(radius, **kw) -> Bodies:
     return Bodies.build(radius, [1e7] * n, [0.3] * n, [1e-3] * n, E, **kw)
 
 
-# ------------------------------------------------------------------ sliding correction
-
-
-def inter(shear_force, contact_point=(0.0, 0.0, 0.0)):
-    phys = SimpleNamespace(shearForce=tuple(shear_force), shearElastic=None, isSliding=False)
-    return SimpleNamespace(phys=phys, geom=SimpleNamespace(contactPoint=contact_point))
-
-
-def test_slide_rescales_to_the_cap_and_corrects_force_and_torque():
-    # column 0: sphere 0 - sphere 1, |Fs| = 5 > cap 2.5; column 1: sticks (|Fs| = 1 < 2);
-    # column 2: sphere 2 (id2) on facet 3, |Fs| = 2 > cap 1
-    inters = [inter((4.0, 4.0, 0.0)), inter((1.0, 0.0, 0.0)), inter((0.0, 3.0, 0.0), (0, 0, 1))]
-    batch = ContactBatch(
-        interactions=inters,
-        id1=np.array([0, 0, 3]),
-        id2=np.array([1, 2, 2]),
-        normal=np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 1.0]]),
-        arm1=np.array([0.5, 1.0, 0.0]),
-        arm2=np.array([0.25, 1.0, 0.0]),
-        shear=np.array([[3.0, 1.0, 0.0], [4.0, 0.0, 2.0], [0.0, 0.0, 0.0]]),
-        sphere_pair=np.array([True, True, False]),
-        cap=np.array([2.5, 2.0, 1.0]),
-    )
-    assert batch.shear_norm.tolist() == [5.0, 1.0, 2.0]
-    rows = batch.sliding()
-    assert rows.tolist() == [0, 2]
-    x = np.zeros((3, 3))
-    x[:, 2] = (0.0, 0.0, 2.0)
-    fx = np.zeros((4, 3))
-    tq = np.zeros((3, 3))
-    split = {"contacts": 0.0}
-    slide(batch, rows, x, fx, tq, 3, split)
-    # column 0: new = (1.5, 2, 0), YADE applied (4, 4, 0): id1 gets +(2.5, 2, 0)
-    p = inters[0].phys
-    assert p.shearElastic == p.shearForce == [1.5, 2.0, 0.0] and p.isSliding
-    assert inters[1].phys.shearElastic is None and not inters[1].phys.isSliding
-    # column 2: new = (0, 1, 0), applied (0, 3, 0): the facet (id1) gets +(0, 2, 0)
-    assert inters[2].phys.shearElastic == [0.0, 1.0, 0.0]
-    np.testing.assert_array_equal(fx[0], [2.5, 2.0, 0.0])
-    np.testing.assert_array_equal(fx[1], [-2.5, -2.0, 0.0])
-    np.testing.assert_array_equal(fx[2], [0.0, -2.0, 0.0])
-    np.testing.assert_array_equal(fx[3], [0.0, 2.0, 0.0])
-    # torques: n x d1 = (0, 0, 1) x (2.5, 2, 0) = (-2, 2.5, 0), times each lever; the
-    # wall sphere is id2: -(cp - x2) x d1 = -(0, 0, -1) x (0, 2, 0) = (-2, 0, 0)
-    np.testing.assert_array_equal(tq[0], [-1.0, 1.25, 0.0])
-    np.testing.assert_array_equal(tq[1], [-0.5, 0.625, 0.0])
-    np.testing.assert_array_equal(tq[2], [-2.0, 0.0, 0.0])
-
-
 # ------------------------------------------------------------------ Verlet pairs
 
 
-def test_bodies_facet_terms_use_yades_facet_radius():
+def test_bodies_hold_the_facets_after_the_spheres():
     b = bodies([1e-3, 2e-3], facets={5: (2e7, 0.25)}, rigid_groups=[[5]])
     assert b.size == 6 and b.facet_set == {5} and b.vel_key[5] == 6
-    _, rstar, mstar = b.facet_terms(np.array([1]), np.array([5]))
-    assert rstar[0] == pytest.approx(2e-3 * FACET_REF_RADIUS_FACTOR / (1 + FACET_REF_RADIUS_FACTOR))
-    assert mstar[0] == 1e-3
+    assert b.young_by_id[5] == 2e7 and b.poisson_by_id[5] == 0.25
     with pytest.raises(ValueError, match="after the sphere ids"):
         bodies([1e-3, 2e-3], facets={1: (2e7, 0.25)})
     with pytest.raises(ValueError, match="facet ids only"):

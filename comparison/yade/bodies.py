@@ -2,9 +2,8 @@
 
 Per-sphere radius, elastic constants and mass, the facets' elastic constants and
 velocity groups, read once from the scene (:meth:`Bodies.from_scene`) or given as
-arrays (:meth:`Bodies.build`, for tests); from them the Hertz constants of a
-sphere–sphere or sphere–facet contact and LIGGGHTS's Hertz + damping force, in one
-place for every caller. numpy and :mod:`comparison.laws` only.
+arrays (:meth:`Bodies.build`, for tests), and the Hertz constants of a sphere–sphere
+contact. numpy and :mod:`comparison.laws` only.
 """
 
 from __future__ import annotations
@@ -138,23 +137,6 @@ class Bodies:
         rstar = laws.equivalent_radius(self.radius[i], self.radius[j])
         mstar = laws.equivalent_mass(self.mass[i], self.mass[j])
         return ystar, rstar, mstar
-
-    def facet_terms(self, sph: np.ndarray, fac: np.ndarray) -> tuple[Any, Any, Any]:
-        """Y*, R*, m* of sphere–facet contacts: YADE's facet R*, a massless fixed facet."""
-        ystar = laws.effective_young(
-            self.young[sph], self.poisson[sph], self.young_by_id[fac], self.poisson_by_id[fac]
-        )
-        r = self.radius[sph]
-        rstar = laws.equivalent_radius(r, FACET_REF_RADIUS_FACTOR * r)
-        return ystar, rstar, self.mass[sph]
-
-    def hertz(
-        self, delta: np.ndarray, approach: np.ndarray, ystar: Any, rstar: Any, mstar: Any
-    ) -> np.ndarray:
-        """LIGGGHTS's (unclipped) Hertz + damping normal force, positive repulsive."""
-        return np.asarray(
-            laws.hertz_normal_force(delta, approach, ystar, rstar, mstar, self.restitution)
-        )
 
 
 def accumulate(target: np.ndarray, ids: np.ndarray, values: np.ndarray) -> None:

@@ -2,12 +2,15 @@
 
 YADE's collider never pairs two spheres of a scene with a callback
 (:func:`comparison.yade.engines.install` gives them a self-avoiding mask), so the
-InteractionLoop only meets the walls. After it, :class:`CohesionCallback` reads the
-sphere centres in bulk and one spin per sphere, runs the compiled pass over its own
-Verlet pairs (:func:`comparison.yade.kernel.pair_forces`: Hertz–Mindlin as YADE's,
-cohesion, the cap and the shear history of the run), adds the LIGGGHTS mesh-wall
-contacts and YADE's facet terms, and applies one ``addF`` and one ``addT`` per sphere.
-No call into YADE is made per sphere–sphere contact. Design: ``docs/yade-cohesion.md``.
+InteractionLoop computes nothing (nor with the facets it is given: YADE never pairs a
+sphere with one either). After it, :class:`CohesionCallback` reads every sphere's and
+facet's state in one call, runs the compiled pass over its own Verlet pairs
+(:func:`comparison.yade.kernel.pair_forces`: Hertz–Mindlin as YADE's, cohesion, the cap
+and the shear history of the run), the compiled sphere–facet pass over its own
+sphere–facet pairs (:class:`comparison.yade.facet_pass.FacetPass`: YADE's facet geometry
+and Hertz–Mindlin), adds the LIGGGHTS mesh-wall contacts, and applies one ``addF`` and
+one ``addT`` per sphere (and per facet with a force). No call into YADE is made per
+contact. Design: ``docs/yade-cohesion.md``.
 Runs inside ``yade`` (imported in :meth:`CohesionCallback.__init__`).
 """
 
@@ -23,10 +26,9 @@ from comparison import laws
 from comparison.yade import kernel
 from comparison.yade import walls as walls_mod
 from comparison.yade.bodies import Bodies, accumulate
-from comparison.yade.facets import FacetContacts
+from comparison.yade.facet_pass import FacetPass
 from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 from comparison.yade.pairs import VerletPairs, law_constants
-from comparison.yade.sliding import ContactBatch, slide
 
 
 class PairHistory:
@@ -82,12 +84,12 @@ class PairHistory:
 
 
 class CohesionCallback:
-    """Every sphere–sphere contact, the mesh walls and the facet terms, once per step.
+    """Every sphere–sphere and sphere–facet contact and the mesh walls, once per step.
 
     Call it once per step from a PyRunner placed between the InteractionLoop and the
     NewtonIntegrator (see :func:`comparison.yade.engines.install`). :meth:`stats`
     reports its cost. The spheres are bodies ``0 .. n-1`` and are never erased while it
-    runs; facets may be erased.
+    runs; facets may be erased after :meth:`remove_facets`.
     """
 
     #: kept for the engine list: nothing runs before the InteractionLoop any more
@@ -116,10 +118,9 @@ class CohesionCallback:
         except (ImportError, AttributeError):
             self._bulk = None
         #: seconds of ``seconds`` spent reading YADE (positions, spins: ``read``),
-        #: on single wall interactions (``contacts``: YADE's own facets only), adding
-        #: forces (``apply``) and in the compiled pair pass (``kernel``); the rest is
-        #: numpy (``compute`` in :meth:`stats`)
-        self.split = {"read": 0.0, "contacts": 0.0, "apply": 0.0, "kernel": 0.0}
+        #: adding forces (``apply``), in the compiled pair pass (``kernel``) and in the
+        #: sphere–facet pass (``facets``); the rest is numpy (``compute`` in :meth:`stats`)
+        self.split = {"read": 0.0, "apply": 0.0, "kernel": 0.0, "facets": 0.0}
         self.bodies = bodies = Bodies.from_scene(
             O, radii, model.restitution, facet_ids=facet_ids, rigid_groups=rigid_groups
         )
@@ -132,7 +133,8 @@ class CohesionCallback:
             on_rebuild=self.history.remap,
         )
         self.skin = self.pairs.skin
-        self.facets = FacetContacts(O, bodies, law=model.law, k_wall=model.k_wall)
+        #: YADE's facets, whose contacts the callback computes (``--surfaces stl``)
+        self.facets = FacetPass.from_scene(O, bodies, model, bodies.facet_ids, self.skin)
         self._cap_kind = kernel.CAP_REDUCED if model.cap == "hertz_minus_cohesion" else (
             kernel.CAP_HERTZ
         )
@@ -142,9 +144,11 @@ class CohesionCallback:
         #: the spheres' State objects (reading ``states[i].angVel`` costs a third of
         #: ``O.bodies[i].state.angVel``)
         self._states = [O.bodies[i].state for i in range(self.n)]
-        self._ids = list(range(self.n))
-        #: bodies that exist at the last :meth:`positions` (drops when a facet is erased)
-        self.live = -1
+        self._facet_states = [O.bodies[int(f)].state for f in self.facets.ids]
+        #: the bodies of the bulk read: the spheres, then the facets
+        self._ids = list(range(self.n)) + [int(f) for f in self.facets.ids]
+        #: the facets' centres, velocities and spins (F, 3) at the last :meth:`state`
+        self.facet_x = self.facet_v = self.facet_w = np.zeros((self.facets.ids.size, 3))
         #: kept for the frozen-state tool (the velocities are always read from the bodies)
         self.positions_frozen = False
         #: True: the first call makes no shear increment (a contact scenario's step 0,
@@ -162,26 +166,36 @@ class CohesionCallback:
         self._wall_group = walls_mod.MeshGroup([w for w, _, _ in self.mesh_walls.values()])
         self.calls = 0
         self.seconds = 0.0
-        self.corrections = 0
         self.cohesive_contacts = 0
         self.touching = 0
         self.sliding = 0
 
     def adopt_interactions(self) -> int:
-        """Take over YADE's sphere–sphere interactions: their shear history, then erase them.
+        """Take over YADE's sphere–sphere and sphere–facet interactions: their shear
+        history, then erase them.
 
         Called once when the callback is installed (a bed packed with plain Hertz–Mindlin,
         then a law switched on): each real contact's ``shearElastic``, normal and overlap
-        become its Verlet pair's history, and every sphere–sphere interaction, real or
-        potential, is erased, so that YADE computes none of them again. Returns the
-        number of contacts adopted.
+        become its Verlet pair's history, and every sphere–sphere interaction and every
+        one of a sphere with one of :attr:`facets`, real or potential, is erased, so that
+        YADE computes none of them again. Returns the number of contacts adopted.
         """
         omega = self.omega
         n = self.n
         rows: list[tuple[int, int, float, float, float, float, float, float, float]] = []
+        facet_rows: list[tuple[int, int, float, tuple[float, ...], tuple[float, ...]]] = []
         erase: list[tuple[int, int]] = []
+        facet_set = set(self.facets.ids.tolist())
         for inter in omega.interactions.all(onlyReal=False):
             a, b = inter.id1, inter.id2
+            if (a < n) != (b < n) and max(a, b) in facet_set:
+                erase.append((a, b))
+                if inter.isReal:  # YADE's facet contacts have the facet as id1
+                    g, p = inter.geom, inter.phys
+                    s, nv = p.shearElastic, g.normal
+                    facet_rows.append((min(a, b), max(a, b), g.penetrationDepth,
+                                       (s[0], s[1], s[2]), (nv[0], nv[1], nv[2])))  # fmt: skip
+                continue
             if a >= n or b >= n:
                 continue
             erase.append((a, b))
@@ -194,8 +208,12 @@ class CohesionCallback:
                              sign * nv[0], sign * nv[1], sign * nv[2]))  # fmt: skip
         for a, b in erase:
             omega.interactions.erase(a, b)
+        adopted = 0
+        if facet_rows:
+            x = self.state()[0]
+            adopted = self.facets.adopt(facet_rows, x, self.facet_x)
         if not rows:
-            return 0
+            return adopted
         self.pairs.rebuild(np.ascontiguousarray(self.positions().T))
         h = self.history
         arr = np.asarray(rows, dtype=float)
@@ -207,17 +225,16 @@ class CohesionCallback:
         h.shear[r] = arr[found, 3:6]
         h.normal[r] = arr[found, 6:9]
         h.live[r] = True
-        return int(found.sum())
+        return adopted + int(found.sum())
 
     # ---------------------------------------------------------- the hook
 
     def __call__(self) -> None:
-        """After the InteractionLoop: the pairs, the mesh walls, the facets; apply."""
+        """After the InteractionLoop: the pairs, the facets, the mesh walls; apply."""
         t0 = time.perf_counter()
         x, v, w = self.state()
-        x3 = x.T
         n = self.n
-        fx = np.zeros((self.bodies.size, 3))  # one row per body
+        fx = np.zeros((n, 3))  # one row per sphere
         tq = np.zeros((n, 3))
         self.pairs.update(x)
         h = self.history
@@ -229,83 +246,34 @@ class CohesionCallback:
                 h.coh, h.law, model.beta, model.beta, model.friction, self._cap_kind,
                 not model.unclip_normal, self._history_rule, self.omega.dt,
                 self.skip_first_increment and self.calls == 0,
-                h.shear, h.normal, h.delta_last, h.live, fx[:n], tq, h.out,
+                h.shear, h.normal, h.delta_last, h.live, fx, tq, h.out,
             )  # fmt: skip
             self.cohesive_contacts = int(np.count_nonzero(h.out[:, 1]))
             self.sliding = int(np.count_nonzero(h.out[:, 4]))
         else:
             self.touching = self.cohesive_contacts = self.sliding = 0
         self.split["kernel"] += time.perf_counter() - tk
-        walls = self._facet_forces(x3, v.T, fx, tq) if self.bodies.facet_ids else False
+        ff = ft = None
+        if self.facets.ids.size:
+            tk = time.perf_counter()
+            ff, ft = self.facets.forces(
+                x, v, w, self.facet_x, self.facet_v, self.facet_w, self.omega.dt,
+                self.skip_first_increment and self.calls == 0, fx, tq,
+            )  # fmt: skip
+            self.split["facets"] += time.perf_counter() - tk
         if self.mesh_walls:
             self._mesh_wall_forces(x, v, w, fx, tq)
-        self.apply(fx, tq, walls)
+        self.apply(fx, tq, ff, ft)
         self.calls += 1
         self.seconds += time.perf_counter() - t0
 
     # ---------------------------------------------------------- walls
 
-    def _facet_forces(self, x: np.ndarray, v: np.ndarray, fx: np.ndarray, tq: np.ndarray) -> bool:
-        """Cohesion, unclipping and the reduced cap on YADE's own sphere–facet contacts."""
-        model = self.model
-        if model.caps_walls_in_callback:
-            return self._facet_caps(x, v, fx, tq)
-        if model.k_wall > 0.0 or model.unclip_normal:
-            t0 = time.perf_counter()
-            out = self.facets.forces(v, fx, self.live, unclip=model.unclip_normal)
-            self.split["contacts"] += time.perf_counter() - t0
-            return out
-        return False
-
-    def _facet_caps(self, x: np.ndarray, v: np.ndarray, fx: np.ndarray, tq: np.ndarray) -> bool:
-        """Wall cohesion with ``hertz_minus_cohesion``: cohesion and the cap mu |F_HM - F_coh|
-        on each sphere–facet interaction, by correction after YADE's loop."""
-        t0 = time.perf_counter()
-        model, facets_mod = self.model, self.facets
-        inters = facets_mod.interactions(self.live)
-        m = len(inters)
-        if m == 0:
-            self.split["contacts"] += time.perf_counter() - t0
-            return False
-        ids: list[int] = []
-        geo: list[float] = []
-        shear: list[float] = []
-        for inter in inters:
-            g = inter.geom
-            nv = g.normal
-            s = inter.phys.shearElastic
-            ids.extend((inter.id1, inter.id2))
-            geo.extend((g.penetrationDepth, nv[0], nv[1], nv[2]))
-            shear.extend((s[0], s[1], s[2]))
-        self.split["contacts"] += time.perf_counter() - t0
-        ab = np.asarray(ids, dtype=np.int64).reshape(m, 2)
-        id1, id2 = ab[:, 0], ab[:, 1]
-        gm = np.asarray(geo).reshape(m, 4).T
-        n12 = gm[1:]
-        fcoh = facets_mod.cohesion(gm[0], id1, id2)
-        fhm = facets_mod.hertz(gm[0], n12, id1, id2, v)
-        unclip = model.unclip_normal
-        fn = -fcoh + (np.minimum(fhm, 0.0) if unclip else 0.0)  # positive repulsive
-        fv = n12 * fn
-        accumulate(fx, id1, -fv)
-        accumulate(fx, id2, fv)
-        applied = fhm if unclip else np.maximum(fhm, 0.0)
-        batch = ContactBatch(
-            interactions=inters,
-            id1=id1,
-            id2=id2,
-            normal=n12,
-            arm1=np.zeros(m),
-            arm2=np.zeros(m),
-            shear=np.asarray(shear).reshape(m, 3).T,
-            sphere_pair=np.zeros(m, dtype=bool),
-            cap=np.asarray(laws.coulomb_cap(model.mu_wall, applied, fcoh, "hertz_minus_cohesion")),
-        )
-        rows = batch.sliding()
-        if rows.size:
-            slide(batch, rows, x, fx, tq, self.n, self.split)
-            self.corrections += int(rows.size)
-        return True
+    def remove_facets(self, facet_ids: Sequence[int]) -> None:
+        """Stop computing the contacts of facets ``facet_ids`` (call it before erasing them)."""
+        self.facets.remove(facet_ids)
+        self._facet_states = [self.omega.bodies[int(f)].state for f in self.facets.ids]
+        self._ids = list(range(self.n)) + [int(f) for f in self.facets.ids]
 
     def remove_wall(self, name: str) -> None:
         """Stop computing the contacts of mesh wall ``name`` (e.g. the matrix removed)."""
@@ -347,20 +315,27 @@ class CohesionCallback:
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x(n), v(n − 1/2) and ω(n − 1/2) of every sphere, (n, 3) each, in one YADE call.
 
-        ``Subdomain.getStateValuesFromIds`` (Debian's YADE is built with MPI) returns 13
-        floats per body (position, velocity, spin, orientation); without it, the
+        The facets' are read in the same call into :attr:`facet_x`, :attr:`facet_v`,
+        :attr:`facet_w`. ``Subdomain.getStateValuesFromIds`` (Debian's YADE is built
+        with MPI) returns 13 floats per body (position, velocity, spin, orientation);
+        without it, the
         positions come in bulk per axis and v, ω from one pass over the States. The
         velocities are read, not derived from the positions: (x(n) − x(n−1))/dt loses
         their last digits to the positions' (10^-12 of the force in a contact at rest).
         """
         t0 = time.perf_counter()
         n = self.n
+        nf = len(self._ids) - n
         if self._bulk is not None:
             flat = self._bulk(self._ids)
-            a = np.fromiter(flat, float, 13 * n).reshape(n, 13)
-            x = np.ascontiguousarray(a[:, 0:3])
-            v = np.ascontiguousarray(a[:, 3:6])
-            w = np.ascontiguousarray(a[:, 6:9])
+            a = np.fromiter(flat, float, 13 * (n + nf)).reshape(n + nf, 13)
+            x = np.ascontiguousarray(a[:n, 0:3])
+            v = np.ascontiguousarray(a[:n, 3:6])
+            w = np.ascontiguousarray(a[:n, 6:9])
+            if nf:
+                self.facet_x = np.ascontiguousarray(a[n:, 0:3])
+                self.facet_v = np.ascontiguousarray(a[n:, 3:6])
+                self.facet_w = np.ascontiguousarray(a[n:, 6:9])
         else:
             cad = self._coords
             x = np.empty((n, 3))
@@ -375,13 +350,27 @@ class CohesionCallback:
             both = np.asarray(vals, dtype=float).reshape(n, 6)
             v = np.ascontiguousarray(both[:, :3])
             w = np.ascontiguousarray(both[:, 3:])
-        if self.bodies.facet_ids:  # bodies that exist: it drops when a facet is erased
-            self.live = len(self._coords(0)[0])
+            if nf:
+                fvals: list[float] = []
+                for st in self._facet_states:
+                    p, u, r = st.pos, st.vel, st.angVel
+                    fvals.extend((p[0], p[1], p[2], u[0], u[1], u[2], r[0], r[1], r[2]))
+                fa = np.asarray(fvals, dtype=float).reshape(nf, 9)
+                self.facet_x = np.ascontiguousarray(fa[:, 0:3])
+                self.facet_v = np.ascontiguousarray(fa[:, 3:6])
+                self.facet_w = np.ascontiguousarray(fa[:, 6:9])
         self.split["read"] += time.perf_counter() - t0
         return x, v, w
 
-    def apply(self, fx: np.ndarray, tq: np.ndarray, walls: bool) -> None:
-        """One ``addF`` and one ``addT`` per sphere with a force (and per facet with one)."""
+    def apply(
+        self,
+        fx: np.ndarray,
+        tq: np.ndarray,
+        ff: np.ndarray | None = None,
+        ft: np.ndarray | None = None,
+    ) -> None:
+        """One ``addF`` and one ``addT`` per sphere with a force, and per facet with one
+        (``ff``, ``ft``: (F, 3) in the order of ``facets.ids``)."""
         t0 = time.perf_counter()
         forces = self.omega.forces
         n = self.n
@@ -391,10 +380,12 @@ class CohesionCallback:
             list(map(forces.addF, range(n), fs.tolist()))
         elif nz.size:
             list(map(forces.addF, nz.tolist(), fs[nz].tolist()))
-        if walls:
-            nz = np.flatnonzero(fx[n:].any(axis=1)) + n
+        if ff is not None and ft is not None:
+            nz = np.flatnonzero(ff.any(axis=1))
             if nz.size:
-                list(map(forces.addF, nz.tolist(), fx[nz].tolist()))
+                ids = self.facets.ids[nz].tolist()
+                list(map(forces.addF, ids, ff[nz].tolist()))
+                list(map(forces.addT, ids, ft[nz].tolist()))
         nz = np.flatnonzero(tq.any(axis=1))
         if nz.size == n:
             list(map(forces.addT, range(n), tq.tolist()))
@@ -410,13 +401,20 @@ class CohesionCallback:
         return self.pairs.pi[live], self.pairs.pj[live], self.history.delta_last[live]
 
     def pair_state(self, body: int) -> list[float]:
-        """Sphere ``body``'s contacts with spheres: count, Σ|normalForce| (YADE's, clipped),
-        Σ|elastic shear|, Σ|shear force|, whether one slides (the contact scenarios)."""
+        """Sphere ``body``'s contacts with spheres and facets: count, Σ|normalForce| (YADE's,
+        clipped), Σ|elastic shear|, Σ|shear force|, whether one slides (the contact
+        scenarios)."""
         h, pairs = self.history, self.pairs
         rows = np.flatnonzero(h.live & ((pairs.pi == body) | (pairs.pj == body)))
         out = h.out[rows]
-        return [int(rows.size), float(out[:, 5].sum()), float(out[:, 2].sum()),
-                float(out[:, 3].sum()), int(out[:, 4].max()) if rows.size else 0]  # fmt: skip
+        fc = self.facets.state_of(body)
+        return [int(rows.size) + fc[0], float(out[:, 5].sum()) + fc[1],
+                float(out[:, 2].sum()) + fc[2], float(out[:, 3].sum()) + fc[3],
+                max(int(out[:, 4].max()) if rows.size else 0, int(fc[4]))]  # fmt: skip
+
+    def facet_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(sphere, facet id) of the sphere–facet pairs in contact at the last call."""
+        return self.facets.contacts()
 
     def stats(self) -> dict[str, Any]:
         """Calls, wall time spent, Verlet rebuilds, contacts.
@@ -435,7 +433,8 @@ class CohesionCallback:
             },
             "verlet_rebuilds": self.pairs.rebuilds,
             "skin": self.skin,
-            "wall_cap_corrections": self.corrections,
+            "facet_contacts_last": self.facets.touching,
+            "facet_rebuilds": self.facets.rebuilds,
             "contacts_last": self.touching,
             "sliding_last": self.sliding,
             "cohesive_contacts_last": self.cohesive_contacts,

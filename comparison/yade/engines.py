@@ -17,6 +17,10 @@ from comparison.yade.model import ContactModel
 #: The mask bit of spheres whose contacts the callback computes: it is in the
 #: collider's ``avoidSelfInteractionMask``, so YADE never pairs two of them.
 CALLBACK_PAIRS_BIT = 0b100
+#: The mask of facets whose contacts the callback computes (``facet_ids`` with a
+#: callback): their only bit, which no sphere has, so the collider never pairs them with
+#: a sphere; it is in ``avoidSelfInteractionMask`` too, so never with each other either.
+CALLBACK_FACET_MASK = 0b1000
 
 
 def frict_mat(
@@ -112,9 +116,11 @@ def install(
 
     ``radii[i]`` is the radius of sphere body ``i`` (the spheres are bodies
     ``0 .. n-1`` and must exist already); ``facet_ids`` are the wall facets
-    (needed for wall cohesion and ``unclip_normal``); ``rigid_groups`` lists
-    facets that always move together (a punch, the die), so that the callback
-    reads one velocity per group. ``extra_engines`` go
+    whose contacts the callback computes when there is one (it gives them
+    :data:`CALLBACK_FACET_MASK`; without a callback YADE computes them and their masks
+    are left as the caller set them: set them again before switching back to plain
+    Hertz–Mindlin); ``rigid_groups`` lists facets that always move together (a
+    punch, the die). ``extra_engines`` go
     after the callback, before the NewtonIntegrator (a recorder there sees the
     complete force). ``mesh_walls`` are walls whose contacts the callback computes
     as LIGGGHTS's meshes (:mod:`comparison.yade.walls`), each with the id of a
@@ -126,8 +132,8 @@ def install(
     With a callback the spheres get :data:`CALLBACK_PAIRS_BIT` in their mask and the
     collider avoids pairs of them (``avoid_mask`` is the rest of its
     ``avoidSelfInteractionMask``): every sphere–sphere contact is the callback's. The
-    sphere–sphere interactions YADE holds from before (a bed packed with plain
-    Hertz–Mindlin) are handed over with their shear history and erased.
+    sphere–sphere and sphere–facet interactions YADE holds from before (a bed packed
+    with plain Hertz–Mindlin) are handed over with their shear history and erased.
     """
     from yade import (
         Bo1_Facet_Aabb,
@@ -149,7 +155,14 @@ def install(
     for i in range(n):
         b = O.bodies[i]
         b.mask = (b.mask | CALLBACK_PAIRS_BIT) if owned else (b.mask & ~CALLBACK_PAIRS_BIT)
-    collider.avoidSelfInteractionMask = avoid_mask | (CALLBACK_PAIRS_BIT if owned else 0)
+        b.mask &= ~CALLBACK_FACET_MASK
+    facet_bit = CALLBACK_FACET_MASK if owned and facet_ids else 0
+    if facet_bit:  # the callback computes the sphere–facet contacts too
+        for f in facet_ids:
+            O.bodies[f].mask = CALLBACK_FACET_MASK
+    collider.avoidSelfInteractionMask = (
+        avoid_mask | (CALLBACK_PAIRS_BIT if owned else 0) | facet_bit
+    )
     if owned:
         callback = CohesionCallback(
             model,

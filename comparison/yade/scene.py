@@ -253,6 +253,8 @@ class Scene:
         """Erase the die: its facets and, with mesh walls, the callback's matrix wall."""
         from yade import O
 
+        if self.callback is not None:
+            self.callback.remove_facets(self.stl["matrix"])
         for i in self.stl["matrix"]:
             O.bodies.erase(i)
         if self.callback is not None:
@@ -383,8 +385,12 @@ class Scene:
                 kind = "facet-facet"
             c = out.setdefault(kind, [0, 0])
             c[0 if inter.isReal else 1] += 1
-        if self.callback is not None:  # the sphere pairs and mesh walls are the callback's
+        if self.callback is not None:  # the sphere pairs, facets, mesh walls are the callback's
             out["sphere-sphere"] = [self.callback.touching, 0]
+            _, fids = self.callback.facet_contacts()
+            for fid in fids.tolist():
+                c = out.setdefault("sphere-" + group.get(fid, "?"), [0, 0])
+                c[0] += 1
             for name, (wall, _, _) in self.callback.mesh_walls.items():
                 out[f"sphere-{name}"] = [wall.n_contacts, 0]
         return {k: {"real": v[0], "potential": v[1]} for k, v in sorted(out.items())}
