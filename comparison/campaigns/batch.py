@@ -281,10 +281,11 @@ def batch_results(jobdir: Path) -> dict[str, Any]:
     from comparison import backends
     from comparison.config.errors import SimulationFailed
     from comparison.integrity import write_results
+    from comparison.layout import YADE_LOG_FILE as LOG_FILE
+    from comparison.layout import YADE_RUN_FILE as RUN_FILE
     from comparison.measure import results
     from comparison.simulators import version
     from comparison.yade.exits import failure_reason
-    from comparison.yade.io import LOG_FILE, RUN_FILE
     from comparison.yade_backend import compaction as yade_backend
 
     jobdir = Path(jobdir)

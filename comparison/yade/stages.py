@@ -44,8 +44,9 @@ from comparison.formats import SETTLED_COLUMNS, SNAPSHOT_COLUMNS, TIMESERIES_COL
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
 from comparison.io import write_json_atomic
 from comparison.layout import RAW_TIMESERIES, SETTLED_FILE, SETTLING_FILE, snapshot_file
+from comparison.layout import YADE_RUN_FILE as RUN_FILE
 from comparison.yade.exits import NonFinite
-from comparison.yade.io import RUN_FILE, write_csv
+from comparison.yade.io import write_csv
 from comparison.yade.options import parse_options
 from comparison.yade.plan import plan, stage_at
 from comparison.yade.scene import Scene

@@ -26,9 +26,10 @@ from typing import Any
 from comparison import simulators
 from comparison.config.errors import SimulationFailed
 from comparison.layout import SETTLED_FILE, SETTLING_FILE, snapshot_file
+from comparison.layout import YADE_LOG_FILE as LOG_FILE
+from comparison.layout import YADE_RUN_FILE as RUN_FILE
 from comparison.measure import results
 from comparison.yade.exits import failure_reason
-from comparison.yade.io import LOG_FILE, RUN_FILE
 
 #: The YADE-side script.
 SCRIPT = simulators.YADE_SCRIPTS / "compaction.py"

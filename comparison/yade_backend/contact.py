@@ -60,10 +60,10 @@ from comparison.contact.runner import ContactRun, expected_columns
 from comparison.contact.scenario import Scenario
 from comparison.inputs.geometry import planes
 from comparison.io import write_json_atomic
+from comparison.layout import YADE_LOG_FILE as LOG_FILE
 from comparison.simulators import YADE_SCRIPTS, run_yade
 from comparison.yade.contact_scene import DIAGNOSTICS  # noqa: F401  (the raw output's)
 from comparison.yade.exits import failure_reason
-from comparison.yade.io import LOG_FILE
 
 SCRIPT = YADE_SCRIPTS / "contact.py"
 INPUT = "scenario.json"
