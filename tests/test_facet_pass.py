@@ -207,3 +207,51 @@ def test_wall_law_constants_give_laws_wall_force(law):
         else:
             got = coh * (math.pi * (r * r - (r - delta) ** 2))
         np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def _closest_point_on_triangle(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):
+    """Brute force: the nearest of the plane projection (if inside) and the three edges."""
+    n = _unit(np.cross(b - a, c - a))
+    q = p - np.dot(p - a, n) * n
+    cands = []
+    bary = np.linalg.solve(np.array([b - a, c - a, n]).T, q - a)
+    if bary[0] >= 0 and bary[1] >= 0 and bary[0] + bary[1] <= 1:
+        cands.append(q)
+    for u, v in ((a, b), (b, c), (c, a)):
+        t = np.clip(np.dot(p - u, v - u) / np.dot(v - u, v - u), 0.0, 1.0)
+        cands.append(u + t * (v - u))
+    return min(cands, key=lambda z: np.linalg.norm(p - z))
+
+
+def test_facet_geometry_is_the_nearest_point_of_an_acute_triangle():
+    """Face, edge and vertex contacts: the force along the line to the triangle's nearest
+    point, its size kno δ^1.5 with δ = r − distance (spheres at rest)."""
+    tri = np.array([[0.0, 0.0, 0.0], [1.0, 0.1, 0.05], [0.4, 0.9, -0.1]])
+    # the centre of a YADE facet (its state.pos) is the inscribed circle's
+    side = [np.linalg.norm(tri[(i + 1) % 3] - tri[(i + 2) % 3]) for i in range(3)]
+    centre = sum(side[i] * tri[i] for i in range(3)) / sum(side)
+    normal, ne, icr, vl, vu = fk.facet_constants((tri - centre)[None])
+    rng = np.random.default_rng(3)
+    r = 0.3
+    kinds = set()
+    for _ in range(300):
+        x = centre + rng.uniform(-0.9, 0.9, 3)
+        near = _closest_point_on_triangle(x, *tri)
+        dist = np.linalg.norm(x - near)
+        if not dist < r:
+            continue
+        kinds.add(int(any(np.linalg.norm(near - v) < 1e-12 for v in tri)))  # 1: a vertex
+        f, t = np.zeros((1, 3)), np.zeros((1, 3))
+        ff, ft = np.zeros((1, 3)), np.zeros((1, 3))
+        z3 = np.zeros((1, 3))
+        fk.facet_forces(
+            x[None], z3, z3, np.array([r]), np.array([1.0]), centre[None], z3, z3, normal, ne,
+            icr, vl, vu, np.array([0]), np.array([0]), np.array([2.0]), np.array([1.0]),
+            np.zeros(1), fk.WALL_LAW_NONE, 0.0, 0.0, 0.3, fk.CAP_HERTZ, True, 1e-6, False,
+            np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, dtype=bool), f, t, ff, ft,
+            np.zeros((1, 6)),
+        )  # fmt: skip
+        want = 2.0 * (r - dist) ** 1.5 * (x - near) / dist
+        np.testing.assert_allclose(f[0], want, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(ff[0], -want, rtol=1e-9, atol=1e-12)
+    assert kinds == {0, 1}  # vertex contacts among face/edge ones
