@@ -255,3 +255,40 @@ def test_facet_geometry_is_the_nearest_point_of_an_acute_triangle():
         np.testing.assert_allclose(f[0], want, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(ff[0], -want, rtol=1e-9, atol=1e-12)
     assert kinds == {0, 1}  # vertex contacts among face/edge ones
+
+
+def test_facet_pass_keeps_history_across_rebuilds_and_forgets_removed_facets():
+    from comparison.yade.bodies import Bodies
+    from comparison.yade.facet_pass import FacetPass
+    from comparison.yade.model import ContactModel
+
+    tri = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]) * 1e-2
+    side = [np.linalg.norm(tri[(i + 1) % 3] - tri[(i + 2) % 3]) for i in range(3)]
+    centre = sum(side[i] * tri[i] for i in range(3)) / sum(side)
+    b = Bodies.build([R], [6.3e10], [0.2], [1e-5], 0.6, facets={1: (2.1e11, 0.3)})
+    model = ContactModel("sjkr2", 0.0, 0.3, 0.6, friction_cap="hertz_minus_cohesion",
+                         callback_cap=True)  # fmt: skip
+    fp = FacetPass(b, model, [1], (tri - centre)[None], skin=0.25 * R)
+    x = np.array([[centre[0], centre[1], R - 1e-6]])
+    v = np.array([[0.1, 0.0, 0.0]])
+    z = np.zeros((1, 3))
+    fc = centre[None].copy()
+
+    def step(fcentre: np.ndarray) -> np.ndarray:
+        f, t = np.zeros((1, 3)), np.zeros((1, 3))
+        ff, _ = fp.forces(x, v, z, fcentre, z, z, 1e-7, False, f, t)
+        assert ff.shape == (fcentre.shape[0], 3)
+        np.testing.assert_allclose(ff.sum(axis=0), -f[0], rtol=1e-15)
+        return f
+
+    f1 = step(fc)
+    assert f1[0, 2] > 0 and f1[0, 0] < 0  # pushed up, friction against the motion
+    shear = fp.shear.copy()
+    fp.rebuild(x, fc)  # a rebuild keeps the pair's history
+    np.testing.assert_array_equal(fp.shear, shear)
+    assert fp.live.all() and fp.rebuilds == 2
+    step(fc + np.array([[0.0, 0.0, 0.2 * R]]))  # the facet moved beyond half the skin
+    assert fp.rebuilds == 3 and fp.state_of(0)[0] == 1
+    fp.remove([1])
+    f = step(np.zeros((0, 3)))
+    assert not f.any() and fp.contacts()[0].size == 0

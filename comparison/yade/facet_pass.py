@@ -65,9 +65,9 @@ def wall_law_constants(law: str, k: float, r: np.ndarray) -> tuple[int, np.ndarr
 class FacetPass:
     """Every sphere–facet contact of a step, YADE's geometry and Hertz–Mindlin.
 
-    ``facet_ids`` are the facets' body ids, ``centres`` (F, 3) their ``state.pos`` at
-    install and ``vertices`` (F, 3, 3) their ``shape.vertices`` (relative to the centre;
-    the facets translate but do not rotate). ``skin``: the Verlet skin; the list is
+    ``facet_ids`` are the facets' body ids and ``vertices`` (F, 3, 3) their
+    ``shape.vertices`` (relative to ``state.pos``, which is read each step: the facets
+    translate but do not rotate). ``skin``: the Verlet skin; the list is
     rebuilt when a sphere or a facet may have moved half of it.
     """
 
@@ -76,7 +76,6 @@ class FacetPass:
         bodies: Bodies,
         model: ContactModel,
         facet_ids: Sequence[int],
-        centres: np.ndarray,
         vertices: np.ndarray,
         skin: float,
     ) -> None:
@@ -93,7 +92,6 @@ class FacetPass:
         self.normal, self.ne, self.icr, self.vl, self.vu = (
             np.ascontiguousarray(a) for a in fk.facet_constants(self.local)
         )
-        self.centres0 = np.asarray(centres, dtype=float).reshape(-1, 3)
         self.cap_kind = fk.CAP_REDUCED if model.caps_walls_in_callback else fk.CAP_HERTZ
         self.law, self.coh_sphere = wall_law_constants(model.law, model.k_wall, bodies.radius)
         self.rebuilds = 0
@@ -109,18 +107,15 @@ class FacetPass:
         cls, omega: Any, bodies: Bodies, model: ContactModel, facet_ids: Sequence[int],
         skin: float,
     ) -> FacetPass:  # fmt: skip
-        """Read the facets' centres and vertices from YADE's ``O`` (they must not rotate)."""
-        centres, verts = [], []
+        """Read the facets' vertices from YADE's ``O`` (they must not rotate)."""
+        verts = []
         for f in facet_ids:
             b = omega.bodies[f]
             axis_angle = b.state.ori.toAxisAngle()
             if axis_angle[1] != 0.0:
                 raise ValueError(f"facet {f} is rotated: the facet pass needs unrotated facets")
-            p = b.state.pos
-            centres.append((p[0], p[1], p[2]))
             verts.append([(u[0], u[1], u[2]) for u in b.shape.vertices])
-        return cls(bodies, model, facet_ids, np.array(centres).reshape(-1, 3),
-                   np.array(verts).reshape(-1, 3, 3), skin)  # fmt: skip
+        return cls(bodies, model, facet_ids, np.array(verts).reshape(-1, 3, 3), skin)
 
     def _alloc(self, m: int) -> None:
         self.shear = np.zeros((m, 3))
@@ -183,7 +178,6 @@ class FacetPass:
         keep = ~np.isin(self.ids, np.asarray(list(facet_ids), dtype=np.int64))
         self.ids = self.ids[keep]
         self.local = self.local[keep]
-        self.centres0 = self.centres0[keep]
         consts = (self.normal, self.ne, self.icr, self.vl, self.vu)
         self.normal, self.ne, self.icr, self.vl, self.vu = (
             np.ascontiguousarray(a[keep]) for a in consts
