@@ -20,7 +20,8 @@ takes back the shear increment Mindlin made for a contact that exists at t = 0
 Private test hooks, keys of the document's ``run`` section that the backend
 never writes: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
 kinematics, a negative control) and ``liggghts_shear_history``
-(:class:`LiggghtsShearHistory`, a positive control).
+(:class:`LiggghtsShearHistory`, a positive control; it rewrites YADE's own interactions,
+so with it the callback leaves the sphere–facet contacts to YADE).
 """
 
 from __future__ import annotations
@@ -280,13 +281,18 @@ def main(argv: list[str]) -> None:
     recorder = Recorder(ids, run["every"], sc["dt"], sc["gravity"])
     __main__._contact_recorder = recorder
     extra = [PyRunner(command="_contact_recorder()", iterPeriod=1, initRun=True, label="recorder")]
+    callback_facets = facet_ids
     if run.get("liggghts_shear_history"):  # private test hook, not in the scenario schema
         __main__._contact_shear = LiggghtsShearHistory(model.beta)
         extra.insert(0, PyRunner(command="_contact_shear()", iterPeriod=1, initRun=True))
+        # the hook rewrites YADE's own interactions: YADE keeps the sphere–facet contacts
+        if facet_ids and (model.k_wall > 0.0 or model.unclip_normal):
+            raise ValueError("liggghts_shear_history needs clipped walls without cohesion")
+        callback_facets = []
     engines, callback = yc.install(
         model,
         [b["radius"] for b in spheres],
-        facet_ids=facet_ids,
+        facet_ids=callback_facets,
         gravity=sc["gravity"],
         extra_engines=extra,
     )
