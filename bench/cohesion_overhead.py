@@ -28,8 +28,9 @@ is YADE's own Hertz–Mindlin with its facets and no Python at all (the floor of
 step), ``none + mesh walls`` adds only the callback's LIGGGHTS walls (their numba
 kernels; ``none + mesh walls, numpy walls`` the same with the walls' numpy code), then
 each law and cap with the study's defaults (unclipped normal force, secant shear history) and
-variations. The callback's time is split into bulk reads, per-contact reads/writes,
-numpy and force application.
+variations. The callback's time is split into bulk reads, per-contact reads/writes (none
+left: with YADE's facets the callback's sphere–facet pass computes those contacts too),
+the compiled sphere–sphere pass, the sphere–facet pass, numpy and force application.
 
 Target (issue 12): the callback costs <= 1.5x the plain Hertz–Mindlin step for every
 law and both caps.
