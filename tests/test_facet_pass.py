@@ -73,11 +73,10 @@ from comparison.yade.model import ContactModel
 
 doc = json.load(open(sys.argv[1]))
 mu, e = 0.3, 0.6
-if doc["mode"] == "native":
-    model = ContactModel("sjkr2", 0.0, mu, e, friction_cap="hertz")
-else:
-    model = ContactModel("sjkr2", 0.0, mu, e, friction_cap="hertz_minus_cohesion",
-                         callback_cap=True, wall_cohesion=doc["wall_cohesion"])
+plain = ContactModel("sjkr2", 0.0, mu, e, friction_cap="hertz")
+own = ContactModel("sjkr2", 0.0, mu, e, friction_cap="hertz_minus_cohesion",
+                   callback_cap=True, wall_cohesion=doc["wall_cohesion"])
+model = plain if doc["mode"] in ("native", "switch") else own
 pmat = O.materials.append(yc.frict_mat(model, 6.3e10, 0.2, 2500.0, wall=False))
 wmat = O.materials.append(yc.frict_mat(model, 2.1e11, 0.3, 7800.0, wall=True))
 ids = []
@@ -105,25 +104,35 @@ def record():
 from yade import PyRunner
 import __main__
 __main__._probe_record = record
-engines, cb = yc.install(model, [doc["radius"]] * len(ids), facet_ids=facet_ids,
-                         extra_engines=[PyRunner(command="_probe_record()", iterPeriod=1,
-                                                  initRun=True)])
-O.engines = engines
+def install(model):
+    engines, cb = yc.install(model, [doc["radius"]] * len(ids), facet_ids=facet_ids,
+                             extra_engines=[PyRunner(command="_probe_record()", iterPeriod=1,
+                                                     initRun=True)])
+    O.engines = engines
+    return cb
+cb = install(model)
 O.dt = 2e-7
-O.run(doc["steps"], True)
+if doc["mode"] == "switch":  # YADE's own contacts first, then the callback adopts them
+    O.run(doc["switch_at"], True)
+    cb = install(own)  # install() hands YADE's interactions over (adopt_interactions)
+    O.run(doc["steps"] - doc["switch_at"], True)
+else:
+    O.run(doc["steps"], True)
 out = {"rows": rows, "real": real, "sliding": sliding, "all": len(O.interactions),
        "callback": cb.stats() if cb is not None else None}
 print("PROBE_JSON " + json.dumps(out))
 """
 
 
-def _probe(tmp_path: Path, mode: str, wall_cohesion: bool = False, steps: int = 60) -> dict:
+def _probe(tmp_path: Path, mode: str, wall_cohesion: bool = False, steps: int = 60,
+           switch_at: int = 0) -> dict:  # fmt: skip
     work = tmp_path / f"{mode}-{wall_cohesion}"
     work.mkdir()
     doc = {
         "mode": mode,
         "wall_cohesion": wall_cohesion,
         "steps": steps,
+        "switch_at": switch_at,
         "radius": R,
         "spheres": _spheres(),
         "facets": FACETS,
@@ -171,6 +180,18 @@ def test_facet_pass_reproduces_yades_facet_contacts(tmp_path, wall_cohesion):
     # the facets' torques: YADE applies them at the contact point too
     ft = np.abs(a[:, ns:, 3:]).max()
     assert np.abs(a[:, ns:, 3:] - b[:, ns:, 3:]).max() <= 1e-12 * max(ft, 1e-300)
+
+
+@pytest.mark.yade
+def test_the_callback_adopts_yades_facet_contacts_mid_contact(tmp_path):
+    """YADE's own contacts for 6 steps, then the callback takes their shear history over
+    (``adopt_interactions``): the forces go on as YADE's own."""
+    native = _probe(tmp_path, "native")
+    switched = _probe(tmp_path, "switch", switch_at=6)
+    a, b = np.array(native["rows"]), np.array(switched["rows"])
+    assert native["real"][6] >= 5 and max(switched["real"][7:]) == 0
+    scale = np.abs(a[:, :, :3]).max()
+    assert np.abs(a[:, :, :3] - b[:, :, :3]).max() <= 1e-12 * scale
 
 
 # ------------------------------------------------------------------ pure parts

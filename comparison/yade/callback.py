@@ -208,6 +208,13 @@ class CohesionCallback:
                              sign * nv[0], sign * nv[1], sign * nv[2]))  # fmt: skip
         for a, b in erase:
             omega.interactions.erase(a, b)
+        if erase:
+            # erase() only resets an interaction: it stays as a potential one, and the
+            # InteractionLoop makes it real again while the bounds overlap (the collider
+            # drops only potential interactions whose bounds have separated). Drop every
+            # potential interaction now: install() makes a new collider, whose first
+            # (full) sort creates again the ones its masks allow.
+            omega.interactions.eraseNonReal()
         adopted = 0
         if facet_rows:
             x = self.state()[0]
