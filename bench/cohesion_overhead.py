@@ -28,8 +28,9 @@ is YADE's own Hertz–Mindlin with its facets and no Python at all (the floor of
 step), ``none + mesh walls`` adds only the callback's LIGGGHTS walls (their numba
 kernels; ``none + mesh walls, numpy walls`` the same with the walls' numpy code), then
 each law and cap with the study's defaults (unclipped normal force, secant shear history) and
-variations. The callback's time is split into bulk reads, per-contact reads/writes,
-numpy and force application.
+variations. The callback's time is split into bulk reads, per-contact reads/writes (none
+left: with YADE's facets the callback's sphere–facet pass computes those contacts too),
+the compiled sphere–sphere pass, the sphere–facet pass, numpy and force application.
 
 Target (issue 12): the callback costs <= 1.5x the plain Hertz–Mindlin step for every
 law and both caps.
@@ -268,7 +269,7 @@ def report(res: dict) -> None:
     print(
         f"{'variant':44s} {'cpu ms':>7s} {'ratio':>6s} {'wall ms':>7s} {'ratio':>6s} "
         f"{'cb us':>6s} {'yade%':>5s} {'kern%':>5s} {'reb':>4s} {'slide':>5s} "
-        "  split read/contacts/kernel/numpy/apply [us]"
+        "  split read/contacts/kernel/facets/numpy/apply [us]"
     )
     worst = 0.0
     for name, r in rows.items():
@@ -279,7 +280,7 @@ def report(res: dict) -> None:
         split = r.get("split_us")
         split_txt = shares = ""
         if split:
-            keys = ("read", "contacts", "kernel", "compute", "apply")
+            keys = ("read", "contacts", "kernel", "facets", "compute", "apply")
             split_txt = "  " + "/".join(f"{split.get(k, 0.0):.0f}" for k in keys)
             step_us = 1e3 * statistics.median(r["ms"])
             yade = split.get("read", 0.0) + split.get("contacts", 0.0) + split.get("apply", 0.0)
