@@ -122,12 +122,15 @@ def test_with_a_callback_the_particles_never_cap_the_walls():
     assert walls.friction_angle(wall=True) == UNCAPPED_FRICTION_ANGLE
 
 
-def test_ip2_moduli_are_the_laws_effective_moduli():
-    from comparison.yade.callback import ip2_moduli
+def test_mindlin_coefficients_are_the_laws_effective_moduli():
+    from comparison.yade.bodies import mindlin_coefficients
 
     ya, va = np.array([1e7, 2.6e8]), np.array([0.3, 0.25])
     yb, vb = np.array([1e7, 7e10]), np.array([0.3, 0.33])
-    e, g = ip2_moduli(ya, va, yb, vb)
+    rstar = np.array([5e-4, 1e-3])
+    kno, kso = mindlin_coefficients(ya, va, yb, vb, rstar)
     for k in range(2):
-        assert e[k] == pytest.approx(laws.effective_young(ya[k], va[k], yb[k], vb[k]), rel=1e-14)
-        assert g[k] == pytest.approx(laws.effective_shear(ya[k], va[k], yb[k], vb[k]), rel=1e-14)
+        e = laws.effective_young(ya[k], va[k], yb[k], vb[k])
+        g = laws.effective_shear(ya[k], va[k], yb[k], vb[k])
+        assert kno[k] == pytest.approx(4.0 / 3.0 * e * math.sqrt(rstar[k]), rel=1e-14)
+        assert kso[k] == pytest.approx(8.0 * g * math.sqrt(rstar[k]), rel=1e-14)

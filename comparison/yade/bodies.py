@@ -144,3 +144,19 @@ def accumulate(target: np.ndarray, ids: np.ndarray, values: np.ndarray) -> None:
     size = target.shape[0]
     for c in range(3):
         target[:, c] += np.bincount(ids, weights=values[c], minlength=size)
+
+
+def mindlin_coefficients(
+    y1: np.ndarray, p1: np.ndarray, y2: np.ndarray, p2: np.ndarray, rstar: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(kno, kso) = (4/3 E* sqrt(R*), 8 sqrt(R*) G*) with body 1's material first.
+
+    The arithmetic of ``Ip2_FrictMat_FrictMat_MindlinPhys``: E* = E1 E2 / ((1 − ν1²) E2 +
+    (1 − ν2²) E1), G* = 1 / ((2 − ν1)/G1 + (2 − ν2)/G2) with G = E / (2 (1 + ν)).
+    """
+    g1 = y1 / (2.0 * (1.0 + p1))
+    g2 = y2 / (2.0 * (1.0 + p2))
+    gstar = 1.0 / ((2.0 - p1) / g1 + (2.0 - p2) / g2)
+    ystar = y1 * y2 / ((1.0 - p1 * p1) * y2 + (1.0 - p2 * p2) * y1)
+    sr = np.sqrt(rstar)
+    return 4.0 / 3.0 * ystar * sr, 8.0 * sr * gstar

@@ -25,7 +25,7 @@ import numpy as np
 from comparison import laws
 from comparison.yade import kernel
 from comparison.yade import walls as walls_mod
-from comparison.yade.bodies import Bodies, accumulate
+from comparison.yade.bodies import Bodies, accumulate, mindlin_coefficients
 from comparison.yade.facet_pass import FacetPass
 from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 from comparison.yade.pairs import VerletPairs, law_constants
@@ -70,30 +70,14 @@ class PairHistory:
         self.key = key
         b, model = self.bodies, self.model
         r1, r2 = b.radius[pi], b.radius[pj]
-        ystar, gstar = ip2_moduli(b.young[pi], b.poisson[pi], b.young[pj], b.poisson[pj])
-        rstar = laws.equivalent_radius(r1, r2)
-        sr = np.sqrt(rstar)
-        # Ip2_FrictMat_FrictMat_MindlinPhys: Kno = 4/3 E* sqrt(R*), Kso = 8 sqrt(R*) G*
-        self.kno = np.ascontiguousarray(4.0 / 3.0 * ystar * sr, dtype=float)
-        self.kso = np.ascontiguousarray(8.0 * sr * gstar, dtype=float)
+        kno, kso = mindlin_coefficients(b.young[pi], b.poisson[pi], b.young[pj], b.poisson[pj],
+                                        laws.equivalent_radius(r1, r2))
+        self.kno = np.ascontiguousarray(kno, dtype=float)
+        self.kso = np.ascontiguousarray(kso, dtype=float)
         self.mstar = np.ascontiguousarray(laws.equivalent_mass(b.mass[pi], b.mass[pj]), dtype=float)
         law_code, coh = law_constants(model.law, model.k, r1, r2)
         self.law = law_code
         self.coh = np.ascontiguousarray(coh, dtype=float)
-
-
-def ip2_moduli(ya: np.ndarray, va: np.ndarray, yb: np.ndarray,
-               vb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """E* and G* of sphere pairs in the algebraic form of YADE's
-    ``Ip2_FrictMat_FrictMat_MindlinPhys``, E* = Ea Eb / ((1 − νa²) Eb + (1 − νb²) Ea),
-    G* = 1 / ((2 − νa)/Ga + (2 − νb)/Gb) with G = E / (2 (1 + ν)): the values of
-    :func:`comparison.laws.effective_young` and :func:`~comparison.laws.effective_shear`,
-    rounded as YADE rounds them."""
-    ga = ya / (2.0 * (1.0 + va))
-    gb = yb / (2.0 * (1.0 + vb))
-    e = ya * yb / ((1.0 - va * va) * yb + (1.0 - vb * vb) * ya)
-    g = 1.0 / ((2.0 - va) / ga + (2.0 - vb) / gb)
-    return e, g
 
 
 class CohesionCallback:
