@@ -17,7 +17,7 @@ STL_FILES = {"matrix": "matrix.stl", "lower_punch": "lower_punch.stl",
 INPUT_FILES = (PARTICLE_FILE, *STL_FILES.values())
 RESULTS_FILE = "results.json"
 #: A job's claim while a writer runs it: created exclusively (host, pid, start, heartbeat),
-#: removed when the job's record is written (comparison.campaigns.claims).
+#: removed when the job's record is written (comparison.claims).
 CLAIM_FILE = "claim.json"
 TIMESERIES_FILE = "timeseries.csv"
 #: Output files whose hashes results.json records (when present).

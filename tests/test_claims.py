@@ -1,4 +1,4 @@
-"""Job claims (comparison.campaigns.claims) and the status of a campaign directory,
+"""Job claims (comparison.claims) and the status of a campaign directory,
 without a simulator: claims taken, held, refreshed, taken over, lost; `status` read only."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from comparison.campaigns import claims
+from comparison import claims
 from comparison.campaigns.status import campaign_status, render
 from comparison.layout import CLAIM_FILE, RESULTS_FILE, SETUP_FILE
 

@@ -20,7 +20,7 @@ import pytest
 from conftest import ROOT
 from tiny import tiny_study
 
-from comparison.campaigns import claims
+from comparison import claims
 from comparison.integrity import verify_results
 from comparison.layout import CLAIM_FILE, INPUT_FILES, RESULTS_FILE, SETUP_FILE
 

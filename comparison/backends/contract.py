@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from comparison.campaigns.claims import STALE_AFTER
+from comparison.claims import STALE_AFTER
 from comparison.config.errors import InputError
 from comparison.formats import Mode
 from comparison.layout import SETUP_FILE

@@ -66,7 +66,7 @@ def settle_key(setup: dict[str, Any]) -> str:
 def _bed_claim(settle_dir: Path, options: RunOptions) -> Iterator[None]:
     """Hold the shared bed's claim, waiting (up to the job's timeout) while a live writer
     settles it; a gone writer's claim is taken over."""
-    from comparison.campaigns import claims
+    from comparison import claims
 
     deadline = time.monotonic() + options.timeout
     while True:
@@ -87,7 +87,7 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
     settle_dir.mkdir(parents=True, exist_ok=True)
     state = settle_dir / results.RAW_DIR / SETTLED_FILE
     status_file = settle_dir / SETTLE_STATUS_FILE
-    # a claim (comparison.campaigns.claims) keeps writers on other hosts off the bed, where
+    # a claim (comparison.claims) keeps writers on other hosts off the bed, where
     # flock may not reach (NFS); the flock beside it serialises this host's processes
     with _bed_claim(settle_dir, options), open(settle_dir / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

@@ -8,7 +8,7 @@ continues with the jobs that have no results yet.
 
 Several campaigns may share a directory (terminals, SLURM array tasks, nodes on one
 file system, a pool beside a Dask run): a worker claims each job before it runs it
-(:mod:`comparison.campaigns.claims`), skips a job a live writer holds, takes over the
+(:mod:`comparison.claims`), skips a job a live writer holds, takes over the
 claim of a writer that is gone, and leaves a job another writer finished meanwhile;
 the summary says which (docs/how-to/campaigns-on-several-machines.md). A job that cannot be
 written for a full disk is left not run, its directory as prepared, and no further job
@@ -38,8 +38,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from comparison import claims
 from comparison.backends import RunOptions, run_job
-from comparison.campaigns import claims, cost
+from comparison.campaigns import cost
 from comparison.jobs import Job, prepare
 from comparison.layout import CLAIM_FILE, INPUT_FILES, SETUP_FILE
 from comparison.measure import results
@@ -51,7 +52,7 @@ class CampaignSummary:
 
     ``ran`` counts the jobs this writer ran (``ok`` + ``failed``); ``elsewhere`` those
     another writer finished while this one ran; ``held`` the claims of live writers
-    this one left alone (job id -> claim, :mod:`comparison.campaigns.claims`);
+    this one left alone (job id -> claim, :mod:`comparison.claims`);
     ``taken_over`` the stale claims it took over (job id -> the old claim and why);
     ``not_run`` the jobs left because the disk is full (job id -> the path that could
     not be written, with the error), ``lost`` the jobs whose claim was taken over
@@ -238,7 +239,7 @@ def run_campaign(
 ) -> CampaignSummary:
     """Prepare every job in ``out`` and run those not finished yet.
 
-    Each job is claimed before it runs (:mod:`comparison.campaigns.claims`), so several
+    Each job is claimed before it runs (:mod:`comparison.claims`), so several
     campaigns on one directory split its jobs: a job a live writer holds is skipped, and
     looked at again when this writer's own jobs are done (taken over if its writer is
     gone by then); a job another writer finished meanwhile is left as it is. When a job

@@ -146,7 +146,7 @@ def samples_of(job_dirs: Iterable[Path]) -> list[Sample]:
 
     A job run with ``threads`` > 1 counts ``wall_time × threads`` core-seconds.
     """
-    from comparison.campaigns.claims import held_live
+    from comparison.claims import held_live
     from comparison.integrity import (
         RESULTS_FILE,
         SETUP_FILE,

@@ -2,7 +2,7 @@
 
 Each job directory (``DIR/<job_id>/`` with a ``setup.json``) is in one state:
 
-* ``running``: a live writer holds its claim (:mod:`comparison.campaigns.claims`);
+* ``running``: a live writer holds its claim (:mod:`comparison.claims`);
 * ``done`` / ``failed``: its ``results.json`` says ``ok`` / anything else;
 * ``stale``: no record, and the claim's writer is gone (the next ``run`` takes it over);
 * ``left``: no record and no claim.
@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from comparison.campaigns import claims, cost
+from comparison import claims
+from comparison.campaigns import cost
 from comparison.layout import RESULTS_FILE, SETUP_FILE
 
 #: The states, in the order they are listed.

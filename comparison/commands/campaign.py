@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from comparison.campaigns.claims import STALE_AFTER
+from comparison.claims import STALE_AFTER
 from comparison.commands.common import DEFAULT_TIMEOUT, STUDY_HELP, add_filters, load_jobs
 from comparison.config.errors import InputError
 
@@ -255,7 +255,7 @@ def _disk_full_line(out: Path, jobs: list[Any], not_run: dict[str, str]) -> str:
 
 def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
     """One line per failed and per unstable job among ``job_ids`` (results.json verified)."""
-    from comparison.campaigns.claims import held_live
+    from comparison.claims import held_live
     from comparison.integrity import verify_results
 
     failed, unstable = [], []
@@ -295,7 +295,7 @@ def _run_job(args: argparse.Namespace) -> int:
 
     if args.threads < 1 or args.timeout <= 0:
         raise InputError("--threads must be >= 1 and --timeout > 0")
-    from comparison.campaigns import claims
+    from comparison import claims
 
     jobdir = args.jobdir.resolve()
     verify_inputs(jobdir)

@@ -120,7 +120,7 @@ def _existing(job: Job, directory: Path) -> bool:
                                   file=str(path), fix="delete the job directory and "
                                   "prepare it again")
         write_text_atomic(directory / SETUP_FILE, files[SETUP_FILE])
-    from comparison.campaigns.claims import held_live
+    from comparison.claims import held_live
 
     # a job another writer runs (again, --retry-failed) is checked by that writer's record
     if (directory / RESULTS_FILE).exists() and not held_live(directory):
