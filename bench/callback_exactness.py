@@ -20,8 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -40,24 +38,17 @@ from comparison.diagnostics.frozen.state import (  # noqa: E402
 )
 
 
-def env_of(root: Path) -> dict[str, str]:
-    """YADE's environment with checkout ``root``'s package first on ``PYTHONPATH`` (``yade
-    -L comparison.yade.loopback`` imports the package before any script runs)."""
-    env = simulators.simulator_env("yade")
-    env["PYTHONPATH"] = os.pathsep.join([str(root), env["PYTHONPATH"]])
-    return env
-
-
 def package_of(root: Path, work: Path) -> str:
-    """Where the ``comparison`` package YADE imports with :func:`env_of` ``root`` lives."""
+    """Where the ``comparison`` package lives that YADE imports with checkout ``root``
+    first on ``PYTHONPATH`` (``yade -L comparison.yade.loopback`` imports the package
+    before any script runs, so the script's own path does not decide it)."""
     work.mkdir(parents=True, exist_ok=True)
     probe = work / "probe.py"
     probe.write_text("import comparison, sys\nprint('PKG', comparison.__file__)\nsys.exit(0)\n")
-    cmd = [simulators.executable("yade"), "-n", *simulators.YADE_LOOPBACK_ARGS, "-x", str(probe)]
-    out = subprocess.run(cmd, cwd=work, env=env_of(root), capture_output=True, text=True,
-                         timeout=300, stdin=subprocess.DEVNULL)  # fmt: skip
-    lines = [x for x in out.stdout.splitlines() if x.startswith("PKG ")]
-    return lines[-1][4:] if lines else f"(none: {out.stdout[-300:]} {out.stderr[-300:]})"
+    log = work / "probe.log"
+    simulators.run_yade(probe, [], work, log=log, timeout=300, package_parent=root)
+    lines = [x for x in log.read_text().splitlines() if x.startswith("PKG ")]
+    return lines[-1][4:] if lines else f"(none: see {log})"
 
 
 def run(
@@ -68,13 +59,10 @@ def run(
     args = [str(jobdir), "--state", str(state), "--gap", repr(gap), "--out", str(work),
             "--steps", str(steps)]  # fmt: skip
     script = root / "yade_scripts" / "frozen.py"
-    cmd = [simulators.executable("yade"), "-n", *simulators.YADE_LOOPBACK_ARGS, "-j", "1",
-           "-x", str(script), *args]  # fmt: skip
-    with open(work / "yade.log", "w") as log:
-        rc = subprocess.run(cmd, cwd=work, env=env_of(root), stdout=log, stderr=subprocess.STDOUT,
-                            timeout=1800, stdin=subprocess.DEVNULL).returncode  # fmt: skip
-    if rc != 0:
-        raise SystemExit(f"{script} failed ({rc}): see {work / 'yade.log'}")
+    out = simulators.run_yade(script, args, work, log=work / "yade.log", timeout=1800,
+                              package_parent=root)  # fmt: skip
+    if out.returncode != 0:
+        raise SystemExit(f"{script} failed ({out.returncode}): see {work / 'yade.log'}")
     return pd.read_csv(work / "yade_forces.csv").set_index("id").sort_index()
 
 

@@ -155,15 +155,21 @@ def run_yade(
     log: Path,
     timeout: float = 3600.0,
     threads: int = 1,
+    package_parent: Path | None = None,
 ) -> RunOutcome:
     """Run ``yade -n -x SCRIPT ARGS...`` in ``cwd`` with the package importable.
 
     ``-j threads`` sets YADE's OpenMP threads. Output goes to ``log``.
+    ``package_parent``: another checkout whose ``comparison`` package YADE imports
+    instead of this one (first on ``PYTHONPATH``; ``bench/callback_exactness.py``).
     """
     # -L: bind YADE's remote Python prompt and info servers to loopback only
     cmd = [executable("yade"), "-n", *YADE_LOOPBACK_ARGS, "-j", str(threads),
            "-x", str(script), *args]
-    return _run(cmd, cwd, log, timeout, simulator_env("yade", threads))
+    env = simulator_env("yade", threads)
+    if package_parent is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(package_parent), env["PYTHONPATH"]])
+    return _run(cmd, cwd, log, timeout, env)
 
 
 def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -> RunOutcome:
