@@ -53,8 +53,12 @@ demo: install
 lint: venv
 	$(VENV)/bin/ruff check .
 
+# The tests run on every core: each test file on one worker (its module fixtures, the real
+# simulator runs they share, stay in one process).
+TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
+
 test: install lint
-	$(VENV)/bin/pytest -q
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 docs: venv
 	$(VENV)/bin/sphinx-build -W --keep-going -n -q -b html docs build/docs
