@@ -31,6 +31,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from comparison.yade.kernel import rotate_history, shear_step
 from comparison.yade.wall_kernels import compiled
 
 #: Wall law codes of :func:`facet_forces`: no cohesion, an area linear in the overlap
@@ -298,63 +299,19 @@ def facet_forces(
             m0 = normal[p, 0]
             m1 = normal[p, 1]
             m2 = normal[p, 2]
-            o0 = m1 * n2 - m2 * n1
-            o1 = m2 * n0 - m0 * n2
-            o2 = m0 * n1 - m1 * n0
             ang = dt * 0.5 * (m0 * (fw[k, 0] + w[s, 0]) + m1 * (fw[k, 1] + w[s, 1])
                               + m2 * (fw[k, 2] + w[s, 2]))  # fmt: skip
-            t0 = ang * m0
-            t1 = ang * m1
-            t2 = ang * m2
-            d0 = e1 * o2 - e2 * o1
-            d1 = e2 * o0 - e0 * o2
-            d2 = e0 * o1 - e1 * o0
-            e0 -= d0
-            e1 -= d1
-            e2 -= d2
-            d0 = e1 * t2 - e2 * t1
-            d1 = e2 * t0 - e0 * t2
-            d2 = e0 * t1 - e1 * t0
-            e0 -= d0
-            e1 -= d1
-            e2 -= d2
+            e0, e1, e2 = rotate_history(e0, e1, e2, m0, m1, m2, n0, n1, n2, ang)
         else:
             e0 = 0.0
             e1 = 0.0
             e2 = 0.0
-        u0 = vs0 * dt  # the shear increment, then back to a velocity
-        u1 = vs1 * dt
-        u2 = vs2 * dt
-        vs0 = u0 / dt
-        vs1 = u1 / dt
-        vs2 = u2 / dt
-        if fresh:
-            e0 = 0.0
-            e1 = 0.0
-            e2 = 0.0
-        else:
-            e0 = e0 - ks * (vs0 * dt)
-            e1 = e1 - ks * (vs1 * dt)
-            e2 = e2 - ks * (vs2 * dt)
         if cap_kind == CAP_REDUCED:
             cap = mu * abs(fapp - fcoh)
         else:
             cap = mu * fpos
-        el2 = e0 * e0 + e1 * e1 + e2 * e2
-        if el2 > cap * cap:
-            ratio = cap / math.sqrt(el2)
-            e0 *= ratio
-            e1 *= ratio
-            e2 *= ratio
-            s0 = e0
-            s1 = e1
-            s2 = e2
-            out[p, 4] = 1.0
-        else:
-            s0 = e0 - cs * vs0
-            s1 = e1 - cs * vs1
-            s2 = e2 - cs * vs2
-            out[p, 4] = 0.0
+        e0, e1, e2, s0, s1, s2, out[p, 4] = shear_step(
+            e0, e1, e2, vs0, vs1, vs2, ks, cs, cap, dt, fresh)
         shear[p, 0] = e0
         shear[p, 1] = e1
         shear[p, 2] = e2

@@ -58,6 +58,69 @@ def require_compiled(where: str) -> None:
 
 
 @compiled
+def rotate_history(
+    e0: float, e1: float, e2: float, m0: float, m1: float, m2: float,
+    n0: float, n1: float, n2: float, ang: float,
+) -> tuple[float, float, float]:
+    """The last step's elastic shear force turned into this step's tangent plane, as
+    ``ScGeom::rotate``: by the normal's turn (old normal ``m`` × new ``n``), then by the
+    twist ``ang`` = dt/2 (ω1 + ω2)·m about the old normal."""
+    o0 = m1 * n2 - m2 * n1
+    o1 = m2 * n0 - m0 * n2
+    o2 = m0 * n1 - m1 * n0
+    t0 = ang * m0
+    t1 = ang * m1
+    t2 = ang * m2
+    c0 = e1 * o2 - e2 * o1
+    c1 = e2 * o0 - e0 * o2
+    c2 = e0 * o1 - e1 * o0
+    e0 -= c0
+    e1 -= c1
+    e2 -= c2
+    c0 = e1 * t2 - e2 * t1
+    c1 = e2 * t0 - e0 * t2
+    c2 = e0 * t1 - e1 * t0
+    return e0 - c0, e1 - c1, e2 - c2
+
+
+@compiled
+def shear_step(
+    e0: float, e1: float, e2: float, vs0: float, vs1: float, vs2: float,
+    ks: float, cs: float, cap: float, dt: float, fresh: bool,
+) -> tuple[float, float, float, float, float, float, float]:
+    """The shear increment and Mohr–Coulomb of one contact, as Law2_ScGeom_MindlinPhys_Mindlin.
+
+    ``e`` the elastic force so far, ``vs`` the tangential relative velocity (it goes
+    through Ig2's shearInc = dt v_s and back, as YADE's does). The elastic force is
+    checked against ``cap``: above it, rescaled to it and no damping; else the damping
+    −cs v_s is added. Returns the new elastic force, the shear force and 1.0 where the
+    contact slides. ``fresh``: no increment this step.
+    """
+    u0 = vs0 * dt
+    u1 = vs1 * dt
+    u2 = vs2 * dt
+    vs0 = u0 / dt
+    vs1 = u1 / dt
+    vs2 = u2 / dt
+    if fresh:
+        e0 = 0.0
+        e1 = 0.0
+        e2 = 0.0
+    else:
+        e0 = e0 - ks * (vs0 * dt)
+        e1 = e1 - ks * (vs1 * dt)
+        e2 = e2 - ks * (vs2 * dt)
+    el2 = e0 * e0 + e1 * e1 + e2 * e2
+    if el2 > cap * cap:
+        ratio = cap / math.sqrt(el2)
+        e0 *= ratio
+        e1 *= ratio
+        e2 *= ratio
+        return e0, e1, e2, e0, e1, e2, 1.0
+    return e0, e1, e2, e0 - cs * vs0, e1 - cs * vs1, e2 - cs * vs2, 0.0
+
+
+@compiled
 def pair_forces(
     x: np.ndarray,
     v: np.ndarray,
@@ -215,45 +278,13 @@ def pair_forces(
             m0 = normal[p, 0]
             m1 = normal[p, 1]
             m2 = normal[p, 2]
-            o0 = m1 * n2 - m2 * n1
-            o1 = m2 * n0 - m0 * n2
-            o2 = m0 * n1 - m1 * n0
             ang = dt * 0.5 * (m0 * (w[i, 0] + w[j, 0]) + m1 * (w[i, 1] + w[j, 1])
                               + m2 * (w[i, 2] + w[j, 2]))  # fmt: skip
-            t0 = ang * m0
-            t1 = ang * m1
-            t2 = ang * m2
-            c0 = e1 * o2 - e2 * o1
-            c1 = e2 * o0 - e0 * o2
-            c2 = e0 * o1 - e1 * o0
-            e0 -= c0
-            e1 -= c1
-            e2 -= c2
-            c0 = e1 * t2 - e2 * t1
-            c1 = e2 * t0 - e0 * t2
-            c2 = e0 * t1 - e1 * t0
-            e0 -= c0
-            e1 -= c1
-            e2 -= c2
+            e0, e1, e2 = rotate_history(e0, e1, e2, m0, m1, m2, n0, n1, n2, ang)
         else:  # a new contact: no history
             e0 = 0.0
             e1 = 0.0
             e2 = 0.0
-        # the shear increment (Ig2's shearInc = dt v_s; Law2 divides it by dt again)
-        u0 = vs0 * dt
-        u1 = vs1 * dt
-        u2 = vs2 * dt
-        vs0 = u0 / dt
-        vs1 = u1 / dt
-        vs2 = u2 / dt
-        if fresh:
-            e0 = 0.0
-            e1 = 0.0
-            e2 = 0.0
-        else:
-            e0 = e0 - ks * (vs0 * dt)
-            e1 = e1 - ks * (vs1 * dt)
-            e2 = e2 - ks * (vs2 * dt)
         # Mohr-Coulomb: the elastic force against the cap; sliding drops the damping.
         # YADE's own rule (incremental history) caps on its clipped |normalForce|; the
         # LIGGGHTS rule on the normal force applied (unclipped unless ``clip``)
@@ -266,21 +297,8 @@ def pair_forces(
             cap = mu * abs(fapp - fcoh)
         else:
             cap = mu * abs(fapp)
-        el2 = e0 * e0 + e1 * e1 + e2 * e2
-        if el2 > cap * cap:
-            ratio = cap / math.sqrt(el2)
-            e0 *= ratio
-            e1 *= ratio
-            e2 *= ratio
-            s0 = e0
-            s1 = e1
-            s2 = e2
-            out[p, 4] = 1.0
-        else:
-            s0 = e0 - cs * vs0
-            s1 = e1 - cs * vs1
-            s2 = e2 - cs * vs2
-            out[p, 4] = 0.0
+        e0, e1, e2, s0, s1, s2, out[p, 4] = shear_step(
+            e0, e1, e2, vs0, vs1, vs2, ks, cs, cap, dt, fresh)
         shear[p, 0] = e0
         shear[p, 1] = e1
         shear[p, 2] = e2
