@@ -5,8 +5,10 @@ Usage (the project's virtualenv)::
     .venv/bin/python bench/scaling.py [--sizes 556 5560 22240] [--steps 200] [--reps 3]
 
 For each size one yade process (``--inner``) builds a box of MP spheres (r = 1.05 mm,
-the study's material) on a jittered cubic lattice pressed to 1 % overlap, so that every
-sphere has ~6 contacts, as a compacted bed has, under no gravity and with no walls; then
+the study's material) on a cubic lattice barely pressed (overlap 1e-5 of a diameter), so
+that every sphere has ~6 contacts and nothing moves (a lattice pressed harder, with no
+walls, flies apart and the collider's and the Verlet list's rebuilds dominate), under no
+gravity; then
 times ``--steps`` steps of plain Hertz–Mindlin (YADE alone) and of every law and cap
 with the study's defaults (unclipped normal force, LIGGGHTS's shear history) and with
 the YADE-native switches, interleaved (``--reps`` rounds, the order rotated). It prints
@@ -40,7 +42,7 @@ def inner(n: int, steps: int, reps: int, out: Path) -> None:
     side = round(n ** (1.0 / 3.0))
     nx, ny = side, side
     nz = int(np.ceil(n / (nx * ny)))
-    spacing = 2.0 * R * 0.99
+    spacing = 2.0 * R * (1.0 - 1e-5)  # touching, barely pressed: the lattice stays put
     rng = np.random.default_rng(1)
     plain = ContactModel("none", 0.0, MU, E_REST, friction_cap="hertz")
     mat = yc.frict_mat(plain, YOUNG, NU, RHO, wall=False, label="particle")
@@ -51,7 +53,7 @@ def inner(n: int, steps: int, reps: int, out: Path) -> None:
             for i in range(nx):
                 if count == n:
                     break
-                p = np.array([i, j, k], float) * spacing + rng.normal(0.0, 1e-3 * R, 3)
+                p = np.array([i, j, k], float) * spacing + rng.normal(0.0, 1e-7 * R, 3)
                 O.bodies.append(utils.sphere(tuple(p), R, material=mat))
                 count += 1
     O.dt = 2e-6
