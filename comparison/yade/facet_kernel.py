@@ -31,7 +31,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from comparison.yade.kernel import rotate_history, shear_step
+from comparison.yade.kernel import normal_force, rotate_history, shear_step
 from comparison.yade.wall_kernels import compiled
 
 #: Wall law codes of :func:`facet_forces`: no cohesion, an area linear in the overlap
@@ -267,23 +267,7 @@ def facet_forces(
         m = mass[s]  # the facet is fixed: m* is the sphere's mass
         cn = 2.0 * math.sqrt(m * kn) * betan
         cs = 2.0 * math.sqrt(m * ks) * betas
-        fel = kno[p] * pd**1.5
-        q0 = fel * n0 - cn * (rvn * n0)
-        q1 = fel * n1 - cn * (rvn * n1)
-        q2 = fel * n2 - cn * (rvn * n2)
-        fhm = q0 * n0 + q1 * n1 + q2 * n2  # positive repulsive
-        clipped = fhm < 0.0
-        if clipped:
-            fpos = 0.0
-        else:
-            fpos = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-        if clip and clipped:
-            q0 = 0.0
-            q1 = 0.0
-            q2 = 0.0
-            fapp = 0.0
-        else:
-            fapp = fhm
+        q0, q1, q2, fhm, fpos, fapp = normal_force(kno[p] * pd**1.5, cn, rvn, n0, n1, n2, clip)
         if law == WALL_LAW_LINEAR:
             fcoh = coh[p] * pd
         elif law == WALL_LAW_DISC:

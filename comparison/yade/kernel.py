@@ -58,6 +58,25 @@ def require_compiled(where: str) -> None:
 
 
 @compiled
+def normal_force(
+    fel: float, cn: float, rvn: float, n0: float, n1: float, n2: float, clip: bool
+) -> tuple[float, float, float, float, float, float]:
+    """Law2_ScGeom_MindlinPhys_Mindlin's normal force: the elastic ``fel`` along n less the
+    viscous cn (n·v) n. Returns the force vector applied (zero where it would attract and
+    ``clip``), F_HM (positive repulsive, unclipped), YADE's clipped |normalForce| and the
+    F_HM applied."""
+    q0 = fel * n0 - cn * (rvn * n0)
+    q1 = fel * n1 - cn * (rvn * n1)
+    q2 = fel * n2 - cn * (rvn * n2)
+    fhm = q0 * n0 + q1 * n1 + q2 * n2
+    if fhm < 0.0:
+        if clip:
+            return 0.0, 0.0, 0.0, fhm, 0.0, 0.0
+        return q0, q1, q2, fhm, 0.0, fhm
+    return q0, q1, q2, fhm, math.sqrt(q0 * q0 + q1 * q1 + q2 * q2), fhm
+
+
+@compiled
 def rotate_history(
     e0: float, e1: float, e2: float, m0: float, m1: float, m2: float,
     n0: float, n1: float, n2: float, ang: float,
@@ -233,23 +252,7 @@ def pair_forces(
         m = mstar[p]
         cn = 2.0 * math.sqrt(m * kn) * betan
         cs = 2.0 * math.sqrt(m * ks) * betas
-        fel = kno[p] * pd**1.5
-        q0 = fel * n0 - cn * (rvn * n0)
-        q1 = fel * n1 - cn * (rvn * n1)
-        q2 = fel * n2 - cn * (rvn * n2)
-        fhm = q0 * n0 + q1 * n1 + q2 * n2  # positive repulsive
-        clipped = fhm < 0.0
-        if clipped:
-            fpos = 0.0
-        else:
-            fpos = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)  # YADE's |normalForce|
-        if clip and clipped:
-            q0 = 0.0
-            q1 = 0.0
-            q2 = 0.0
-            fapp = 0.0
-        else:
-            fapp = fhm
+        q0, q1, q2, fhm, fpos, fapp = normal_force(kno[p] * pd**1.5, cn, rvn, n0, n1, n2, clip)
         if law == LAW_LINEAR:
             fcoh = coh[p] * pd
         elif law == LAW_DISC:
