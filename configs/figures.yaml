@@ -4,19 +4,15 @@
 # and ND subset on setup 17 for the PSD findings. All values SI.
 #
 # What runs (the `include` rules at the end; docs/study-file.md), chosen with
-# `cohesion-study plan configs/figures.yaml --cost --jobs 2` to fit about two hours on
-# 2 cores. YADE costs ~20x LIGGGHTS per particle-step (README, "Speed"), so:
+# `cohesion-study plan configs/figures.yaml --cost --jobs 2` to fit about an hour on
+# 2 cores (2.1 CPU h). Since YADE's contacts are compiled its job costs 4-10x LIGGGHTS's
+# (docs/explanation/benchmarks.md), so:
 #   - LIGGGHTS runs every MP setup except 10-13 with seed 1, and setup 17 with seeds 1
 #     and 2 on MP, UD and ND;
-#   - YADE runs seed 1 of the MP setups whose punch moves at >= 0.1 m/s and whose
-#     timestep is >= 2e-6 s, except setup 5: 2, 3, 4, 6 (10, 15, 20, 30 % Rayleigh),
-#     7, 8, 9 (tolerances) and 16, 17; setup 1 (1e-6 s), setup 5 and the slow speeds
-#     14-15 (0.01-0.05 m/s: 1.3-0.3 h per YADE job) run in LIGGGHTS only;
-#   - setups 10-13 (0.1-5 mm/s: 2.7-131 h per YADE job, 0.1-6 h per LIGGGHTS job) are
+#   - YADE runs seed 1 of the same MP setups but 14 (0.01 m/s: about 0.4 h per YADE job);
+#   - setups 10-13 (0.1-5 mm/s: hours per YADE job, 0.1-6 h per LIGGGHTS job) are
 #     cluster-scale and stay out; they are listed so that the setups table is the
-#     paper's. Cut while the campaign ran, because its jobs ran 16-17 % above the cost
-#     model and a test run shared the cores: setup 13 and seed 2 in LIGGGHTS (but on
-#     setup 17), setup 5 and linear on setups 7-9 in YADE.
+#     paper's.
 # The report marks every point that ran in one simulator only.
 # The bed is settled once per setup timestep/tolerance, law and seed in LIGGGHTS and
 # compacted in both codes (creation: shared, as configs/demo.yaml).
@@ -120,8 +116,5 @@ include:
      note: "LIGGGHTS: seed 1 on every factor setup, seeds 1 and 2 on setup 17"}
   - {simulators: [liggghts], psds: [MP, UD, ND], setups: [17],
      note: "UD and ND in LIGGGHTS only: the PSD findings compare PSDs within one code"}
-  - {simulators: [yade], psds: [MP], setups: [2, 3, 4, 6, 16, 17], seeds: [1],
-     note: "YADE: seed 1 only, and not setups 1 (1e-6 s), 5 (25 % Rayleigh) nor the slow
-       speeds 14-15"}
-  - {simulators: [yade], psds: [MP], setups: [7, 8, 9], laws: [sjkr, sjkr2], seeds: [1],
-     note: "YADE on the tolerance setups 7-9: SJKR and SJKR2 only"}
+  - {simulators: [yade], psds: [MP], setups: [1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17], seeds: [1],
+     note: "YADE: seed 1 on every factor setup but the slowest speed it can afford, 14"}
