@@ -102,29 +102,34 @@ class Bodies:
         *,
         facet_ids: Sequence[int] = (),
         rigid_groups: Sequence[Sequence[int]] = (),
+        ids: Sequence[int] | None = None,
     ) -> Bodies:
-        """Read the spheres ``0 .. len(radii)-1`` and the facets from YADE's ``O``."""
+        """Read the spheres (bodies ``ids``, default ``0 .. len(radii)-1``; ``radii[k]`` is
+        body ``ids[k]``'s) and the facets from YADE's ``O``."""
         radius = np.asarray(radii, dtype=float)
         n = int(radius.size)
         if n == 0:
             raise ValueError("no spheres")
+        body_ids = list(range(n)) if ids is None else [int(i) for i in ids]
+        if len(body_ids) != n:
+            raise ValueError(f"{len(body_ids)} sphere ids for {n} radii")
         young, poisson, mass = [], [], []
-        for i in range(n):
+        for k, i in enumerate(body_ids):
             b = omega.bodies[i]
             if b is None or b.shape.__class__.__name__ != "Sphere":
                 raise ValueError(f"body {i} is not a sphere: the spheres must be bodies 0..{n - 1}")
-            if not math.isclose(b.shape.radius, radius[i], rel_tol=1e-12):
+            if not math.isclose(b.shape.radius, radius[k], rel_tol=1e-12):
                 raise ValueError(
-                    f"radii[{i}] = {radius[i]!r} but body {i} has radius {b.shape.radius!r}"
+                    f"radii[{k}] = {radius[k]!r} but body {i} has radius {b.shape.radius!r}"
                 )
             young.append(b.material.young)
             poisson.append(b.material.poisson)
             mass.append(b.state.mass)
-        ids = [int(f) for f in facet_ids]
-        if any(f < n for f in ids):
+        fids = [int(f) for f in facet_ids]
+        if any(f < n for f in fids):
             raise ValueError("facet ids must come after the sphere ids")
         facets = {}
-        for f in ids:
+        for f in fids:
             mat = omega.bodies[f].material
             facets[f] = (mat.young, mat.poisson)
         return cls.build(

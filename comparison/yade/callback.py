@@ -30,6 +30,9 @@ from comparison.yade.facet_pass import FacetPass
 from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 from comparison.yade.pairs import VerletPairs, law_constants
 
+#: The multiplier of a pair key: id_i * ID_KEY + id_j (body ids below 2**31).
+ID_KEY = 1 << 31
+
 
 class PairHistory:
     """Per Verlet pair: the shear history and constants the compiled pass reads and writes.
@@ -39,12 +42,22 @@ class PairHistory:
     with no history.
     """
 
-    def __init__(self, bodies: Bodies, model: ContactModel) -> None:
+    def __init__(
+        self, bodies: Bodies, model: ContactModel, ids: np.ndarray | None = None
+    ) -> None:
         self.bodies = bodies
         self.model = model
         self.n = bodies.n
+        #: the body id of each sphere slot (ascending): the keys are body-id pairs, so a
+        #: history outlives a renumbering of the slots (spheres inserted or erased)
+        self.ids = np.arange(self.n, dtype=np.int64) if ids is None else np.asarray(ids, np.int64)
         self.key = np.zeros(0, dtype=np.int64)
         self._alloc(0)
+
+    def take_over(self, old: PairHistory) -> None:
+        """Start from ``old``'s pairs and history (the next :meth:`remap` carries them)."""
+        self.key, self.shear, self.normal = old.key, old.shear, old.normal
+        self.delta_last, self.live = old.delta_last, old.live
 
     def _alloc(self, m: int) -> None:
         self.shear = np.zeros((m, 3))
@@ -56,7 +69,8 @@ class PairHistory:
     def remap(self, pi: np.ndarray, pj: np.ndarray) -> None:
         """The constants of a rebuilt list; its pairs' history carried over by key."""
         old = (self.key, self.shear, self.normal, self.delta_last, self.live)
-        key = pi * self.n + pj  # sorted: the list is ordered by (pi, pj)
+        # sorted: the list is ordered by (pi, pj) and the ids ascend with the slots
+        key = self.ids[pi] * ID_KEY + self.ids[pj]
         self._alloc(key.size)
         old_key = old[0]
         if old_key.size and key.size:
@@ -101,6 +115,7 @@ class CohesionCallback:
         rigid_groups: Sequence[Sequence[int]] = (),
         skin: float | None = None,
         mesh_walls: Sequence[tuple[walls_mod.MeshWall, int | None]] = (),
+        sphere_ids: Sequence[int] | None = None,
     ) -> None:
         from yade import O, utils
 
@@ -119,11 +134,18 @@ class CohesionCallback:
         #: sphere–facet pass (``facets``); the rest is numpy (``compute`` in :meth:`stats`)
         self.split = {"read": 0.0, "apply": 0.0, "kernel": 0.0, "facets": 0.0}
         self.bodies = bodies = Bodies.from_scene(
-            O, radii, model.restitution, facet_ids=facet_ids, rigid_groups=rigid_groups
-        )
+            O, radii, model.restitution, facet_ids=facet_ids, rigid_groups=rigid_groups,
+            ids=sphere_ids,
+        )  # fmt: skip
         self.n = bodies.n
+        #: the body id of each sphere slot (ascending; ``0 .. n-1`` in the harness)
+        self.sphere_ids = np.arange(self.n, dtype=np.int64) if sphere_ids is None else (
+            np.asarray(sphere_ids, dtype=np.int64)
+        )
+        self._sphere_id_list = [int(i) for i in self.sphere_ids]
+        self._contiguous = bool(self.n == 0 or self.sphere_ids[-1] == self.n - 1)
         self.radius = bodies.radius
-        self.history = PairHistory(bodies, model)
+        self.history = PairHistory(bodies, model, self.sphere_ids)
         self.pairs = VerletPairs(
             bodies,
             float(DEFAULT_SKIN_RADII * bodies.radius.min() if skin is None else skin),
@@ -140,10 +162,10 @@ class CohesionCallback:
         )
         #: the spheres' State objects (reading ``states[i].angVel`` costs a third of
         #: ``O.bodies[i].state.angVel``)
-        self._states = [O.bodies[i].state for i in range(self.n)]
+        self._states = [O.bodies[i].state for i in self._sphere_id_list]
         self._facet_states = [O.bodies[int(f)].state for f in self.facets.ids]
         #: the bodies of the bulk read: the spheres, then the facets
-        self._ids = list(range(self.n)) + [int(f) for f in self.facets.ids]
+        self._ids = self._sphere_id_list + [int(f) for f in self.facets.ids]
         #: the facets' centres, velocities and spins (F, 3) at the last :meth:`state`
         self.facet_x = self.facet_v = self.facet_w = np.zeros((self.facets.ids.size, 3))
         #: kept for the frozen-state tool (the velocities are always read from the bodies)
@@ -178,29 +200,31 @@ class CohesionCallback:
         YADE computes none of them again. Returns the number of contacts adopted.
         """
         omega = self.omega
-        n = self.n
+        slot = {int(b): k for k, b in enumerate(self._sphere_id_list)}
         rows: list[tuple[int, int, float, float, float, float, float, float, float]] = []
         facet_rows: list[tuple[int, int, float, tuple[float, ...], tuple[float, ...]]] = []
         erase: list[tuple[int, int]] = []
         facet_set = set(self.facets.ids.tolist())
         for inter in omega.interactions.all(onlyReal=False):
             a, b = inter.id1, inter.id2
-            if (a < n) != (b < n) and max(a, b) in facet_set:
+            sa, sb = slot.get(a), slot.get(b)
+            if (sa is None) != (sb is None) and (a if sa is None else b) in facet_set:
                 erase.append((a, b))
                 if inter.isReal:  # YADE's facet contacts have the facet as id1
                     g, p = inter.geom, inter.phys
                     s, nv = p.shearElastic, g.normal
-                    facet_rows.append((min(a, b), max(a, b), g.penetrationDepth,
+                    sphere_slot = sb if sa is None else sa
+                    facet_rows.append((sphere_slot, a if sa is None else b, g.penetrationDepth,
                                        (s[0], s[1], s[2]), (nv[0], nv[1], nv[2])))  # fmt: skip
                 continue
-            if a >= n or b >= n:
+            if sa is None or sb is None:
                 continue
             erase.append((a, b))
             if inter.isReal:
                 g, p = inter.geom, inter.phys
                 s, nv = p.shearElastic, g.normal
-                i, j = (a, b) if a < b else (b, a)
-                sign = 1.0 if a < b else -1.0  # the history is stored from i to j
+                i, j = (sa, sb) if sa < sb else (sb, sa)
+                sign = 1.0 if sa < sb else -1.0  # the history is stored from i to j
                 rows.append((i, j, g.penetrationDepth, sign * s[0], sign * s[1], sign * s[2],
                              sign * nv[0], sign * nv[1], sign * nv[2]))  # fmt: skip
         for a, b in erase:
@@ -221,7 +245,8 @@ class CohesionCallback:
         self.pairs.rebuild(np.ascontiguousarray(self.positions().T))
         h = self.history
         arr = np.asarray(rows, dtype=float)
-        key = arr[:, 0].astype(np.int64) * n + arr[:, 1].astype(np.int64)
+        ids = self.sphere_ids
+        key = ids[arr[:, 0].astype(np.int64)] * ID_KEY + ids[arr[:, 1].astype(np.int64)]
         idx = np.minimum(np.searchsorted(h.key, key), max(h.key.size - 1, 0))
         found = (h.key.size > 0) & (h.key[idx] == key) & (arr[:, 2] > 0.0)
         r = idx[found]
@@ -277,7 +302,34 @@ class CohesionCallback:
         """Stop computing the contacts of facets ``facet_ids`` (call it before erasing them)."""
         self.facets.remove(facet_ids)
         self._facet_states = [self.omega.bodies[int(f)].state for f in self.facets.ids]
-        self._ids = list(range(self.n)) + [int(f) for f in self.facets.ids]
+        self._ids = self._sphere_id_list + [int(f) for f in self.facets.ids]
+
+    def refresh(self, sphere_ids: Sequence[int], radii: Sequence[float]) -> None:
+        """The spheres are now bodies ``sphere_ids`` (ascending), of radii ``radii``.
+
+        For a scene whose spheres are inserted or erased while it runs (the public engine,
+        :mod:`comparison.yade.script`): the sphere constants are read again and every pair
+        of spheres that are still there keeps its shear history (the keys are body ids);
+        the Verlet list is rebuilt at the next call. Not with the callback's own facets.
+        """
+        if self.facets.ids.size:
+            raise ValueError("refresh() works without the callback's facets only")
+        omega = self.omega
+        old = self.history
+        self.bodies = bodies = Bodies.from_scene(
+            omega, radii, self.model.restitution, ids=sphere_ids
+        )
+        self.n = bodies.n
+        self.sphere_ids = np.asarray(sphere_ids, dtype=np.int64)
+        self._sphere_id_list = [int(i) for i in self.sphere_ids]
+        self._contiguous = bool(self.sphere_ids[-1] == self.n - 1)
+        self.radius = bodies.radius
+        self.history = PairHistory(bodies, self.model, self.sphere_ids)
+        self.history.take_over(old)
+        self.pairs = VerletPairs(bodies, self.skin, on_rebuild=self.history.remap)
+        self.facets = FacetPass.from_scene(omega, bodies, self.model, (), self.skin)
+        self._states = [omega.bodies[i].state for i in self._sphere_id_list]
+        self._ids = list(self._sphere_id_list)
 
     def remove_wall(self, name: str) -> None:
         """Stop computing the contacts of mesh wall ``name`` (e.g. the matrix removed)."""
@@ -330,8 +382,8 @@ class CohesionCallback:
         t0 = time.perf_counter()
         n = self.n
         nf = len(self._ids) - n
-        if self._bulk is not None:
-            flat = self._bulk(self._ids)
+        if self._bulk is not None or not self._contiguous:
+            flat = self._bulk(self._ids) if self._bulk is not None else self._one_by_one()
             a = np.fromiter(flat, float, 13 * (n + nf)).reshape(n + nf, 13)
             x = np.ascontiguousarray(a[:n, 0:3])
             v = np.ascontiguousarray(a[:n, 3:6])
@@ -366,6 +418,15 @@ class CohesionCallback:
         self.split["read"] += time.perf_counter() - t0
         return x, v, w
 
+    def _one_by_one(self) -> list[float]:
+        """13 floats per body of :attr:`_ids`, as the bulk read gives them (x, v, ω, q)."""
+        out: list[float] = []
+        add = out.extend
+        for st in self._states + self._facet_states:
+            p, u, r = st.pos, st.vel, st.angVel
+            add((p[0], p[1], p[2], u[0], u[1], u[2], r[0], r[1], r[2], 0.0, 0.0, 0.0, 1.0))
+        return out
+
     def apply(
         self,
         fx: np.ndarray,
@@ -380,10 +441,11 @@ class CohesionCallback:
         n = self.n
         fs = fx[:n]
         nz = np.flatnonzero(fs.any(axis=1))
+        every = self._sphere_id_list if not self._contiguous else range(n)
         if nz.size == n:
-            list(map(forces.addF, range(n), fs.tolist()))
+            list(map(forces.addF, every, fs.tolist()))
         elif nz.size:
-            list(map(forces.addF, nz.tolist(), fs[nz].tolist()))
+            list(map(forces.addF, self.sphere_ids[nz].tolist(), fs[nz].tolist()))
         if ff is not None and ft is not None:
             nz = np.flatnonzero(ff.any(axis=1))
             if nz.size:
@@ -392,9 +454,9 @@ class CohesionCallback:
                 list(map(forces.addT, ids, ft[nz].tolist()))
         nz = np.flatnonzero(tq.any(axis=1))
         if nz.size == n:
-            list(map(forces.addT, range(n), tq.tolist()))
+            list(map(forces.addT, every, tq.tolist()))
         elif nz.size:
-            list(map(forces.addT, nz.tolist(), tq[nz].tolist()))
+            list(map(forces.addT, self.sphere_ids[nz].tolist(), tq[nz].tolist()))
         self.split["apply"] += time.perf_counter() - t0
 
     # ---------------------------------------------------------- what it measures
