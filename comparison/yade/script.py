@@ -314,23 +314,17 @@ class CohesionEngine:
 
 
 def clusters(ids: list[int] | np.ndarray, i: np.ndarray, j: np.ndarray) -> list[list[int]]:
-    """Connected components of the graph of ``ids`` with edges (i, j), largest first."""
-    ids = [int(k) for k in ids]
-    parent = {k: k for k in ids}
+    """The connected sets of ``ids`` over the edges (i, j) (body ids), largest first."""
+    from comparison.measure import network
 
-    def find(k: int) -> int:
-        while parent[k] != k:
-            parent[k] = parent[parent[k]]
-            k = parent[k]
-        return k
-
-    for a, b in zip(np.asarray(i).tolist(), np.asarray(j).tolist(), strict=True):
-        ra, rb = find(int(a)), find(int(b))
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
+    ids = np.asarray(ids, dtype=np.int64)
+    slot = np.full(int(ids.max()) + 1 if ids.size else 0, -1, dtype=np.int64)
+    slot[ids] = np.arange(ids.size)
+    label = network.components(ids.size, slot[np.asarray(i, np.int64)],
+                               slot[np.asarray(j, np.int64)])  # fmt: skip
     groups: dict[int, list[int]] = {}
-    for k in ids:
-        groups.setdefault(find(k), []).append(k)
+    for body, lab in zip(ids.tolist(), label.tolist(), strict=True):
+        groups.setdefault(lab, []).append(body)
     return sorted(groups.values(), key=lambda g: (-len(g), g[0]))
 
 

@@ -40,6 +40,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from comparison.measure import network
+
 
 def contact_pairs(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs (i < j) of overlapping spheres and their overlaps."""
@@ -158,17 +160,20 @@ def nominal_porosity(solid: float, volume: float) -> float:
 
 def largest_cluster(snapshot: pd.DataFrame) -> pd.DataFrame:
     """The rows of the largest set of spheres connected by contacts (positive overlap)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     n = len(snapshot)
     if n < 2:
         return snapshot
     pos = snapshot[["x", "y", "z"]].to_numpy(float)
     pairs, _ = contact_pairs(pos, snapshot["radius"].to_numpy(float))
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
+    label = network.components(n, pairs[:, 0], pairs[:, 1])
     return snapshot[label == np.bincount(label).argmax()]
+
+
+def fragment_sizes(pos: np.ndarray, radius: np.ndarray) -> list[int]:
+    """The sizes of the sets of spheres connected by contacts (positive overlap), largest
+    first; a sphere touching none is a fragment of one."""
+    pairs, _ = contact_pairs(np.asarray(pos, float), np.asarray(radius, float))
+    return network.fragment_sizes(len(radius), pairs[:, 0], pairs[:, 1])
 
 
 def compact_envelope(snapshot: pd.DataFrame) -> dict[str, Any]:
