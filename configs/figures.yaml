@@ -5,11 +5,12 @@
 #
 # What runs (the `include` rules at the end; docs/study-file.md), chosen with
 # `cohesion-study plan configs/figures.yaml --cost --jobs 2` to fit about an hour on
-# 2 cores (2.1 CPU h). Since YADE's contacts are compiled its job costs 4-10x LIGGGHTS's
+# 2 cores. Since YADE's contacts are compiled its job costs 4-10x LIGGGHTS's
 # (docs/explanation/benchmarks.md), so:
 #   - LIGGGHTS runs every MP setup except 10-13 with seed 1, and setup 17 with seeds 1
 #     and 2 on MP, UD and ND;
-#   - YADE runs seed 1 of the same MP setups but 14 (0.01 m/s: about 0.4 h per YADE job);
+#   - YADE runs seed 1 of the same MP setups but 14 and 15 (0.01 and 0.05 m/s: about 0.4
+#     and 0.1 h per YADE job);
 #   - setups 10-13 (0.1-5 mm/s: hours per YADE job, 0.1-6 h per LIGGGHTS job) are
 #     cluster-scale and stay out; they are listed so that the setups table is the
 #     paper's.
@@ -116,5 +117,5 @@ include:
      note: "LIGGGHTS: seed 1 on every factor setup, seeds 1 and 2 on setup 17"}
   - {simulators: [liggghts], psds: [MP, UD, ND], setups: [17],
      note: "UD and ND in LIGGGHTS only: the PSD findings compare PSDs within one code"}
-  - {simulators: [yade], psds: [MP], setups: [1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17], seeds: [1],
-     note: "YADE: seed 1 on every factor setup but the slowest speed it can afford, 14"}
+  - {simulators: [yade], psds: [MP], setups: [1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 17], seeds: [1],
+     note: "YADE: seed 1 on every factor setup but the slow speeds 14 and 15"}

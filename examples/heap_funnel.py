@@ -6,10 +6,11 @@
 Batches of 4 spheres (1 mm ± 10 %) appear above a conical funnel of YADE facets every
 500 steps, 360 in all, fall through it onto a round plate 30 mm across, roughened by a
 layer of fixed spheres, and pile up; those that roll off the plate are erased once they
-have fallen 10 mm below it. The law acts between the spheres (``comparison.yade.script.add_cohesion``), inserted and erased while
-it runs; the funnel and the plate have YADE's own Hertz-Mindlin. It prints the heap's
-angle of repose (``comparison.scenes.heap.repose_angle``) and the counts; ``--tiny`` is
-the test's version (60 spheres on a plate 16 mm across).
+have fallen 10 mm below it. The law acts between the spheres
+(``comparison.yade.script.add_cohesion``), inserted and erased while it runs; the funnel
+and the plate have YADE's own Hertz-Mindlin. It prints the heap's angle of repose
+(``comparison.scenes.heap.repose_angle``) and the counts; ``--tiny`` is the test's
+version (60 spheres on a plate 16 mm across).
 """
 
 import argparse
