@@ -52,14 +52,28 @@ FIGURE_CAPTIONS = {
                               "10–17 and 2)",
     "models_by_psd.png": "Figure 8 analogue: mean per law, simulator (hatched: YADE) and PSD "
                          "over the setups and seeds every model ran; error bars: one standard "
-                         "deviation over those jobs",
+                         "deviation over those jobs; dark markers: the jobs themselves",
     "force_gap.png": "Punch force against punch gap during compaction",
     "after_removal.png": "Contacts, compact height and kinetic energy against time from "
                          "matrix removal; dotted: the two instants the eliminated contacts "
                          "are counted at",
 }
 _CONVENTION = (" Colour: law; solid line LIGGGHTS, dashed YADE; line: mean over seeds, band: "
-               "range over seeds (none: one seed).")
+               "range over seeds (none: one seed); markers: the jobs (circle LIGGGHTS, square "
+               "YADE).")
+#: The marks, in every figure that draws jobs (comparison.report.figures).
+_MARKS = (" Hollow marker: a job flagged unstable; ×: a job whose timestep is over its bed's "
+          "limit at maximum compaction (the legend counts both).")
+_SERIES = (" Colour: law; solid line LIGGGHTS, dashed YADE; one line per job. Hollow marker: "
+           "a job flagged unstable{where}; ×: a job whose timestep is over its bed's limit at "
+           "maximum compaction{cross} (the legend counts both).")
+#: Where the time-series figures put a job's marks.
+_SERIES_MARKS = {
+    "force_gap.png": _SERIES.format(where=", at the gap where it turned unstable",
+                                    cross=", at the end of compaction"),
+    "after_removal.png": _SERIES.format(where=", at the start of its series",
+                                        cross=", at the start of its series"),
+}
 
 
 def _margins(study: dict | None) -> Margins:
@@ -193,13 +207,14 @@ def _analyse(rep: Report, ok: pd.DataFrame, df: pd.DataFrame, study: dict | None
     for factor in FACTORS:
         name = f"effect_{factor}.png"
         if figures.figure_factor(ok, factor, folder / name):
-            rep.figures.append((name, FIGURE_CAPTIONS[name] + "." + _CONVENTION))
+            rep.figures.append((name, FIGURE_CAPTIONS[name] + "." + _CONVENTION + _MARKS))
     if figures.figure_models(ok, folder / "models_by_psd.png"):
-        rep.figures.append(("models_by_psd.png", FIGURE_CAPTIONS["models_by_psd.png"] + "."))
+        rep.figures.append(("models_by_psd.png", FIGURE_CAPTIONS["models_by_psd.png"] + "."
+                            + _MARKS))
     for name, draw in (("force_gap.png", figures.figure_force_gap),
                        ("after_removal.png", figures.figure_after_removal)):
         if draw(ok, rep.out, folder / name):
-            rep.figures.append((name, FIGURE_CAPTIONS[name] + "." + _CONVENTION))
+            rep.figures.append((name, FIGURE_CAPTIONS[name] + "." + _SERIES_MARKS[name]))
     rep.findings = pd.DataFrame([{"finding": f.statement, "simulator": f.simulator,
                                   "verdict": f.verdict, "evidence": f.evidence}
                                  for f in paper_findings(ok)])
