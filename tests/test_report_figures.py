@@ -1,5 +1,5 @@
 """The figures mark jobs flagged unstable (hollow markers) and jobs beyond their timestep
-limit (×), with a legend entry for each.
+limit (×), with a legend entry for each; the gallery's README names the code's commit.
 
 The factor and model figures are drawn from a synthetic job table, the time-series
 figures from prepared jobs with a hand-written timeseries.csv; each check finds the
@@ -234,3 +234,46 @@ def test_the_after_removal_figure_marks_each_series_start(series_jobs):
         assert "hollow: flagged unstable (1 of 2 jobs)" in legend_entries(fig)
     finally:
         F._plt().close(fig)
+
+
+def test_the_gallery_names_the_commit_of_the_code():
+    from comparison.report.gallery import code_line
+    from comparison.report.page import code_commits, provenance, short_commit
+
+    a, b = "a" * 40, "b" * 40
+    df = pd.DataFrame({"status": ["ok", "ok", "failed", "missing"],
+                       "simulator": ["liggghts"] * 4, "git_commit": [a, a, a, None]})
+    assert code_commits(df) == {a: 3}
+    assert code_line(code_commits(df)) == f"commit `{a}` (all 3 finished and failed jobs)"
+    mixed = df.assign(git_commit=[a, b + "+dirty", b + "+dirty", b])
+    assert code_commits(mixed) == {b + "+dirty": 2, a: 1}  # the missing job ran nothing
+    line = code_line(code_commits(mixed))
+    assert line.startswith("more than one checkout")
+    assert f"commit `{b}` with uncommitted changes (2 of 3 jobs)" in line
+    assert f"commit `{a}` (1 of 3 jobs)" in line and "does not reproduce" in line
+    assert code_line({}).startswith("not recorded")
+    assert short_commit(b + "+dirty") == "b" * 12 + "+dirty"
+    value = provenance(mixed, None).set_index("item").loc["git commit", "value"]
+    assert value == f"{'a' * 12}, {'b' * 12}+dirty"  # the +dirty no longer cut off
+
+
+def test_the_gallery_readme_names_the_commit_and_the_commands(tmp_path):
+    from test_report import fake_results
+
+    from comparison.campaigns.campaign import record_campaign
+    from comparison.report.gallery import write_gallery
+
+    study = load_study(STUDY)
+    sel = J.select(J.expand(study), setup=[17], psd=["MP"], seed=[1], law=["linear"])
+    commit = "0123456789abcdef0123456789abcdef01234567"
+    for job, d, _ in J.prepare(sel, tmp_path):
+        res = fake_results(job, 3000.0, 1.0, 0.2)
+        res.update(git_commit=commit, stable=True)
+        (d / "results.json").write_text(json.dumps(res))
+    record_campaign(tmp_path, STUDY, study)
+    readme = write_gallery(tmp_path, tmp_path / "gallery", "cohesion-study report D --gallery G")
+    text = readme.read_text()
+    assert f"- the code: commit `{commit}` (all {len(sel)} finished and failed jobs)" in text
+    assert "- the campaign: `cohesion-study" in text
+    assert "- this gallery: `cohesion-study report D --gallery G`" in text
+    assert f"| git commit | {commit[:12]} |" in text

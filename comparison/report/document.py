@@ -103,6 +103,7 @@ class Report:
     findings: pd.DataFrame = field(default_factory=pd.DataFrame)
     details: list[str] = field(default_factory=list)  # HTML sections after the findings
     files: list[str] = field(default_factory=list)  # tables beside the page
+    commits: dict[str, int] = field(default_factory=dict)  # page.code_commits of the jobs
 
     @property
     def folder(self) -> Path:
@@ -129,6 +130,7 @@ def build(out: Path, margins: Margins | None = None) -> Report:
         + f" (of {len(df)}).",
         setups=page.setups_table(df, study) if len(df) else pd.DataFrame(),
         materials=page.materials_sentence(df, study) if len(df) else "",
+        commits=page.code_commits(df),
     )
     if len(ok):
         _analyse(rep, ok, df, study, margins)

@@ -1,11 +1,11 @@
 """A campaign's report as a gallery to commit: its folder plus a README.md with provenance.
 
 ``cohesion-study report DIR --gallery DEST`` writes the report as usual, copies
-its page, figures and tables into DEST and writes ``DEST/README.md``: the
-commands that produced it, the date, the package and simulator versions and
-the machine, then the two answers, the caveats, the figures and the findings
-in markdown, so that the gallery reads on a repository host without opening
-the HTML.
+its page, figures and tables into DEST and writes ``DEST/README.md``: the git
+commit of the code that ran the jobs (from their records), the commands that
+produced it, the date, the package and simulator versions and the machine,
+then the two answers, the caveats, the figures and the findings in markdown,
+so that the gallery reads on a repository host without opening the HTML.
 """
 
 from __future__ import annotations
@@ -68,6 +68,28 @@ def write_gallery(out: Path, dest: Path, command: str) -> Path:
     return path
 
 
+def code_line(commits: dict[str, int]) -> str:
+    """The commit(s) of the code that ran the campaign's jobs, as the gallery names them
+    (``commits``: :func:`comparison.report.page.code_commits`)."""
+    if not commits:
+        return "not recorded (no finished job's record carries a git commit)"
+
+    def one(commit: str) -> str:
+        head, _, dirty = commit.partition("+")
+        return f"commit `{head}`" + (" with uncommitted changes" if dirty else "")
+
+    total = sum(commits.values())
+    if len(commits) == 1:
+        (commit,) = commits
+        text = f"{one(commit)} (all {total} finished and failed jobs)"
+    else:
+        text = ("more than one checkout (the campaign was resumed on other code): "
+                + ", ".join(f"{one(c)} ({n} of {total} jobs)" for c, n in commits.items()))
+    if any("+" in c for c in commits):
+        text += "; the commit alone does not reproduce a job run with uncommitted changes"
+    return text
+
+
 def gallery_markdown(rep: Report, command: str) -> str:
     """The gallery's README.md."""
     record = campaign_record(rep.out) or {}
@@ -79,6 +101,7 @@ def gallery_markdown(rep: Report, command: str) -> str:
     if rep.description:
         lines += [rep.description, ""]
     lines += ["Produced by", "",
+              f"- the code: {code_line(rep.commits)}",
               f"- the campaign: `{run}` (resumable; `plan --cost` models its cost)",
               f"- this gallery: `{command}` on {now}",
               f"- machine: {machine()}", "",

@@ -50,12 +50,29 @@ def _unique(df: pd.DataFrame, col: str) -> str:
     return ", ".join(vals) if vals else "–"
 
 
+def code_commits(df: pd.DataFrame) -> dict[str, int]:
+    """The git commits the finished and failed jobs ran on (their records' ``git_commit``;
+    ``+dirty``: a checkout with uncommitted changes), with how many jobs each, most first."""
+    if "git_commit" not in df or "status" not in df:
+        return {}
+    done = df.loc[df["status"].isin(["ok", "failed"]), "git_commit"].dropna().astype(str)
+    counts = done.value_counts()
+    return {str(c): int(n) for c, n in sorted(counts.items(), key=lambda cn: (-cn[1], cn[0]))}
+
+
+def short_commit(commit: str) -> str:
+    """A commit as 12 hex digits, its ``+dirty`` kept."""
+    head, plus, rest = commit.partition("+")
+    return head[:12] + plus + rest
+
+
 def provenance(df: pd.DataFrame, study: dict[str, Any] | None) -> pd.DataFrame:
     """Versions, commits, dates and machines of the finished jobs."""
     done = df[df["status"].isin(["ok", "failed"])]
+    commits = code_commits(df)
     rows = [("study", (study or {}).get("name", "–")),
             ("cohesion-study version", _unique(done, "package_version")),
-            ("git commit", ", ".join(c[:12] for c in _unique(done, "git_commit").split(", ")))]
+            ("git commit", ", ".join(short_commit(c) for c in sorted(commits)) or "–")]
     for sim in ("liggghts", "yade"):
         g = done[done["simulator"] == sim]
         if len(g):
