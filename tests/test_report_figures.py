@@ -168,16 +168,6 @@ def test_the_models_figure_marks_the_jobs_behind_its_bars(table):
         F._plt().close(fig)
 
 
-def test_the_report_captions_explain_the_marks(tmp_path, table):
-    """The figures written to disk carry the marks, and the captions say what they mean."""
-    from comparison.report import document
-
-    assert "Hollow marker: a job flagged unstable" in document._MARKS
-    assert all("Hollow marker" in c for c in document._SERIES_MARKS.values())
-    assert F.figure_factor(table, "timestep", tmp_path / "t.png")
-    assert (tmp_path / "t.png").stat().st_size > 1000
-
-
 @pytest.fixture
 def series_jobs(tmp_path: Path) -> tuple[Path, pd.DataFrame]:
     """Setup 17, MP, linear, seed 1 in both codes with a compaction and an after-removal
@@ -277,3 +267,5 @@ def test_the_gallery_readme_names_the_commit_and_the_commands(tmp_path):
     assert "- the campaign: `cohesion-study" in text
     assert "- this gallery: `cohesion-study report D --gallery G`" in text
     assert f"| git commit | {commit[:12]} |" in text
+    # the Figure 8 analogue's caption says what its marks mean
+    assert "![Figure 8 analogue" in text and "Hollow marker: a job flagged unstable" in text
