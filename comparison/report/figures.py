@@ -47,24 +47,10 @@ JOB_SIZE = 30.0
 #: The ``gid`` of the marker collections (kept in SVG output): the jobs, the hollow ones
 #: (flagged unstable) and the × over those beyond their timestep limit.
 GID_JOBS, GID_UNSTABLE, GID_BEYOND = "jobs", "jobs flagged unstable", "beyond timestep limit"
-
-
-def series_mark(ax: Any, unstable: bool, beyond: bool, x: float, y: float, law: str,
-                sim: str) -> None:
-    """A job's marks on its time series at (x, y): a hollow marker when it is flagged
-    unstable, a black × when it ran beyond its timestep limit (nothing when neither)."""
-    if unstable:
-        ax.scatter([x], [y], marker=SIM_STYLE.get(sim, {}).get("marker", "o"), s=2 * JOB_SIZE,
-                   linewidths=1.5, facecolors="none", edgecolors=colour(law), zorder=3,
-                   gid=GID_UNSTABLE)
-    if beyond:
-        ax.scatter([x], [y], marker=BEYOND_MARKER, s=2 * JOB_SIZE, linewidths=1.2,
-                   color="0.0", zorder=4, gid=GID_BEYOND)
-
-
-def _flagged(jobs: pd.DataFrame) -> pd.DataFrame:
-    """``jobs`` with the two marks as columns ``_unstable`` and ``_beyond``."""
-    return jobs.assign(_unstable=flagged_unstable(jobs), _beyond=beyond_limit(jobs))
+#: Height (inches) of one legend row at fontsize 8.
+LEGEND_ROW = 0.22
+#: Narrower figures (inches) stack the two marks' entries.
+MARKS_ONE_ROW = 7.5
 
 
 def _plt() -> Any:
@@ -136,12 +122,6 @@ def _marks_legend(fig: Any, marks: Marks) -> None:
                frameon=False, bbox_to_anchor=(0.5, LEGEND_ROW / fig.get_figheight()))
 
 
-#: Height (inches) of one legend row at fontsize 8.
-LEGEND_ROW = 0.22
-#: Narrower figures (inches) stack the two marks' entries.
-MARKS_ONE_ROW = 7.5
-
-
 def _marks_columns(fig: Any) -> int:
     return 2 if fig.get_figwidth() >= MARKS_ONE_ROW else 1
 
@@ -170,6 +150,24 @@ def job_points(ax: Any, jobs: pd.DataFrame, x: pd.Series | np.ndarray, y: pd.Ser
     if beyond.any():
         ax.scatter(x[beyond], y[beyond], marker=BEYOND_MARKER, s=cross * size, linewidths=0.9,
                    color="0.0", zorder=4, gid=GID_BEYOND)
+
+
+def series_mark(ax: Any, unstable: bool, beyond: bool, x: float, y: float, law: str,
+                sim: str) -> None:
+    """A job's marks on its time series at (x, y): a hollow marker when it is flagged
+    unstable, a black × when it ran beyond its timestep limit (nothing when neither)."""
+    if unstable:
+        ax.scatter([x], [y], marker=SIM_STYLE.get(sim, {}).get("marker", "o"), s=2 * JOB_SIZE,
+                   linewidths=1.5, facecolors="none", edgecolors=colour(law), zorder=3,
+                   gid=GID_UNSTABLE)
+    if beyond:
+        ax.scatter([x], [y], marker=BEYOND_MARKER, s=2 * JOB_SIZE, linewidths=1.2,
+                   color="0.0", zorder=4, gid=GID_BEYOND)
+
+
+def _flagged(jobs: pd.DataFrame) -> pd.DataFrame:
+    """``jobs`` with the two marks as columns ``_unstable`` and ``_beyond``."""
+    return jobs.assign(_unstable=flagged_unstable(jobs), _beyond=beyond_limit(jobs))
 
 
 def _log_if_wide(ax: Any, values: pd.Series) -> None:
