@@ -223,3 +223,70 @@ def test_unsupported_scenes_are_refused_at_install(tmp_path: Path, scene: str, n
     out = _probe(tmp_path, "ordered", bad=good, scene=scene)
     assert out["kind"] == "REFUSED" and named in out["text"]
     assert _probe(tmp_path, "shuffled", bad=good)["kind"] == "ACCEPTED"
+
+
+WALL_PROBE = r'''
+import json, sys
+from yade import O, utils
+from yade import (ForceResetter, InsertionSortCollider, Bo1_Sphere_Aabb, Bo1_Wall_Aabb,
+                  Bo1_Facet_Aabb, Bo1_Box_Aabb, InteractionLoop, Ig2_Sphere_Sphere_ScGeom,
+                  Ip2_FrictMat_FrictMat_MindlinPhys, Law2_ScGeom_MindlinPhys_Mindlin,
+                  NewtonIntegrator, FrictMat)
+from comparison.yade.script import add_cohesion
+
+doc = json.load(open(sys.argv[1]))
+O.materials.append(FrictMat(young=1e7, poisson=0.3, density=2500, frictionAngle=0.4))
+r = 1e-3
+kind = doc["kind"]
+if kind == "Wall":
+    O.bodies.append(utils.wall((0, 0, 0), axis=2))
+elif kind == "Facet":
+    O.bodies.append(utils.facet(((-0.01, -0.01, 0), (0.01, -0.01, 0), (0, 0.01, 0)), fixed=True))
+else:
+    O.bodies.append(utils.box((0, 0, -0.001), (0.01, 0.01, 0.001), fixed=True))
+s = O.bodies.append(utils.sphere((0, 0, r), r))
+O.engines = [ForceResetter(),
+             InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb(),
+                                    Bo1_Box_Aabb()], verletDist=-0.3),
+             InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_FrictMat_FrictMat_MindlinPhys()],
+                             [Law2_ScGeom_MindlinPhys_Mindlin()]),
+             NewtonIntegrator(damping=0.3, gravity=(0, 0, -9.81))]
+O.dt = 2e-6
+law = add_cohesion(doc["law"], cohesion_energy_density=doc["k"], friction=0.5, restitution=0.3,
+                   wall_cohesion=doc["wall_cohesion"])
+O.run(20000, True)
+i = O.interactions.withBody(s)[0]
+print("PROBE_JSON " + json.dumps({"delta": i.geom.penetrationDepth,
+                                  "fn": i.phys.normalForce.norm(),
+                                  "weight": O.bodies[s].state.mass * 9.81,
+                                  "vz": O.bodies[s].state.vel[2],
+                                  "contacts": law.wall_contacts}))
+'''
+
+
+@pytest.mark.parametrize("kind", ["Wall", "Facet", "Box"])
+def test_wall_cohesion_on_yades_own_walls(tmp_path: Path, kind: str) -> None:
+    """At rest on a Wall, Facet or Box, YADE's Hertz force carries the weight plus k A(δ)."""
+    from comparison import laws
+
+    out = {}
+    for wall_cohesion in (False, True):
+        work = tmp_path / f"{kind}-{wall_cohesion}"
+        work.mkdir()
+        (work / "doc.json").write_text(json.dumps({"kind": kind, "law": "sjkr2", "k": 3e5,
+                                                   "wall_cohesion": wall_cohesion}))
+        (work / "probe.py").write_text(WALL_PROBE)
+        log = work / "yade.log"
+        outcome = run_yade(work / "probe.py", [str(work / "doc.json")], work, log=log,
+                           timeout=600)  # fmt: skip
+        text = log.read_text(errors="replace")
+        assert outcome.returncode == 0, text[-3000:]
+        line = next(ln for ln in text.splitlines() if ln.startswith("PROBE_JSON "))
+        out[wall_cohesion] = json.loads(line.split(" ", 1)[1])
+    plain, coh = out[False], out[True]
+    assert plain["fn"] == pytest.approx(plain["weight"], rel=1e-3)
+    assert plain["contacts"] == 0 and coh["contacts"] == 1
+    f_coh = float(laws.cohesion_force("sjkr2", 3e5, coh["delta"], 1e-3))
+    assert f_coh > 2 * coh["weight"]  # the cohesion is felt
+    assert coh["fn"] == pytest.approx(coh["weight"] + f_coh, rel=1e-3), coh
+    assert coh["delta"] > plain["delta"]

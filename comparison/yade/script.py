@@ -254,10 +254,12 @@ class CohesionEngine:
         rows = []
         for inter in self.O.interactions:
             b1, b2 = bodies[inter.id1], bodies[inter.id2]
+            # n points from id1 to id2: the cohesion pulls the sphere along -n when it is
+            # id2 (YADE's wall, facet and box functors make the wall id1), along n if id1
             if b1.shape.__class__.__name__ == "Sphere":
-                sphere, wall, sign = b1, b2, -1.0
+                sphere, wall, sign = b1, b2, 1.0
             else:
-                sphere, wall, sign = b2, b1, 1.0
+                sphere, wall, sign = b2, b1, -1.0
             if wall.shape.__class__.__name__ not in WALL_SHAPES:
                 continue
             g = inter.geom
@@ -269,7 +271,6 @@ class CohesionEngine:
             return
         a = np.asarray(rows, dtype=float)
         f = self.wall_k * np.asarray(laws.cohesion_area(self.model.law, a[:, 2], a[:, 3]))
-        # n points from id1 to id2: the cohesion pulls the sphere towards the wall
         fs = (f * a[:, 4])[:, None] * a[:, 5:8]
         forces = self.O.forces
         for k in range(a.shape[0]):
