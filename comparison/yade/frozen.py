@@ -103,7 +103,9 @@ def _scene_at_gap(args: argparse.Namespace) -> Scene:
     """The job's scene from the state, the upper punch face at the gap, at rest."""
     from yade import O, Vector3
 
-    opts = parse_options([args.jobdir, "--mode", "from_settled", "--initial-state", args.state])
+    # YADE's NewtonIntegrator: the frozen steps read the forces from O.forces
+    opts = parse_options([args.jobdir, "--mode", "from_settled", "--initial-state", args.state,
+                          "--yade-newton"])  # fmt: skip
     job = Scene(opts)
     job.build()
     # the face the particles touch goes to the gap exactly (see face_z)
