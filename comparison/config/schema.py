@@ -253,7 +253,9 @@ def describe(cls: type, indent: int = 0) -> str:
     """Markdown-ish reference of a schema: key, type, unit, doc, nested."""
     lines = []
     hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
+    # keyword-only fields (those a schema inherits, e.g. the interaction switches) last,
+    # where a dataclass puts them in its constructor
+    for f in sorted(dataclasses.fields(cls), key=lambda f: bool(f.kw_only)):
         if not f.init:
             continue
         tp = hints[f.name]

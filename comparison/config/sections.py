@@ -11,6 +11,7 @@ kilograms, pascals, J/m³; percentages are 0–100.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -46,21 +47,13 @@ class Material:
         return self.young / (2.0 * (1.0 + self.poisson))
 
 
-@dataclass(frozen=True)
-class Interactions:
-    """Contact parameters, the same for every pair (paper §2.2)."""
+@dataclass(frozen=True, kw_only=True)
+class Switches:
+    """The interaction switches: the keys that choose a contact model's physics beyond its
+    parameters, the same keys with the same defaults in a study's ``interactions`` and in a
+    contact scenario (:class:`comparison.contact.scenario.Scenario`), so that a scenario
+    runs what a study's jobs run. Defined here once; both schemas inherit them."""
 
-    friction: float = spec("coefficient of static friction mu = tan(phi)", check=non_negative)
-    restitution: float = spec(
-        "coefficient of restitution", check=in_range(0.05, 1.0, lo_open=True)
-    )
-    rolling_friction: float = spec(
-        "coefficient of rolling friction (only 0 is supported)", check=in_range(0.0, 0.0)
-    )
-    cohesion_energy_density: float = spec(
-        "cohesion energy density k of F = k A, particle-particle", unit="J/m^3",
-        check=non_negative,
-    )
     wall_cohesion: bool = spec("apply cohesion to particle-wall contacts too", default=False)
     clip_normal_force: bool = spec(
         "clip the Hertz + damping normal force at >= 0 in both simulators (YADE's Mindlin "
@@ -75,6 +68,28 @@ class Interactions:
         "increments at each step's stiffness (3-4 % lower max force on the compacted bed, "
         "cheaper)",
         default=True,
+    )
+
+
+#: The names of the interaction switches (:class:`Switches`), in the order of the schema.
+SWITCHES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Switches))
+
+
+@dataclass(frozen=True)
+class Interactions(Switches):
+    """Contact parameters, the same for every pair (paper §2.2), and the interaction
+    switches (:class:`Switches`)."""
+
+    friction: float = spec("coefficient of static friction mu = tan(phi)", check=non_negative)
+    restitution: float = spec(
+        "coefficient of restitution", check=in_range(0.05, 1.0, lo_open=True)
+    )
+    rolling_friction: float = spec(
+        "coefficient of rolling friction (only 0 is supported)", check=in_range(0.0, 0.0)
+    )
+    cohesion_energy_density: float = spec(
+        "cohesion energy density k of F = k A, particle-particle", unit="J/m^3",
+        check=non_negative,
     )
 
 

@@ -13,7 +13,7 @@ from typing import Literal
 from comparison.config.fields import in_range, non_empty, non_negative, positive, spec
 from comparison.config.located import Located
 from comparison.config.schema import Vector, load
-from comparison.config.sections import Material  # one material type for studies and scenarios
+from comparison.config.sections import Material, Switches  # the same as a study's
 from comparison.laws import CapName, LawName
 
 
@@ -42,8 +42,13 @@ class WallBody:
 
 
 @dataclass(frozen=True)
-class Scenario:
-    """A two-body contact scenario."""
+class Scenario(Switches):
+    """A two-body contact scenario.
+
+    Its interaction switches (``wall_cohesion``, ``clip_normal_force``,
+    ``yade_secant_shear``) are a study's (:class:`comparison.config.sections.Switches`):
+    the same keys, the same defaults, so that a scenario runs what a study's jobs run.
+    """
 
     law: LawName = spec("cohesion law: none | sjkr | sjkr2 | sjkr2_paper | linear")
     dt: float = spec("timestep", unit="s", check=positive)
@@ -61,15 +66,6 @@ class Scenario:
     bodies: tuple[SphereBody | WallBody, ...] = spec("exactly two bodies, the first a sphere")
     friction_cap: CapName | None = spec(
         "Coulomb cap: hertz | hertz_minus_cohesion (default per law)", default=None
-    )
-    wall_cohesion: bool = spec(
-        "apply the law's cohesion to a sphere-wall contact too (off by default)", default=False
-    )
-    clip_normal_force: bool = spec(
-        "clip the Hertz + damping normal force at >= 0 before cohesion is added (YADE's "
-        "Mindlin always does, LIGGGHTS with `limitForce on`); false (default): unclipped, "
-        "as LIGGGHTS 3.8's default, with an attractive viscous tail at the end of a contact",
-        default=False,
     )
 
 
