@@ -60,9 +60,11 @@ def scenario(
     gravity=(0, 0, 0),
     cap=None,
     clip=True,
+    secant=False,
 ):
-    """A scenario document. ``clip`` (``clip_normal_force``) is on here, unlike the
-    scenario default: most tests check YADE's own (clipped) Mindlin force."""
+    """A scenario document. ``clip`` (``clip_normal_force``) is on and ``secant``
+    (``yade_secant_shear``) off here, unlike the scenario defaults: most tests check
+    YADE's own (clipped, incremental) Mindlin force."""
     return {
         "law": law,
         "friction_cap": cap,
@@ -76,6 +78,7 @@ def scenario(
         "materials": materials,
         "bodies": bodies,
         "clip_normal_force": clip,
+        "yade_secant_shear": secant,
     }
 
 
@@ -413,7 +416,8 @@ def test_callback_cap_reproduces_yades_own_cap(tmp_path, geometry):
             every=2,
         )
         kw = {}
-    else:
+    else:  # YADE's own facets: the scenario's default wall is a study's LIGGGHTS mesh
+        facets = {"yade_facets": True}
         doc = scenario(
             [sphere((0, 0, 0.01005), velocity=(3, 0, -2), spin=(0, -200, 0)), wall()],
             {"glass": GLASS, "steel": STEEL},
@@ -422,9 +426,10 @@ def test_callback_cap_reproduces_yades_own_cap(tmp_path, geometry):
             duration=1.5e-4,
             every=2,
         )
-        kw = {"wall_cohesion": True}  # walls are capped in the callback only with wall cohesion
+        # walls are capped in the callback only with wall cohesion
+        kw = {"wall_cohesion": True, **facets}
     doc["friction_cap"] = "hertz"
-    native = simulate(tmp_path, "native", doc)
+    native = simulate(tmp_path, "native", doc, **({} if geometry == "sphere-sphere" else facets))
     doc["friction_cap"] = "hertz_minus_cohesion"
     capped = simulate(tmp_path, "callback", doc, callback_cap=True, **kw)
     assert capped["sliding"].sum() > 10
@@ -432,6 +437,33 @@ def test_callback_cap_reproduces_yades_own_cap(tmp_path, geometry):
     for c in cols:
         scale = max(native[c].abs().max(), 1e-30)
         assert np.max(np.abs(native[c] - capped[c])) <= 1e-9 * scale, c
+
+
+@pytest.mark.yade
+def test_the_wall_is_a_studys_mesh_wall_unless_yade_facets(tmp_path):
+    """By default the wall meets the sphere as a study's walls do (``--surfaces mesh``): a
+    LIGGGHTS mesh computed by the callback, no YADE body; ``yade_facets`` (the backend's
+    check of YADE's own physics) gives YADE's two facets and YADE's own contact."""
+    doc = scenario(
+        [sphere((0, 0, 0.01005), velocity=(3, 0, -2), spin=(0, -200, 0)), wall()],
+        {"glass": GLASS, "steel": STEEL},
+        e=0.7,
+        mu=0.3,
+        duration=1.5e-4,
+        every=2,
+    )
+    sc = load_scenario(write(tmp_path, "w", doc))
+    mesh = yade_backend.simulate(sc, tmp_path / "mesh")
+    facets = yade_backend.simulate(sc, tmp_path / "facets", yade_facets=True)
+    assert (mesh.meta["yade"]["mesh_walls"], mesh.meta["yade"]["facets"]) == (1, 0)
+    assert (facets.meta["yade"]["mesh_walls"], facets.meta["yade"]["facets"]) == (0, 2)
+    a, b = mesh.frame, facets.frame
+    touching = a["overlap"] > 0
+    assert touching.sum() > 100 and (a["n_contacts"][touching] == 1).all()
+    peak = float(a["normal_force"].max())
+    # the same normal force (R* = r against r (1 - 1e-8)), another tangential history
+    assert np.max(np.abs(a["normal_force"] - b["normal_force"])) < 1e-6 * peak
+    assert np.max(np.abs(a["tangential_force"] - b["tangential_force"])) > 0.1 * peak
 
 
 # ------------------------------------------------------------------ pure parts of the backend
@@ -452,9 +484,11 @@ def test_render_resolves_the_cap_and_builds_the_wall(tmp_path):
     run_ = out["run"]
     assert (run_["every"], run_["rows"], run_["steps"]) == (2, 500, 1000)
     assert run_["wall_cohesion"] is True and run_["unclip_normal"] is False  # clipped
-    del doc["clip_normal_force"]  # the scenario default: unclipped, as LIGGGHTS 3.8
-    unclipped = yade_backend.render(load_scenario(write(tmp_path, "default", doc)))
-    assert unclipped["run"]["unclip_normal"] is True
+    assert run_["secant_shear"] is False and run_["yade_facets"] is False  # doc: secant off
+    del doc["clip_normal_force"]  # the scenario defaults: unclipped, as LIGGGHTS 3.8,
+    del doc["yade_secant_shear"]  # and LIGGGHTS's shear history, as a study's
+    defaults = yade_backend.render(load_scenario(write(tmp_path, "default", doc)))
+    assert defaults["run"]["unclip_normal"] is True and defaults["run"]["secant_shear"] is True
     v = np.asarray(run_["wall"]["vertices"])
     assert np.allclose(v[:, 2], 0.0)  # in the plane through `point` with `normal`
     # sphere 1's projection lies inside the first triangle, away from the diagonal

@@ -17,11 +17,23 @@ a(0) dt/2 is velocity Verlet's (LIGGGHTS's) first half-step. At step 0 it also
 takes back the shear increment Mindlin made for a contact that exists at t = 0
 (:func:`_undo_first_shear_increment`).
 
-Private test hooks, keys of the document's ``run`` section that the backend
-never writes: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
+The model is a study's (:class:`comparison.yade.model.ContactModel` from the scenario's
+interaction switches, as :mod:`comparison.yade.scene` builds a job's): the document's
+``run`` section carries ``secant_shear`` (the scenario's ``yade_secant_shear``),
+``unclip_normal`` (not ``clip_normal_force``) and ``wall_cohesion``. A wall meets the
+sphere as a study's walls do by default (``--surfaces mesh``): a LIGGGHTS mesh of the
+two triangles, computed by the cohesion callback (:class:`comparison.yade.walls.MeshWall`,
+LIGGGHTS's contact and shear history); no YADE body stands for it, and the diagnostics
+columns count its contact in ``n_contacts`` only.
+
+Private test hooks, keys of the document's ``run`` section that the harness's
+``cohesion-study contact`` never writes: ``yade_facets`` (the wall as two YADE facets,
+whose contact YADE's Mindlin rules give: incremental history, YADE's cap; what the
+scenarios ran before they took the study's walls; the backend's ``simulate(...,
+yade_facets=True)``), ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
 kinematics, a negative control) and ``liggghts_shear_history``
-(:class:`LiggghtsShearHistory`, a positive control; it rewrites YADE's own interactions,
-so with it the callback leaves the sphere–facet contacts to YADE).
+(:class:`LiggghtsShearHistory`, a positive control on YADE's facets; it rewrites YADE's
+own interactions, so with it the callback leaves the sphere–facet contacts to YADE).
 """
 
 from __future__ import annotations
@@ -33,10 +45,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from comparison.io import write_json_atomic
 from comparison.yade import engines as yc
+from comparison.yade import mesh as mesh_mod
+from comparison.yade import walls as walls_mod
 from comparison.yade.io import write_csv
-from comparison.yade.model import ContactModel
+from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 
 #: Columns of each sphere in a raw row (suffixed 1, 2), then the diagnostics of sphere 1's
 #: contacts (YADE's Hertz–Mindlin state).
@@ -92,7 +108,8 @@ class Recorder:
         diag = _diagnostics(self.ids[0])
         if self.callback is not None:  # sphere-sphere contacts are the callback's
             pair = self.callback.pair_state(self.ids[0])
-            diag = [diag[0] + pair[0], diag[1] + pair[1], diag[2] + pair[2],
+            walls = sum(w.n_contacts for w, _, _ in self.callback.mesh_walls.values())
+            diag = [diag[0] + pair[0] + walls, diag[1] + pair[1], diag[2] + pair[2],
                     diag[3] + pair[3], max(diag[4], pair[4])]  # fmt: skip
         out.extend(diag)
         return out
@@ -238,9 +255,7 @@ def main(argv: list[str]) -> None:
         wall_cohesion=run["wall_cohesion"],
         unclip_normal=run["unclip_normal"],
         callback_cap=run["callback_cap"],
-        # private test hook: the callback's LIGGGHTS shear history (the compaction
-        # jobs' yade_secant_shear); not in the scenario schema
-        secant_shear=bool(run.get("secant_shear", False)),
+        secant_shear=bool(run["secant_shear"]),  # the scenario's yade_secant_shear
         # private test hook (the agreement tests' negative control): YADE's default
         # sphere-sphere kinematics instead of LIGGGHTS's; not in the scenario schema
         ratcheting=bool(run.get("avoid_granular_ratcheting", False)),
@@ -273,13 +288,25 @@ def main(argv: list[str]) -> None:
         body.state.angVel = Vector3(*b["angular_velocity"])
         ids.append(O.bodies.append(body))
     facet_ids = []
+    mesh_walls = []
     wall = run["wall"]
+    # private test hooks: YADE's own facets for the wall (LiggghtsShearHistory needs them)
+    yade_facets = bool(run.get("yade_facets") or run.get("liggghts_shear_history"))
     if wall is not None:
-        wmat = material(sc["bodies"][1]["material"], True)
         verts = wall["vertices"]
-        for face in wall["faces"]:
-            tri = [tuple(verts[k]) for k in face]
-            facet_ids.append(O.bodies.append(utils.facet(tri, fixed=True, material=wmat)))
+        if yade_facets:
+            wmat = material(sc["bodies"][1]["material"], True)
+            for face in wall["faces"]:
+                tri = [tuple(verts[k]) for k in face]
+                facet_ids.append(O.bodies.append(utils.facet(tri, fixed=True, material=wmat)))
+        else:  # a study's wall: LIGGGHTS's mesh contact, computed by the callback
+            m = sc["materials"][sc["bodies"][1]["material"]]
+            triangles = np.array([[verts[k] for k in face] for face in wall["faces"]], float)
+            mesh = walls_mod.MeshWall(
+                "wall", mesh_mod.topology(triangles), model.wall_material(m["young"], m["poisson"]),
+                DEFAULT_SKIN_RADII * min(b["radius"] for b in spheres),
+            )  # fmt: skip
+            mesh_walls.append((mesh, None))
 
     recorder = Recorder(ids, run["every"], sc["dt"], sc["gravity"])
     __main__._contact_recorder = recorder
@@ -298,6 +325,7 @@ def main(argv: list[str]) -> None:
         facet_ids=callback_facets,
         gravity=sc["gravity"],
         extra_engines=extra,
+        mesh_walls=mesh_walls,
     )
     if callback is not None:  # LIGGGHTS's step 0 makes no shear increment
         callback.skip_first_increment = True
@@ -346,5 +374,6 @@ def main(argv: list[str]) -> None:
         },
         "callback": callback.stats() if callback is not None else None,
         "facets": len(facet_ids),
+        "mesh_walls": len(mesh_walls),
     }
     write_json_atomic(workdir / run["summary"], summary)

@@ -87,16 +87,21 @@ def render(
     *,
     wall_cohesion: bool = False,
     callback_cap: bool | None = None,
+    yade_facets: bool = False,
 ) -> dict[str, Any]:
     """The script's input document (written as ``scenario.json``).
 
-    The scenario's ``clip_normal_force`` becomes the model's ``unclip_normal``
-    (its negation: YADE's Mindlin clips, the callback adds the attractive part
-    back unless the scenario clips). The keyword options are those of
-    :class:`comparison.yade.model.ContactModel`: ``wall_cohesion`` (cohesion
-    on the wall too; the runner passes the scenario's key) and ``callback_cap``
-    (force (True) or forbid (False) the friction cap in the callback; None: the
-    model's choice).
+    The scenario's interaction switches become the model's, as a study's do
+    (:mod:`comparison.yade.scene`): ``yade_secant_shear`` its ``secant_shear``,
+    ``clip_normal_force`` its ``unclip_normal`` (the negation: YADE's Mindlin
+    clips, the callback adds the attractive part back unless the scenario clips).
+    The keyword options are those of :class:`comparison.yade.model.ContactModel`:
+    ``wall_cohesion`` (cohesion on the wall too; the runner passes the scenario's
+    key) and ``callback_cap`` (force (True) or forbid (False) the friction cap in
+    the callback; None: the model's choice); and ``yade_facets``: the wall as two
+    YADE facets with YADE's own Mindlin contact (incremental history, YADE's cap)
+    instead of a study's LIGGGHTS mesh wall (a check of YADE's own physics; the
+    runner never sets it).
     """
     sched = layout.schedule(scenario)
     plain = to_plain(scenario)
@@ -122,6 +127,8 @@ def render(
             "steps": sched.steps,
             "wall_cohesion": bool(wall_cohesion),
             "unclip_normal": not scenario.clip_normal_force,
+            "secant_shear": scenario.yade_secant_shear,
+            "yade_facets": bool(yade_facets),
             "callback_cap": callback_cap,
             "wall": wall,
             "raw_output": RAW,
@@ -213,6 +220,7 @@ def simulate(
     *,
     wall_cohesion: bool = False,
     callback_cap: bool | None = None,
+    yade_facets: bool = False,
     timeout: float = 600.0,
 ) -> ContactRun:
     """Render, write and run ``scenario`` in ``workdir``; return the history and meta.
@@ -229,6 +237,7 @@ def simulate(
         scenario,
         wall_cohesion=wall_cohesion,
         callback_cap=callback_cap,
+        yade_facets=yade_facets,
     )
     write_json_atomic(workdir / INPUT, doc)
     for name in (RAW, SUMMARY):
@@ -255,6 +264,7 @@ def simulate(
             "(timestep too large?)",
             log=str(log),
         )
-    details = {k: summary[k] for k in ("engines", "model", "materials", "callback", "facets")}
+    details = {k: summary[k] for k in ("engines", "model", "materials", "callback", "facets",
+                                      "mesh_walls")}
     cap = laws.resolve_cap(scenario.law, scenario.friction_cap)
     return ContactRun(frame, layout.run_meta(scenario, "yade", cap, details, outcome.wall_time))
