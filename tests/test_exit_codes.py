@@ -101,6 +101,18 @@ def test_contact_bad_scenario_is_exit_2(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_contact_bad_switch_is_exit_2(tmp_path):
+    """A study's interaction switch, misspelt in a scenario: file, line, key and fix."""
+    bad = tmp_path / "s.yaml"
+    bad.write_text(SCENARIO.read_text() + "yade_secant_sheer: false\n")
+    res = cli("contact", bad, "--simulator", "yade", "--out", tmp_path / "o")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    (line,) = errors(res)
+    assert f"{bad}:" in line and "unknown key 'yade_secant_sheer'" in line, line
+    assert "yade_secant_shear" in res.stderr.replace("yade_secant_sheer", "")  # the fix
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("command", ["frozen", "hold"])
 def test_frozen_and_hold_fail_through_the_cli(command, monkeypatch, capsys):
     """A simulator that fails in `frozen` or `hold` ends in cli.py's one error line, exit 1,

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from conftest import ROOT, assert_located
 
 from comparison.config.errors import InputError
-from comparison.contact.scenario import load_scenario, rayleigh_time
+from comparison.config.sections import SWITCHES, Interactions, Switches
+from comparison.contact import physics
+from comparison.contact.scenario import Scenario, load_scenario, rayleigh_time
 
 BASE = ROOT / "configs" / "contact" / "head_on_sphere_sphere.yaml"
 WALL = ROOT / "configs" / "contact" / "head_on_sphere_wall.yaml"
@@ -56,6 +60,15 @@ BAD = [
     (WALL, "normal: [0.0, 0.0, 1.0]", "normal: [0.0, 0.0, 0.0]", "bodies[1].normal",
      "zero vector"),
     (WALL, "dt: 1.0e-7", "dt: 1.0e-3", "dt", "Rayleigh"),
+    # the interaction switches, a study's keys
+    (BASE, "restitution: 0.9", "restitution: 0.9\nyade_secant_shear: 1", "yade_secant_shear",
+     "true or false"),
+    (BASE, "restitution: 0.9", "restitution: 0.9\nyade_secant_sheer: false",
+     "yade_secant_sheer", "yade_secant_shear"),  # the fix lists the allowed keys
+    (BASE, "restitution: 0.9", "restitution: 0.9\nclip_normal_force: 'no'",
+     "clip_normal_force", "true or false"),
+    (BASE, "restitution: 0.9", "restitution: 0.9\nwall_cohesion: null", "wall_cohesion",
+     "true or false"),
 ]
 
 
@@ -103,3 +116,49 @@ def test_unloadable_scenarios(tmp_path, text, words):
 def test_missing_scenario(tmp_path):
     with pytest.raises(InputError, match="file not found"):
         load_scenario(tmp_path / "nope.yaml")
+
+
+# ------------------------------------------------------------------ the interaction switches
+
+
+def test_a_scenario_takes_a_studys_switches_with_its_defaults():
+    """One definition (config.sections.Switches): the same keys, defaults and docs."""
+    assert SWITCHES == ("wall_cohesion", "clip_normal_force", "yade_secant_shear")
+    for cls in (Scenario, Interactions):
+        assert issubclass(cls, Switches)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for f in dataclasses.fields(Switches):
+            assert (fields[f.name].default, fields[f.name].metadata) == (f.default, f.metadata)
+    s = load_scenario(BASE)  # no switch in the file: a study's defaults
+    assert (s.wall_cohesion, s.clip_normal_force, s.yade_secant_shear) == (False, False, True)
+
+
+def test_the_report_names_the_shear_history_rule_when_yade_runs_its_own():
+    s = load_scenario(BASE)
+    assert physics.differences(s) == [] and physics.not_applicable(s) == []
+    (d,) = physics.differences(dataclasses.replace(s, yade_secant_shear=False))
+    assert d.term == physics.SHEAR_HISTORY == "the shear history rule"
+    assert d.key == "yade_secant_shear: false"
+    assert "incremental" in d.yade and "secant" in d.liggghts
+    assert "cap" in d.effect  # unclipped: YADE's cap on its clipped force, too
+    assert d.line().startswith("YADE differs from LIGGGHTS in the shear history rule")
+    clipped = dataclasses.replace(s, yade_secant_shear=False, clip_normal_force=True)
+    assert "cap" not in physics.differences(clipped)[0].effect
+    wall = dataclasses.replace(load_scenario(WALL), yade_secant_shear=False)
+    assert physics.differences(wall) == []  # the wall is a LIGGGHTS mesh in both codes
+    assert "sphere-sphere contacts only" in physics.not_applicable(wall)[0]
+
+
+def test_the_contact_command_prints_the_difference(tmp_path, monkeypatch, capsys):
+    """``cohesion-study contact`` prints each term (no simulator: the run is faked)."""
+    from comparison import cli
+    from comparison.contact import runner
+
+    monkeypatch.setattr(runner, "run_contact", lambda *a: tmp_path / "contact.csv")
+    path = tmp_path / "s.yaml"
+    path.write_text(BASE.read_text() + "yade_secant_shear: false\n")
+    assert cli.main(["contact", str(path), "--simulator", "yade", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "YADE differs from LIGGGHTS in the shear history rule (yade_secant_shear: false)" in out
+    assert cli.main(["contact", str(BASE), "--simulator", "yade", "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().out == ""  # the defaults: nothing differs

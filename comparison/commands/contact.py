@@ -16,7 +16,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         formatter_class=HelpFormatter,
         description="Run a two-body contact scenario (see configs/contact/) and write "
         "DIR/contact.csv and DIR/meta.json; the simulator's input and log go to "
-        "DIR/work-SIMULATOR/. Exit 2 on a bad scenario, 1 when the simulation fails.",
+        "DIR/work-SIMULATOR/; prints each term in which a switch makes YADE compute the "
+        "contact otherwise than LIGGGHTS (meta.json: differences). Exit 2 on a bad "
+        "scenario, 1 when the simulation fails.",
     )
     p.add_argument("scenario", type=Path,
                    help="scenario YAML file (keys: docs/how-to/contact-scenarios.md)")
@@ -28,7 +30,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from comparison.contact import physics
     from comparison.contact.runner import run_contact
+    from comparison.contact.scenario import load_scenario
 
     run_contact(args.scenario, args.simulator, args.out)
+    # the report: the terms a switch makes YADE compute otherwise than LIGGGHTS
+    scenario = load_scenario(args.scenario)
+    for difference in physics.differences(scenario):
+        print(difference.line())
+    for note in physics.not_applicable(scenario):
+        print(note)
     return 0

@@ -185,7 +185,9 @@ def build(cls: type, value: Any, path: tuple[Any, ...], doc: Located) -> Any:
     if not isinstance(value, dict):
         raise doc.error(path, f"must be {type_name(cls)} (got {_show(value)})")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    # keyword-only (inherited) fields last, as in describe() and the constructor
+    fields = {f.name: f for f in sorted(dataclasses.fields(cls), key=lambda f: bool(f.kw_only))
+              if f.init}
     for key in value:
         if key not in fields:
             allowed = ", ".join(fields)

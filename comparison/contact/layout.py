@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from comparison.config.sections import SWITCHES
+from comparison.contact import physics
 from comparison.contact.scenario import Scenario, SphereBody, WallBody
 from comparison.inputs.geometry import planes
 
@@ -59,7 +61,10 @@ def run_meta(scenario: Scenario, simulator: str, friction_cap: str,
         "steps": schedule(scenario).steps,
         "cohesion_energy_density": scenario.cohesion_energy_density,
         "geometry": "sphere-wall" if wall(scenario) is not None else "sphere-sphere",
-        "clip_normal_force": scenario.clip_normal_force,
+        **{key: getattr(scenario, key) for key in SWITCHES},
+        # the terms YADE computes otherwise than LIGGGHTS (comparison.contact.physics)
+        "differences": [d.as_dict() for d in physics.differences(scenario)],
+        "not_applicable": physics.not_applicable(scenario),
         simulator: details,
         "wall_time": round(wall_time, 3),
     }
