@@ -22,53 +22,42 @@ material; cohesion is off on walls by default (both backends), so the five plain
 sphere-wall laws differ only by their friction cap, which without cohesion is
 the same.
 
-Measured (2 cores, ~4.5 min for the 116 runs), max |ΔF| / peak |F_n|;
-``test_report`` prints each case:
+The scenarios run with a study's interaction switches and their defaults
+(``yade_secant_shear: true``: LIGGGHTS's shear history in YADE's callback; a wall is
+a study's LIGGGHTS mesh wall, computed by the callback): YADE computes every term as
+LIGGGHTS does, and the histories agree to rounding. Measured 2026-12-25 (2 cores
+under load, ~4.7 min for the module), max |ΔF| / peak |F_n|; ``test_report`` prints
+each case:
 
-* Normal force: <= 1.2e-5 at e = 0.9 (head-on sphere-sphere 5.6e-13, walls
-  2.5e-8; it was 2.1-2.2e-2 when YADE clipped and LIGGGHTS did not), <= 3.1e-4 at
-  e = 0.2 (oblique sphere-sphere: the tangential differences below move the
-  spheres apart differently; head-on 7.3e-12, walls 1.2e-8). Both clipped
-  (e = 0.2): <= 1.0e-4 sphere-sphere, 2.3e-9 sphere-wall. Overlap <= 8.5e-6
-  (e = 0.9), 6.3e-5 (e = 0.2) of the max overlap.
-* Tangential force: 1.7-5.3e-2 at e = 0.9, 0.34-0.39 (sphere-sphere) and 0.97
-  (sphere-wall) at e = 0.2, clipped or not. The cause is the stick -> slide
-  onset at first touch. Both codes check only the *elastic* shear force against
-  the cap and add tangential damping while sticking, so a contact that first
-  touches while sliding fast carries several times mu |F_n| until its elastic
-  force reaches the cap (e = 0.2 sphere-wall: ~5x; |beta| is 0.456 there
-  against 0.034 at e = 0.9). YADE's Mindlin adds −k_s(δ_n)·Δu_n each step (tangent stiffness,
-  incremental), LIGGGHTS multiplies the accumulated Δu by k_t(δ_n) (secant):
-  with k ∝ sqrt(δ) and δ growing from 0 the secant force is 1.5-2x larger, so
-  LIGGGHTS starts sliding first (asserted; ``test_report`` prints the rows): at
-  e = 0.9 in the same or the next row (2 steps), at e = 0.2 against the wall 10
-  rows earlier (row 37 against 47), sphere-sphere 130-160 rows earlier (row 42-43
-  against 172-205: YADE's elastic force stays below the cap while the strongly
-  damped contact sticks), and in between it carries the cap where YADE carries
-  elastic + damping. That tangential impulse then changes the spin (``spin``, max |Δω1| /
-  max |ω1|: <= 2.7e-2 at e = 0.9, 0.07-0.17 at e = 0.2) and the rest of the
-  contact. :func:`test_oblique_wall_onset_is_secant_vs_incremental_shear` checks
-  this step by step on the shipped example, and
-  :func:`test_the_shear_history_rule_is_the_tangential_difference` runs YADE with
-  LIGGGHTS's history (a private hook of the contact script): the wall example then
-  agrees to 1.1e-9 (tangential force) and 2.3e-9 (spin), sphere-sphere to 2.3e-4.
-  A smaller part, unclipped only: at the end of a contact, where LIGGGHTS's
-  F_HM < 0, YADE's own cap is tan(phi)·(its clipped force 0) = 0 while
-  LIGGGHTS's is mu |F_HM|; the callback restores the normal force but not the
-  shear history YADE has zeroed.
-  ``tangential_core`` (rows with F_HM > 20 % of the peak, past the first 3
-  contact rows): <= 2.5e-2 sphere-sphere, 1.5e-9 sphere-wall at e = 0.9 (the
-  sticking phases: secant vs incremental while δ changes); at e = 0.2 the onset
-  lasts into the core. Where both codes slide (``tangential_sliding``, 96-216
-  rows per oblique case) they agree to <= 1.7e-6: the same cap for every law and
-  both cap semantics.
+* Normal force: <= 5.6e-12 at e = 0.9, <= 7.3e-11 at e = 0.2 (clipped or not);
+  sphere-wall 0 (the CSV's 10 digits), head-on <= 5.6e-14. Overlap <= 7.6e-11.
+* Tangential force: <= 8.9e-10 at e = 0.9, <= 2.6e-9 at e = 0.2; both codes start
+  sliding in the same row; spin <= 1.0e-9.
+
+Before the scenarios took the study's switches (YADE's own incremental history,
+YADE's own facets against a wall) the tangential force differed by 1.7-5.3e-2 at
+e = 0.9 and by 0.34-0.39 (sphere-sphere) and 0.97 (sphere-wall) at e = 0.2, the
+spin by up to 0.17. The cause is the stick -> slide onset at first touch. Both
+codes check only the *elastic* shear force against the cap and add tangential
+damping while sticking, so a contact that first touches while sliding fast carries
+several times mu |F_n| until its elastic force reaches the cap. YADE's Mindlin adds
+−k_s(δ_n)·Δu_n each step (tangent stiffness, incremental), LIGGGHTS multiplies the
+accumulated Δu by k_t(δ_n) (secant): with k ∝ sqrt(δ) and δ growing from 0 the
+secant force is 1.5-2x larger, so LIGGGHTS starts sliding first and in between
+carries the cap where YADE carries elastic + damping.
+:func:`test_oblique_wall_onset_is_secant_vs_incremental_shear` checks this step by
+step on the shipped wall example with YADE's own rules, and
+:func:`test_the_shear_history_rule_is_the_tangential_difference` shows LIGGGHTS's
+history in YADE removing it; with ``yade_secant_shear: false`` the report of a run
+names the term (:func:`test_oblique_spinning_impact_at_e02_agrees_with_the_defaults`).
 
 Large overlaps and the shipped examples (every ``configs/contact/*.yaml``, run in
 both codes as ``cohesion-study contact`` runs them): see
-:data:`EXAMPLE_TOLERANCE` and the tests at the end. At δ/r = 0.3, sticking with
+:data:`EXAMPLE_TOLERANCE` and the tests at the end; every example agrees within 2 %
+of the peak of each force component (:data:`PARITY`). At δ/r = 0.3, sticking with
 spin (``large_overlap_spin_sphere_sphere``), YADE with LIGGGHTS's kinematics
-(``avoidGranularRatcheting=False``) agrees to 1.2e-5 of the peak tangential force
-and 2.0e-5 in the spins; YADE's default kinematics would differ by 14 %.
+(``avoidGranularRatcheting=False``) agrees to 6.6e-10 of the peak tangential force
+and 1.9e-8 in the spins; YADE's default kinematics would differ by 14 %.
 """
 
 from __future__ import annotations
@@ -141,24 +130,24 @@ CASE_IDS = [c.id for c in ALL_CASES]
 #: ``test_report`` prints every case.
 TOLERANCE = {
     0.9: {
-        "normal": 2e-5,  # [1.2e-5] oblique sphere-sphere; head-on <= 5.6e-13, walls 2.5e-8
-        "overlap": 1e-5,  # [8.5e-6] of the max overlap
-        "tangential": 6e-2,  # [5.3e-2] stick -> slide onset, the unclipped tail
-        "tangential_core": 3e-2,  # [2.5e-2] F_HM > 20 % of peak: secant vs incremental shear
-        "tangential_sliding": 3e-6,  # [1.7e-6] both codes sliding: at the same cap
-        "spin": 3e-2,  # [2.7e-2] max |Δω1| / max |ω1|
+        "normal": 3e-11,  # [5.6e-12] oblique sphere-sphere; walls 0, head-on <= 5.6e-14
+        "overlap": 3e-10,  # [7.6e-11] of the max overlap
+        "tangential": 5e-9,  # [8.9e-10]
+        "tangential_core": 5e-9,  # [8.9e-10] F_HM > 20 % of peak
+        "tangential_sliding": 3e-11,  # [5.6e-12] both codes sliding: at the same cap
+        "spin": 5e-9,  # [1.0e-9] max |Δω1| / max |ω1|
     },
     0.2: {
-        "normal": 4e-4,  # [3.1e-4] oblique sphere-sphere (trajectories part); walls 1.2e-8
-        "overlap": 1e-4,  # [6.3e-5]
-        "tangential": 1.0,  # [0.97] the stick -> slide onset, 20 steps apart (see above)
-        "tangential_core": 1.0,  # [0.97] the onset lasts into the core
-        "tangential_sliding": 1e-9,  # [6.7e-10] sphere-wall (sphere-sphere: never both)
-        "spin": 0.2,  # [0.17] the onset's tangential impulse differs
+        "normal": 3e-10,  # [7.3e-11] oblique sphere-sphere; walls 0
+        "overlap": 1e-10,  # [1.2e-11]
+        "tangential": 1e-8,  # [2.6e-9]
+        "tangential_core": 1e-8,  # [2.6e-9]
+        "tangential_sliding": 3e-11,  # [7.3e-12]
+        "spin": 3e-9,  # [6.3e-10]
     },
 }
 #: Head-on (no tangential force): the normal force and overlap agree to rounding.
-HEAD_ON_TOLERANCE = {"normal": 5e-8, "overlap": 1e-8}  # [2.5e-8, 6.1e-9] walls
+HEAD_ON_TOLERANCE = {"normal": 3e-13, "overlap": 1e-12}  # [5.6e-14, 0]
 #: Rows where the Hertz–Mindlin force exceeds this fraction of the peak (and that are
 #: past the first ``ONSET_ROWS`` contact rows) are the contact's "core".
 CORE_FRACTION = 0.2
@@ -423,23 +412,29 @@ EXAMPLE_TOLERANCE: dict[str, dict[str, float]] = {
     "cohesive_pair_at_rest": {  # [2.1e-15, 0, 0, 1.1e-12, 0]
         "normal": 1e-14, "tangential": 1e-12, "overlap": 1e-12, "velocity": 1e-11, "spin": 1e-12,
     },
-    "head_on_sphere_sphere": {  # [2.4e-13, 0, 0, 1.2e-15, 0]
+    "head_on_sphere_sphere": {  # [0, 0, 0, 1.2e-15, 0]
         "normal": 1e-12, "tangential": 1e-12, "overlap": 1e-12, "velocity": 1e-14, "spin": 1e-12,
     },
-    "head_on_sphere_wall": {  # [1.6e-8, 0, 5.0e-9, 3.0e-9, 0]
-        "normal": 3e-8, "tangential": 1e-12, "overlap": 1e-8, "velocity": 1e-8, "spin": 1e-12,
+    "head_on_sphere_wall": {  # [0, 0, 0, 5.0e-13, 0] (YADE's facets: [1.6e-8, 0, 5.0e-9, 3.0e-9])
+        "normal": 1e-12, "tangential": 1e-12, "overlap": 1e-12, "velocity": 3e-12, "spin": 1e-12,
     },
-    "large_overlap_spin_sphere_sphere": {  # [7.3e-10, 5.4e-7, 9.6e-10, 9.3e-6, 2.0e-5]
-        "normal": 2e-9, "tangential": 1e-6, "overlap": 2e-9, "velocity": 2e-5, "spin": 3e-5,
+    "large_overlap_spin_sphere_sphere": {  # [9.1e-13, 6.6e-10, 3.3e-11, 9.2e-9, 1.9e-8]
+        "normal": 5e-12, "tangential": 3e-9, "overlap": 2e-10, "velocity": 5e-8, "spin": 1e-7,
     },
-    "oblique_spin_sphere_sphere": {  # [2.7e-5, 7.3e-2, core 3.5e-2, 1.9e-5, 4.1e-3, 9.6e-3]
-        "normal": 4e-5, "tangential": 8e-2, "tangential_core": 4e-2, "overlap": 3e-5,
-        "velocity": 5e-3, "spin": 1.1e-2,
+    "oblique_spin_large_overlap_e02": {  # [8.5e-11, 5.1e-9, core 5.1e-9, 1.0e-10, 2.7e-9, 9.1e-9]
+        "normal": 5e-10, "tangential": 3e-8, "tangential_core": 3e-8, "overlap": 5e-10,
+        "velocity": 2e-8, "spin": 5e-8,
     },
-    "oblique_spin_sphere_wall": {  # [1.7e-8, 0.297, core 1.1e-9, 5.0e-9, 5.0e-3, 1.9e-2]
-        # tangential: the onset, test_oblique_wall_onset_is_secant_vs_incremental_shear
-        "normal": 3e-8, "tangential": 0.31, "tangential_core": 2e-9, "overlap": 1e-8,
-        "velocity": 6e-3, "spin": 2e-2,
+    "oblique_spin_sphere_sphere": {  # [4.8e-12, 1.7e-9, core 1.7e-9, 1.1e-11, 1.0e-9, 2.4e-9]
+        # YADE's own history: [2.7e-5, 7.3e-2, core 3.5e-2, 1.9e-5, 4.1e-3, 9.6e-3]
+        "normal": 3e-11, "tangential": 1e-8, "tangential_core": 1e-8, "overlap": 1e-10,
+        "velocity": 5e-9, "spin": 1e-8,
+    },
+    "oblique_spin_sphere_wall": {  # [0, 0, core 0, 0, 0, 0]: the CSV's 10 digits
+        # YADE's own facets: [1.7e-8, 0.297, core 1.1e-9, 5.0e-9, 5.0e-3, 1.9e-2], the onset
+        # (test_oblique_wall_onset_is_secant_vs_incremental_shear)
+        "normal": 1e-12, "tangential": 1e-12, "tangential_core": 1e-12, "overlap": 1e-12,
+        "velocity": 1e-12, "spin": 1e-12,
     },
 }  # fmt: skip
 
@@ -484,8 +479,9 @@ def example_differences(s: Scenario, yade: pd.DataFrame, lig: pd.DataFrame) -> d
 def _yade_private(s: Scenario, work: Path, **run_keys: bool) -> pd.DataFrame:
     """YADE with the contact script's private test hooks (``run_keys``), which the
     backend never sets: ``avoid_granular_ratcheting`` (YADE's default sphere–sphere
-    kinematics), ``liggghts_shear_history`` (LIGGGHTS's tangential history) and
-    ``secant_shear`` (the callback's version of that history)."""
+    kinematics), ``liggghts_shear_history`` (LIGGGHTS's tangential history on YADE's
+    own facets); ``secant_shear`` (the callback's version of that history) is the
+    scenario's ``yade_secant_shear``, here set explicitly."""
     doc = yade_backend.render(s)
     doc["run"].update(run_keys)
     work.mkdir(parents=True)
@@ -537,11 +533,13 @@ def test_shipped_example_agrees(path, examples, capsys):
 @pytest.mark.liggghts
 def test_large_overlap_parity_and_the_ratcheting_negative_control(examples):
     """delta/r = 0.3, sticking, with spin: YADE (LIGGGHTS's kinematics) and LIGGGHTS agree
-    to ~1e-5; YADE's default ``avoidGranularRatcheting=True`` would differ by ~14 %.
+    to rounding; YADE's default ``avoidGranularRatcheting=True`` would differ by ~14 %.
 
-    Measured: max |ΔFt| / peak Ft 1.2e-5, max |Δω| / max |ω| 2.0e-5, max |ΔFn| / F_HM
-    9e-10; with ratcheting 0.14 and 0.14 (its shear increment is scaled by
-    2r/(2r − δ) = 1.18 and the spins' lever is r instead of r − δ/2).
+    Measured (the defaults, LIGGGHTS's shear history in YADE): max |ΔFt| / F_HM 6.6e-10,
+    max |Δω| / max |ω| 1.9e-8, max |ΔFn| / F_HM 9e-13 (:data:`EXAMPLE_TOLERANCE`; with
+    YADE's own history it was 1.2e-5 of the peak Ft, 2.0e-5 and 9e-10); with ratcheting
+    0.14 and 0.14 (its shear increment is scaled by 2r/(2r − δ) = 1.18 and the spins'
+    lever is r instead of r − δ/2).
     """
     s = load_scenario(LARGE)
     got = examples[LARGE.stem]
@@ -569,7 +567,7 @@ def test_large_overlap_parity_and_the_ratcheting_negative_control(examples):
         return dft, dw / float(np.abs(lig[w].to_numpy()).max()), dfn
 
     dft, dw, dfn = diffs(yade)
-    assert dft < 3e-5 and dw < 5e-5 and dfn < 1e-8, (dft, dw, dfn)  # [1.2e-5, 2.0e-5, 9e-10]
+    assert dft < 3e-5 and dw < 5e-5 and dfn < 1e-8, (dft, dw, dfn)  # own history: [1.2e-5, 2e-5]
     dft_r, dw_r, _ = diffs(ratch)
     assert dft_r > 0.1 and dw_r > 0.1, (dft_r, dw_r)  # [0.14, 0.14]
 
@@ -592,16 +590,21 @@ def test_oblique_wall_onset_is_secant_vs_incremental_shear(tmp_path, examples):
     applied to YADE's own elastic increments gives LIGGGHTS's onset step exactly and
     LIGGGHTS − YADE while both stick to 1 %. It is intrinsic to the two shear models,
     not to the harness (with LIGGGHTS's history in YADE the difference is 1e-9:
-    :func:`test_the_shear_history_rule_is_the_tangential_difference`).
+    :func:`test_the_shear_history_rule_is_the_tangential_difference`). YADE runs here
+    with its own facets (the backend's ``yade_facets``); a scenario's wall is by default
+    a study's, LIGGGHTS's mesh contact in the callback, and agrees to rounding
+    (:data:`EXAMPLE_TOLERANCE`).
     """
     doc = yaml.safe_load(ONSET.read_text())
     doc["output_interval"] = doc["dt"]
     doc["duration"] = 3e-5  # to step 300: first touch at step 250
+    doc["yade_secant_shear"] = False  # YADE's own rules (on a wall, only its facets matter)
     path = tmp_path / "onset.yaml"
     path.write_text(yaml.safe_dump(doc))
-    yade = pd.read_csv(run_contact(path, "yade", tmp_path / "yade"))
+    # YADE's own facets: the scenario's wall is a study's LIGGGHTS mesh by default
+    yade = yade_backend.simulate(load_scenario(path), tmp_path / "yade", yade_facets=True).frame
     lig = pd.read_csv(run_contact(path, "liggghts", tmp_path / "liggghts"))
-    raw = pd.read_csv(tmp_path / "yade" / "work-yade" / yade_backend.RAW)
+    raw = pd.read_csv(tmp_path / "yade" / yade_backend.RAW)
     ov = yade["overlap"].to_numpy()
     np.testing.assert_allclose(ov, lig["overlap"], rtol=0, atol=1e-9 * ov.max())  # same path
     f = int(np.flatnonzero(ov > 0)[0])
@@ -643,19 +646,21 @@ SHEAR_HISTORY_CONTROL = {
 def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     """Positive control of the onset explanation: YADE with LIGGGHTS's tangential
     history (secant: k_t(δ)·Σ Δu; against the wall the contact script's private test
-    hook on YADE's facet interaction, sphere–sphere the callback's secant rule, the
-    compaction jobs' ``yade_secant_shear``) agrees with LIGGGHTS to rounding against the
-    wall and to 2e-4 sphere–sphere, where YADE's own (incremental) history differs by
-    30 % and 7 %. Clipped, so that the hook's cap, tan(phi)·|F_n| of YADE's (clipped)
-    normal force, is LIGGGHTS's."""
+    hook on YADE's facet interaction, sphere–sphere the callback's secant rule,
+    ``yade_secant_shear``, the default of studies and scenarios) agrees with LIGGGHTS
+    to rounding against the wall and to 2e-4 sphere–sphere, where YADE's own
+    (incremental) history differs by 30 % and 7 %. Clipped, so that the hook's cap,
+    tan(phi)·|F_n| of YADE's (clipped) normal force, is LIGGGHTS's."""
     path = ROOT / "configs" / "contact" / f"{stem}.yaml"
     s = dataclasses.replace(load_scenario(path), clip_normal_force=True)
     lig = liggghts_contact.simulate(s, tmp_path / "liggghts").frame
-    own = yade_backend.simulate(s, tmp_path / "yade").frame
+    wall = not stem.endswith("sphere_sphere")
+    own = yade_backend.simulate(  # YADE's own history, and against a wall its own facets
+        dataclasses.replace(s, yade_secant_shear=False), tmp_path / "yade", yade_facets=wall
+    ).frame
     # the hook replaces the shear force of YADE's own interactions: a wall contact's; the
     # sphere pair is the callback's, whose secant rule is the compaction jobs' one
-    hook = {"secant_shear": True} if stem.endswith("sphere_sphere") else {
-        "liggghts_shear_history": True}  # fmt: skip
+    hook = {"liggghts_shear_history": True} if wall else {"secant_shear": True}
     secant = _yade_private(s, tmp_path / "secant", **hook)
     peak = float(lig["normal_force"].max())
     w = [c for c in lig.columns if c[:2] in ("wx", "wy", "wz")]
@@ -672,3 +677,98 @@ def test_the_shear_history_rule_is_the_tangential_difference(stem, tmp_path):
     assert d_ft_own > 0.05 and d_w_own > 5e-3, (d_ft_own, d_w_own)
     assert float(np.abs(secant["normal_force"] - lig["normal_force"]).max()) < 1e-8 * peak
 
+
+
+# ------------------------------------------------------------------ parity with the defaults
+
+#: Item 3 of issue 20: with a study's defaults both codes agree within 2 % of the peak, in
+#: each force component (max |ΔF| over LIGGGHTS's peak of that component).
+PARITY = 0.02
+E02 = ROOT / "configs" / "contact" / "oblique_spin_large_overlap_e02.yaml"
+#: The laws of the 2018 study.
+STUDY_LAWS = ("sjkr", "sjkr2", "linear")
+
+
+def peak_differences(yade: pd.DataFrame, lig: pd.DataFrame) -> dict[str, float]:
+    """max |ΔF_n| / peak |F_n| and max |ΔF_t| / peak |F_t|, LIGGGHTS's peaks; a contact
+    without tangential force (head-on, at rest) has its F_t difference over peak |F_n|."""
+    fn = float(lig["normal_force"].abs().max())
+    ft = float(lig["tangential_force"].abs().max())
+    return {
+        "normal": float(np.abs(yade["normal_force"] - lig["normal_force"]).max()) / fn,
+        "tangential": float(np.abs(yade["tangential_force"] - lig["tangential_force"]).max())
+        / (ft if ft > 1e-9 * fn else fn),
+    }
+
+
+@pytest.mark.yade
+@pytest.mark.liggghts
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_shipped_example_agrees_within_2_percent_of_peak(path, examples):
+    """Every ``configs/contact`` file, as ``cohesion-study contact`` runs it (defaults)."""
+    got = examples[path.stem]
+    for sim in ("yade", "liggghts"):
+        if isinstance(got[sim], BaseException):
+            raise got[sim]
+    d = peak_differences(got["yade"], got["liggghts"])
+    assert d["normal"] <= PARITY and d["tangential"] <= PARITY, d
+
+
+@pytest.fixture(scope="module")
+def e02(tmp_path_factory) -> dict:
+    """The oblique spinning impact at delta/R* ~ 0.2, e = 0.2, every study law: both codes
+    with the defaults, and YADE with its own shear history (``yade_secant_shear: false``),
+    each as ``cohesion-study contact`` runs it, with its ``meta.json``."""
+    root = tmp_path_factory.mktemp("e02")
+    base = yaml.safe_load(E02.read_text())
+    jobs = []
+    for law in STUDY_LAWS:
+        for variant, extra in (("defaults", {}), ("own", {"yade_secant_shear": False})):
+            folder = root / law / variant
+            folder.mkdir(parents=True)
+            path = folder / "scenario.yaml"
+            path.write_text(yaml.safe_dump({**base, "law": law, **extra}, sort_keys=False))
+            sims = ("yade", "liggghts") if variant == "defaults" else ("yade",)
+            jobs += [((law, variant), sim, path, folder / sim) for sim in sims]
+    frames = _run_all(root, jobs)
+    for (law, variant), got in frames.items():
+        meta = root / law / variant / "yade" / "meta.json"
+        got["meta"] = json.loads(meta.read_text()) if meta.exists() else None
+    return frames
+
+
+@pytest.mark.yade
+@pytest.mark.liggghts
+@pytest.mark.parametrize("law", STUDY_LAWS)
+def test_oblique_spinning_impact_at_e02_agrees_with_the_defaults(law, e02, capsys):
+    """delta/R* ~ 0.2, e = 0.2, spin: with the defaults YADE and LIGGGHTS agree within 2 %
+    of the peak in both components; measured (sjkr, sjkr2, linear): F_n 0.9-1.6e-10,
+    F_t 2.0e-8 of the peak. With YADE's own shear history (``yade_secant_shear: false``,
+    what scenarios ran before they took a study's switches) F_t differs by 10.2 % of its
+    peak (F_n 1.9-4.1e-4), and the run's report says so and names the term."""
+    got = e02[(law, "defaults")]
+    for sim in ("yade", "liggghts"):
+        if isinstance(got[sim], BaseException):
+            raise got[sim]
+    yade, lig = got["yade"], got["liggghts"]
+    r = load_scenario(E02).bodies[0].radius
+    rstar = r / 2
+    assert 0.19 < lig["overlap"].max() / rstar < 0.22  # [0.200 sjkr, 0.206 sjkr2, linear]
+    assert lig["overlap"].iloc[-1] == 0.0  # they part again
+    assert lig["tangential_force"].max() > 0.2 * lig["normal_force"].max()  # [0.27-0.28]
+    d = peak_differences(yade, lig)
+    assert d["normal"] <= PARITY and d["tangential"] <= PARITY, d
+    assert d["normal"] < 1e-8 and d["tangential"] < 1e-6, d  # [1.6e-10, 2.0e-8]
+    assert got["meta"]["differences"] == [] and got["meta"]["yade_secant_shear"] is True
+    own = e02[(law, "own")]
+    if isinstance(own["yade"], BaseException):
+        raise own["yade"]
+    d_own = peak_differences(own["yade"], lig)
+    with capsys.disabled():
+        print(f"\n{E02.stem} {law}: defaults Fn {d['normal']:.2e} Ft {d['tangential']:.2e} of "
+              f"peak; yade_secant_shear false Fn {d_own['normal']:.2e} Ft "
+              f"{d_own['tangential']:.2e}")
+    assert d_own["tangential"] > 0.05, d_own  # [0.1015-0.1019]
+    (difference,) = own["meta"]["differences"]
+    assert difference["term"] == "the shear history rule"
+    assert difference["key"] == "yade_secant_shear: false"
