@@ -457,6 +457,8 @@ def test_the_wall_is_a_studys_mesh_wall_unless_yade_facets(tmp_path):
     facets = yade_backend.simulate(sc, tmp_path / "facets", yade_facets=True)
     assert (mesh.meta["yade"]["mesh_walls"], mesh.meta["yade"]["facets"]) == (1, 0)
     assert (facets.meta["yade"]["mesh_walls"], facets.meta["yade"]["facets"]) == (0, 2)
+    assert mesh.meta["differences"] == []  # the run says which wall it had
+    assert [d["term"] for d in facets.meta["differences"]] == ["the wall contact"]
     a, b = mesh.frame, facets.frame
     touching = a["overlap"] > 0
     assert touching.sum() > 100 and (a["n_contacts"][touching] == 1).all()

@@ -147,6 +147,8 @@ def test_the_report_names_the_shear_history_rule_when_yade_runs_its_own():
     wall = dataclasses.replace(load_scenario(WALL), yade_secant_shear=False)
     assert physics.differences(wall) == []  # the wall is a LIGGGHTS mesh in both codes
     assert "sphere-sphere contacts only" in physics.not_applicable(wall)[0]
+    (facets,) = physics.differences(wall, yade_facets=True)  # the backend's check
+    assert facets.term == physics.WALL_CONTACT and "incremental" in facets.yade
 
 
 def test_the_contact_command_prints_the_difference(tmp_path, monkeypatch, capsys):

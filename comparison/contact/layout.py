@@ -46,9 +46,11 @@ def schedule(scenario: Scenario) -> Schedule:
 
 
 def run_meta(scenario: Scenario, simulator: str, friction_cap: str,
-             details: dict[str, Any], wall_time: float) -> dict[str, Any]:
+             details: dict[str, Any], wall_time: float, *,
+             yade_facets: bool = False) -> dict[str, Any]:
     """The metadata of a contact run, the same keys in both backends; ``details`` goes
-    under the simulator's own key (what it ran: engines, contact model)."""
+    under the simulator's own key (what it ran: engines, contact model); ``yade_facets``:
+    the YADE run's wall was YADE's own facets (:func:`physics.differences`)."""
     from comparison.simulators import version
 
     return {
@@ -63,7 +65,9 @@ def run_meta(scenario: Scenario, simulator: str, friction_cap: str,
         "geometry": "sphere-wall" if wall(scenario) is not None else "sphere-sphere",
         **{key: getattr(scenario, key) for key in SWITCHES},
         # the terms YADE computes otherwise than LIGGGHTS (comparison.contact.physics)
-        "differences": [d.as_dict() for d in physics.differences(scenario)],
+        "differences": [
+            d.as_dict() for d in physics.differences(scenario, yade_facets=yade_facets)
+        ],
         "not_applicable": physics.not_applicable(scenario),
         simulator: details,
         "wall_time": round(wall_time, 3),

@@ -40,10 +40,27 @@ class Difference:
 SHEAR_HISTORY = "the shear history rule"
 
 
-def differences(s: Scenario) -> list[Difference]:
-    """The terms in which YADE's run of ``s`` differs from LIGGGHTS's (empty: none)."""
+#: The term YADE's own facets change (the backend's ``yade_facets`` check).
+WALL_CONTACT = "the wall contact"
+
+
+def differences(s: Scenario, *, yade_facets: bool = False) -> list[Difference]:
+    """The terms in which YADE's run of ``s`` differs from LIGGGHTS's (empty: none).
+
+    ``yade_facets``: the YADE run's wall is YADE's own two facets (the backend's check of
+    YADE's physics, never a scenario key), not a study's LIGGGHTS mesh wall."""
     out = []
     sphere_pair = isinstance(s.bodies[1], SphereBody)
+    if yade_facets and not sphere_pair:
+        out.append(Difference(
+            term=WALL_CONTACT,
+            key="yade_facets (the YADE backend's check, not a scenario key)",
+            yade="meets the sphere with its own facets and Mindlin contact (incremental shear "
+                 "history, its cap on its clipped normal force)",
+            liggghts="with its mesh wall (secant shear history, its own cap)",
+            effect="The tangential force differs from first touch, where the contact sticks "
+                   "longer in YADE.",
+        ))
     if not s.yade_secant_shear and sphere_pair:
         cap = ("" if s.clip_normal_force else
                " Its Coulomb cap is also YADE's, tan(phi) x YADE's clipped normal force: 0 "

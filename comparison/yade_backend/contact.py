@@ -267,4 +267,5 @@ def simulate(
     details = {k: summary[k] for k in ("engines", "model", "materials", "callback", "facets",
                                       "mesh_walls")}
     cap = laws.resolve_cap(scenario.law, scenario.friction_cap)
-    return ContactRun(frame, layout.run_meta(scenario, "yade", cap, details, outcome.wall_time))
+    return ContactRun(frame, layout.run_meta(scenario, "yade", cap, details, outcome.wall_time,
+                                             yade_facets=yade_facets))
