@@ -185,7 +185,9 @@ def build(cls: type, value: Any, path: tuple[Any, ...], doc: Located) -> Any:
     if not isinstance(value, dict):
         raise doc.error(path, f"must be {type_name(cls)} (got {_show(value)})")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    # keyword-only (inherited) fields last, as in describe() and the constructor
+    fields = {f.name: f for f in sorted(dataclasses.fields(cls), key=lambda f: bool(f.kw_only))
+              if f.init}
     for key in value:
         if key not in fields:
             allowed = ", ".join(fields)
@@ -253,7 +255,9 @@ def describe(cls: type, indent: int = 0) -> str:
     """Markdown-ish reference of a schema: key, type, unit, doc, nested."""
     lines = []
     hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
+    # keyword-only fields (those a schema inherits, e.g. the interaction switches) last,
+    # where a dataclass puts them in its constructor
+    for f in sorted(dataclasses.fields(cls), key=lambda f: bool(f.kw_only)):
         if not f.init:
             continue
         tp = hints[f.name]

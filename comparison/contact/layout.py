@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from comparison.config.sections import SWITCHES
+from comparison.contact import physics
 from comparison.contact.scenario import Scenario, SphereBody, WallBody
 from comparison.inputs.geometry import planes
 
@@ -44,9 +46,11 @@ def schedule(scenario: Scenario) -> Schedule:
 
 
 def run_meta(scenario: Scenario, simulator: str, friction_cap: str,
-             details: dict[str, Any], wall_time: float) -> dict[str, Any]:
+             details: dict[str, Any], wall_time: float, *,
+             yade_facets: bool = False) -> dict[str, Any]:
     """The metadata of a contact run, the same keys in both backends; ``details`` goes
-    under the simulator's own key (what it ran: engines, contact model)."""
+    under the simulator's own key (what it ran: engines, contact model); ``yade_facets``:
+    the YADE run's wall was YADE's own facets (:func:`physics.differences`)."""
     from comparison.simulators import version
 
     return {
@@ -59,7 +63,12 @@ def run_meta(scenario: Scenario, simulator: str, friction_cap: str,
         "steps": schedule(scenario).steps,
         "cohesion_energy_density": scenario.cohesion_energy_density,
         "geometry": "sphere-wall" if wall(scenario) is not None else "sphere-sphere",
-        "clip_normal_force": scenario.clip_normal_force,
+        **{key: getattr(scenario, key) for key in SWITCHES},
+        # the terms YADE computes otherwise than LIGGGHTS (comparison.contact.physics)
+        "differences": [
+            d.as_dict() for d in physics.differences(scenario, yade_facets=yade_facets)
+        ],
+        "not_applicable": physics.not_applicable(scenario),
         simulator: details,
         "wall_time": round(wall_time, 3),
     }
