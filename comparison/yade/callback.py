@@ -367,7 +367,8 @@ class CohesionCallback:
         """The LIGGGHTS mesh contacts of every mesh wall, added to ``fx`` and ``tq``."""
         omega = self.omega
         b = self.bodies
-        dt = omega.dt
+        # a contact scenario's step 0 makes no shear increment (LIGGGHTS's setup force)
+        dt = 0.0 if self.skip_first_increment and self.calls == 0 else omega.dt
         for wall, anchor, p0 in self.mesh_walls.values():
             if anchor is not None:
                 s = omega.bodies[anchor].state
