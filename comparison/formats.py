@@ -18,6 +18,13 @@ PARTICLE_COLUMNS = ("id", "radius", "density", "material", "x", "y", "z")
 TIMESERIES_COLUMNS = ["time", "punch_z", "punch_force", "lower_punch_force",
                       "kinetic_energy", "kinetic_energy_translational",
                       "kinetic_energy_rotational", "n_particles", "n_contacts", "bed_top"]
+#: raw/timeseries.csv of a job with the diametral test (``process.strength``) only:
+#: ``platen_gap`` (platen_b's x minus platen_a's) [m], ``platen_force`` (the mean of the
+#: two platens' x forces, positive squeezing) [N] and each platen's
+#: (``platen_force_a``, ``platen_force_b``), ``lower_punch_shear`` (the horizontal force
+#: on the lower punch, |(fx, fy)|: what its friction holds) [N].
+STRENGTH_COLUMNS = ["platen_gap", "platen_force", "platen_force_a", "platen_force_b",
+                    "lower_punch_shear"]
 #: Columns raw output written before they existed lacks (readers treat them as optional).
 TIMESERIES_OPTIONAL = ("kinetic_energy_translational", "kinetic_energy_rotational",
                        "n_contacts", "bed_top")

@@ -28,7 +28,13 @@ from typing import Any
 
 from comparison.config.errors import InputError
 from comparison.io import canonical_json, content_id, write_json_atomic
-from comparison.layout import INPUT_FILES, OUTPUT_FILES, RESULTS_FILE, SETUP_FILE
+from comparison.layout import (
+    INPUT_FILES,
+    OPTIONAL_INPUT_FILES,
+    OUTPUT_FILES,
+    RESULTS_FILE,
+    SETUP_FILE,
+)
 
 INTEGRITY_KEY = "integrity"
 RECORD_KEY = "record_sha256"
@@ -56,7 +62,8 @@ def _record_digest(obj: dict[str, Any], key: str) -> str:
 def seal_setup(setup: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
     """``setup`` with its ``integrity`` block for the rendered input ``files`` (name: text)."""
     plain = {k: v for k, v in setup.items() if k != INTEGRITY_KEY}
-    hashes = {name: sha256_bytes(files[name].encode()) for name in INPUT_FILES if name in files}
+    hashes = {name: sha256_bytes(files[name].encode())
+              for name in (*INPUT_FILES, *OPTIONAL_INPUT_FILES) if name in files}
     return {**plain, INTEGRITY_KEY: {"files": hashes,
                                      "setup": _record_digest(plain, INTEGRITY_KEY)}}
 
@@ -124,7 +131,9 @@ def verify_inputs(jobdir: Path, *, legacy_ok: bool = False) -> dict[str, Any]:
     if block.get("setup") != _record_digest(setup, INTEGRITY_KEY):
         raise TamperedJob("setup.json was edited after prepare (its digest does not match)",
                           file=str(path), fix=fix)
-    for name in INPUT_FILES:
+    listed = set((setup.get("derived") or {}).get("files", {}).values())
+    optional = [n for n in OPTIONAL_INPUT_FILES if n in listed or n in block["files"]]
+    for name in (*INPUT_FILES, *optional):
         expected = block["files"].get(name)
         file = jobdir / name
         if expected is None:

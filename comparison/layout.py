@@ -13,8 +13,18 @@ PARTICLE_FILE = "particles.txt"
 #: The die's STL meshes, by mesh name.
 STL_FILES = {"matrix": "matrix.stl", "lower_punch": "lower_punch.stl",
              "upper_punch": "upper_punch.stl"}
+#: The diametral test's platens (``process.strength`` only), by mesh name.
+PLATEN_FILES = {"platen_a": "platen_a.stl", "platen_b": "platen_b.stl"}
 #: Input files whose hashes setup.json records.
 INPUT_FILES = (PARTICLE_FILE, *STL_FILES.values())
+#: Input files a job has only with some study keys (the platens): hashed when present.
+OPTIONAL_INPUT_FILES = tuple(PLATEN_FILES.values())
+#: raw/strength.json: where the diametral test started and ended, and why.
+STRENGTH_FILE = "strength.json"
+#: raw/strength_states.csv: the particles (step, id, radius, x, y, z) at every saved row
+#: of the diametral test.
+STRENGTH_STATES = "strength_states.csv"
+STRENGTH_STATE_COLUMNS = ("step", "id", "radius", "x", "y", "z")
 RESULTS_FILE = "results.json"
 #: A job's claim while a writer runs it: created exclusively (host, pid, start, heartbeat),
 #: removed when the job's record is written (comparison.claims).

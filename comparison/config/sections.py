@@ -151,6 +151,57 @@ class Settling:
     )
 
 
+#: Default platen speed of the diametral test [m/s]: each platen moves towards the axis
+#: at it (the gap closes at twice it). docs/explanation/strength.md gives the measurement
+#: behind it (peak force against the speed halved).
+STRENGTH_PLATEN_SPEED = 0.01
+
+
+@dataclass(frozen=True)
+class Strength:
+    """The diametral compression ("Brazilian") test of the ejected compact.
+
+    Two flat vertical platens stand outside the die, across the x axis, from the start
+    of the job; after the rest they close on the standing compact at a constant speed
+    until the platen force has fallen to ``force_fraction`` of its peak, or the gap
+    has closed by ``max_strain``.
+    """
+
+    platen_speed: float = spec(
+        "speed of each platen towards the die axis (the platen gap closes at twice it); "
+        "the default is quasi-static, see docs/explanation/strength.md", unit="m/s",
+        check=positive, default=STRENGTH_PLATEN_SPEED,
+    )
+    platen_material: str | None = spec(
+        "material of both platens, a name under `materials` (absent: wall_material)",
+        default=None,
+    )
+    clearance: float = spec(
+        "gap between each platen and the die cavity (radius die_diameter/2) where the "
+        "platens stand until the test: they touch nothing before it", unit="m",
+        check=positive, default=2.0e-4,
+    )
+    start_time: float | None = spec(
+        "time after matrix removal at which the platens start to close; the rest lasts "
+        "this long (absent: rest_time)", unit="s", check=positive, default=None,
+    )
+    force_fraction: float = spec(
+        "stop: the test ends at the first saved row (from min_strain on) at which the "
+        "platen force is at most this fraction of its peak so far",
+        check=in_range(0.0, 1.0, lo_open=True, hi_open=True), default=0.5,
+    )
+    min_strain: float = spec(
+        "stop: no check of the force before the platen gap has closed to (1 - min_strain) x "
+        "die_diameter (a first particle pushed aside by a platen is not the compact "
+        "failing)", check=in_range(0.0, 1.0, hi_open=True), default=0.01,
+    )
+    max_strain: float = spec(
+        "stop: the test ends at the latest when the platen gap has closed to "
+        "(1 - max_strain) x die_diameter",
+        check=in_range(0.0, 1.0, lo_open=True, hi_open=True), default=0.2,
+    )
+
+
 @dataclass(frozen=True)
 class Process:
     """The process stages: creation, compaction, retraction, matrix removal, rest."""
@@ -187,6 +238,10 @@ class Process:
         "the settling protocol that ends when the bed is at rest (give this or "
         "`settling_time`, not both); the punch schedule starts when settling ends",
         default=None,
+    )
+    strength: Strength | None = spec(
+        "the diametral compression (Brazilian) test after the rest (absent: no test; "
+        "docs/explanation/strength.md)", default=None,
     )
 
 

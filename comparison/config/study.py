@@ -107,6 +107,7 @@ def _cross_checks(s: Study, doc: Located) -> None:
                             + ", ".join(laws.LAW_NAMES))
     _check_geometry(s, doc)
     _check_settling(s, doc)
+    _check_strength(s, doc)
     for name, psd in s.psds.items():
         _check_psd(name, psd, doc)
     _check_setups(s, doc)
@@ -204,6 +205,39 @@ def _check_settling(s: Study, doc: Located) -> None:
     if st.until == "rest" and not any(g != 0.0 for g in p.gravity):
         raise doc.error((*path, "until"), "the rest criterion is relative to the particles' "
                         "weight, and gravity is zero", fix="use `until: time`")
+
+
+def _check_strength(s: Study, doc: Located) -> None:
+    """The diametral test: its platens' material, its start after the contact counts."""
+    st = s.process.strength
+    if st is None:
+        return
+    path = ("process", "strength")
+    if st.platen_material is not None and st.platen_material not in s.materials:
+        raise doc.error((*path, "platen_material"), f"unknown material "
+                        f"{st.platen_material!r}",
+                        fix="define it under `materials`: " + ", ".join(s.materials))
+    if st.platen_material is not None and st.platen_material in s.mixture:
+        raise doc.error((*path, "platen_material"), f"{st.platen_material!r} is a particle "
+                        "material of the mixture", fix="give the platens a material of "
+                        "their own (or leave the key out: wall_material)")
+    if st.min_strain >= st.max_strain:
+        raise doc.error((*path, "min_strain"), f"must be below max_strain (got "
+                        f"{st.min_strain:g} >= {st.max_strain:g})", fix="e.g. `min_strain: "
+                        "0.01, max_strain: 0.2`")
+    t2 = s.process.contact_times[1]
+    if st.start_time is not None and st.start_time < t2:
+        raise doc.error((*path, "start_time"), f"the test starts before the second contact "
+                        f"count (start_time {st.start_time:g} s < contact_times[1] {t2:g} s)",
+                        fix=f"start_time >= {t2:g} s")
+    if st.start_time is not None and not _whole_multiple(st.start_time, s.process.save_interval):
+        raise doc.error((*path, "start_time"), f"must be a whole number of save intervals "
+                        f"(got {st.start_time:g} s, save_interval {s.process.save_interval:g} s)")
+    dmax = max(max(psd.diameters) for psd in s.psds.values())
+    if st.clearance > 2.0 * dmax:
+        raise doc.error((*path, "clearance"), f"{st.clearance:g} m is more than two particle "
+                        f"diameters ({2.0 * dmax:g} m): the platens would travel long before "
+                        "they touch the compact", fix="e.g. `clearance: 2.0e-4`")
 
 
 def _check_psd(name: str, psd: PSD, doc: Located) -> None:

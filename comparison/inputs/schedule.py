@@ -7,6 +7,9 @@ packing. Stages, in order:
 ``compaction``   upper punch moves down at the punch speed to ``compaction_gap``
 ``retraction``   upper punch moves up at the same speed to ``retraction_gap``
 ``rest``         the matrix is removed at its start; the compact rests
+``strength``     (with ``process.strength`` only) two platens close on the compact
+                 across a diameter: the diametral test (:mod:`comparison.inputs.strength`);
+                 the rest then lasts ``strength.start_time``
 
 Table 2's "total simulation time (compaction + ejection)" is the time from the
 start of compaction to the end of the rest: (25 − 8 + 16 − 8) mm / v + 0.05 s,
@@ -75,22 +78,25 @@ def punch_schedule(
     retraction_gap: float,
     punch_speed: float,
     rest_time: float,
+    strength_time: float | None = None,
 ) -> Schedule:
-    """Stage times from the punch travel and speed (all SI)."""
+    """Stage times from the punch travel and speed (all SI); ``strength_time``: the
+    longest duration of the diametral test after the rest (None: no test)."""
     if not (punch_speed > 0 and compaction_gap < initial_gap and compaction_gap < retraction_gap):
         raise ValueError("punch travel cannot happen with these gaps and speed")
     t0 = settling_time
     t1 = t0 + (initial_gap - compaction_gap) / punch_speed
     t2 = t1 + (retraction_gap - compaction_gap) / punch_speed
     t3 = t2 + rest_time
-    return Schedule(
-        (
-            Stage("settling", 0.0, t0, 0.0),
-            Stage("compaction", t0, t1, -punch_speed),
-            Stage("retraction", t1, t2, punch_speed),
-            Stage("rest", t2, t3, 0.0),
-        )
+    stages = (
+        Stage("settling", 0.0, t0, 0.0),
+        Stage("compaction", t0, t1, -punch_speed),
+        Stage("retraction", t1, t2, punch_speed),
+        Stage("rest", t2, t3, 0.0),
     )
+    if strength_time is not None:
+        stages = (*stages, Stage("strength", t3, t3 + strength_time, 0.0))
+    return Schedule(stages)
 
 
 def steps(duration: float, dt: float) -> int:

@@ -31,9 +31,12 @@ from typing import Any
 
 from comparison.formats import MODES
 from comparison.inputs.schedule import SettlingPlan, settling_of, steps
+from comparison.inputs.strength import STAGE, StrengthPlan
 
 #: The stages of a die-compaction job, in order.
 STAGES = ("settling", "compaction", "retraction", "rest")
+#: The stages of a job with the diametral test (``process.strength``).
+STRENGTH_STAGES = (*STAGES, STAGE)
 #: Relative tolerance on save_interval / dt being a whole number.
 WHOLE_TOLERANCE = 1e-6
 
@@ -63,6 +66,8 @@ class StepPlan:
     settling: SettlingPlan
     stages: tuple[tuple[str, int], ...]
     snapshots: tuple[tuple[str, int], ...]
+    #: the diametral test (``derived.strength``), None without one
+    strength: StrengthPlan | None = None
 
     def settled_step(self, settled: int | None = None) -> int:
         """The step settling ends at: ``settled``, or the planned ``settling.max_step``."""
@@ -82,8 +87,15 @@ class StepPlan:
         end = self.settled_step(settled)
         return {name: end + offset for name, offset in self.snapshots}
 
+    def strength_checks(self, settled: int | None = None) -> list[int]:
+        """The steps at which the diametral test's stop is checked (none without one)."""
+        if self.strength is None:
+            return []
+        start = self.stage_steps(settled)[STAGE][0]
+        return self.strength.check_steps(start, self.save_every)
+
     def last_step(self, settled: int | None = None) -> int:
-        """The last step of the job (end of the rest)."""
+        """The last step of the job (end of the rest, or the diametral test's latest end)."""
         return self.settled_step(settled) + sum(n for _, n in self.stages)
 
     def span(self, mode: str, settled: int | None = None) -> tuple[int, int]:
@@ -117,6 +129,7 @@ class StepPlan:
             "settling": self.settling.as_dict(),
             "stages": [{"name": n, "steps": k} for n, k in self.stages],
             "snapshots": [{"name": n, "after_settling": k} for n, k in self.snapshots],
+            **({} if self.strength is None else {"strength": self.strength.as_dict()}),
         }
 
     @classmethod
@@ -129,6 +142,7 @@ class StepPlan:
             SettlingPlan.from_dict(d["settling"]),
             tuple((str(s["name"]), int(s["steps"])) for s in d["stages"]),
             tuple((str(s["name"]), int(s["after_settling"])) for s in d["snapshots"]),
+            None if d.get("strength") is None else StrengthPlan.from_dict(d["strength"]),
         )
 
 
@@ -136,9 +150,9 @@ def step_plan(setup: dict[str, Any]) -> StepPlan:
     """Compute the step plan of ``setup`` (the rounding rule of the module doc).
 
     Raises :class:`StepPlanError` for a schedule that is not settling, compaction,
-    retraction, rest; a settling plan (``derived.settling``) that does not end with the
-    schedule's settling stage; a save interval that is not a whole number of steps; or
-    contact times outside the rest stage.
+    retraction, rest (and strength, with ``derived.strength``); a settling plan
+    (``derived.settling``) that does not end with the schedule's settling stage; a save
+    interval that is not a whole number of steps; or contact times outside the rest stage.
     """
     spec, derived = setup["spec"], setup["derived"]
     dt = float(spec["timestep"])
@@ -153,7 +167,8 @@ def step_plan(setup: dict[str, Any]) -> StepPlan:
         )
     schedule = derived["schedule"]
     names = tuple(s["name"] for s in schedule)
-    if names != STAGES:
+    strength = derived.get("strength")
+    if names != (STAGES if strength is None else STRENGTH_STAGES):
         raise StepPlanError(f"unexpected schedule stages {list(names)}", key="derived.schedule")
     settling = settling_of(setup)
     planned = steps(schedule[0]["end"] - schedule[0]["start"], dt)
@@ -177,7 +192,16 @@ def step_plan(setup: dict[str, Any]) -> StepPlan:
         ("removal_t2", rest0 + t2),
         ("final", rest0 + n["rest"]),
     )
-    return StepPlan(dt, save_interval, every, settling, lengths, snapshots)
+    test = None if strength is None else StrengthPlan.from_dict(strength)
+    if test is not None:
+        if n[STAGE] != test.max_steps:
+            raise StepPlanError(f"the schedule's strength stage lasts {n[STAGE]} steps, "
+                                f"derived.strength {test.max_steps}", key="derived.strength")
+        if test.first_check + every > test.max_steps:
+            raise StepPlanError("the diametral test ends before its first check: the "
+                                "platens close the clearance in about all of its time",
+                                key="process.strength.max_strain")
+    return StepPlan(dt, save_interval, every, settling, lengths, snapshots, test)
 
 
 def step_plan_of(setup: dict[str, Any]) -> StepPlan:

@@ -24,6 +24,9 @@ from comparison.inputs import geometry
 from comparison.inputs.particles import rayleigh_time_study, reference_particles
 from comparison.inputs.schedule import Schedule, SettlingPlan, punch_schedule, steps
 from comparison.inputs.schedule import settling_plan as _settling_plan
+from comparison.inputs.strength import StrengthPlan
+from comparison.inputs.strength import duration as strength_duration
+from comparison.inputs.strength import strength_plan as _strength_plan
 from comparison.io import content_id
 from comparison.jobs.derived import die_geometry, facet_counts, particles
 from comparison.laws import rayleigh_time_strict
@@ -112,10 +115,15 @@ class Job:
         (:func:`comparison.inputs.schedule.shift_stages`).
         """
         p, g = self.study.process, self.study.geometry
+        st = p.strength
+        rest = p.rest_time if st is None or st.start_time is None else st.start_time
         return punch_schedule(
             settling_time=nominal_settling_time(self.study), initial_gap=g.initial_gap,
             compaction_gap=p.compaction_gap, retraction_gap=p.retraction_gap,
-            punch_speed=self.setup.punch_speed, rest_time=p.rest_time,
+            punch_speed=self.setup.punch_speed, rest_time=rest,
+            strength_time=None if st is None else steps(
+                strength_duration(to_plain(st), g.die_diameter), self.timestep
+            ) * self.timestep,
         )
 
 
@@ -135,10 +143,11 @@ def process_spec(study: Study) -> dict[str, Any]:
     A study gives one of ``settling_time`` (fixed) and ``settling`` (until rest).
     Leaving the other out (rather than writing null) keeps the ids of jobs
     defined before ``settling`` existed; a study that settles until rest has new
-    ids, as any change of a defining value gives.
+    ids, as any change of a defining value gives. ``strength`` (the diametral test)
+    is left out when absent for the same reason.
     """
     out = to_plain(study.process)
-    for key in ("settling_time", "settling"):
+    for key in ("settling_time", "settling", "strength"):
         if out.get(key) is None:
             out.pop(key, None)
     return out
@@ -158,6 +167,23 @@ def settling_plan(job: Job) -> SettlingPlan:
                           check_interval=st.check_interval, min_time=st.min_time,
                           kinetic_energy_ratio=st.kinetic_energy_ratio,
                           weight_times_diameter=weight_times_diameter)
+
+
+def strength_plan(job: Job) -> StrengthPlan | None:
+    """The job's diametral test (setup.json's ``derived.strength``), None without one.
+
+    The platens stand z = 0 .. retraction gap (the upper punch's height during the
+    test) and reach one largest particle diameter beyond the die along y.
+    """
+    st = job.study.process.strength
+    if st is None:
+        return None
+    g = job.study.geometry
+    dmax = max(job.study.psds[job.psd].diameters)
+    return _strength_plan(to_plain(st), die_diameter=g.die_diameter,
+                          height=job.study.process.retraction_gap,
+                          half_width=0.5 * g.die_diameter + dmax,
+                          wall_material=job.study.wall_material, dt=job.timestep)
 
 
 def expand(study: Study) -> list[Job]:

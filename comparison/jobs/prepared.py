@@ -20,8 +20,8 @@ from comparison.inputs.packing import solid_fraction
 from comparison.inputs.stepplan import StepPlanError, with_step_plan
 from comparison.io import write_text_atomic
 from comparison.jobs.derived import facet_counts, factory_cylinder, packing, particles, stl_texts
-from comparison.jobs.job import Job, plan_row, settling_plan
-from comparison.layout import PARTICLE_FILE, RESULTS_FILE, SETUP_FILE, STL_FILES
+from comparison.jobs.job import Job, plan_row, settling_plan, strength_plan
+from comparison.layout import PARTICLE_FILE, PLATEN_FILES, RESULTS_FILE, SETUP_FILE, STL_FILES
 
 
 def particle_text(job: Job) -> str:
@@ -64,6 +64,11 @@ def resolved_setup(job: Job) -> dict[str, Any]:
             "files": {"particles": PARTICLE_FILE, **STL_FILES},
         },
     }
+    test = strength_plan(job)
+    if test is not None:  # the diametral test: its plan and its platens
+        setup["derived"]["strength"] = test.as_dict()
+        setup["derived"]["files"].update(PLATEN_FILES)
+        setup["derived"]["facets"].update({name: 2 for name in PLATEN_FILES})
     try:
         return with_step_plan(setup)
     except StepPlanError as err:
@@ -82,6 +87,12 @@ def render_job(job: Job) -> dict[str, str]:
     files = {PARTICLE_FILE: particle_text(job)}
     for name, text in stl_texts(job.die).items():
         files[STL_FILES[name]] = text
+    test = strength_plan(job)
+    if test is not None:
+        meshes = geometry.platen_meshes(test.platen_x(), test.platen_half_width,
+                                        test.platen_height)
+        for name, mesh in meshes.items():
+            files[PLATEN_FILES[name]] = geometry.stl_text(mesh, name)
     setup = seal_setup(resolved_setup(job), files)
     files[SETUP_FILE] = json.dumps(setup, indent=2, sort_keys=True) + "\n"
     return files

@@ -24,12 +24,16 @@ from comparison.backends import SETTLED_FILE, RunOptions
 from comparison.config.errors import InputError, ReadError, SimulationFailed
 from comparison.inputs import schedule
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
+from comparison.inputs.strength import platen_force as strength_force
+from comparison.inputs.strength import strength_end, strength_record
 from comparison.io import write_json_atomic, write_text_atomic
-from comparison.layout import SETTLING_FILE
+from comparison.layout import SETTLING_FILE, STRENGTH_FILE, STRENGTH_STATE_COLUMNS, STRENGTH_STATES
 from comparison.liggghts import deck as lr
+from comparison.liggghts import strength as strength_deck
 from comparison.liggghts.io import (
     LOG,
     SETTLED_DUMP,
+    THERMO_COLUMNS,
     THERMO_FILE,
     check_run,
     csv_text,
@@ -110,9 +114,42 @@ def _fixed_settling_record(
 # ------------------------------------------------------------------ running
 
 
+def _runs_strength(pl: Plan) -> bool:
+    """Whether the run reaches the diametral test (its stage starts within the span)."""
+    return pl.strength is not None and pl.first_step <= pl.stages["strength"][0] < pl.last_step
+
+
 def _outputs(pl: Plan) -> list[str]:
     names = [THERMO_FILE, *(snapshot_dump(n) for n in pl.snapshots)]
+    if _runs_strength(pl):
+        names.append(strength_deck.STRENGTH_DUMP)
     return [*names, SETTLED_DUMP] if pl.mode == "settle" else names
+
+
+def _strength_ended(blocks: list[pd.DataFrame], pl: Plan, setup: dict[str, Any], log: Path,
+                    settled_step: int | None) -> tuple[Plan, dict[str, Any]]:
+    """Where the deck's strength loop ended: its marker, checked against the stop rule
+    (:func:`comparison.inputs.strength.strength_end`) on the thermo rows of the checks;
+    the plan to that step and ``raw/strength.json``."""
+    assert pl.strength is not None
+    step = strength_deck.end_step_of_log(log)
+    start = pl.stages["strength"][0]
+    thermo = pd.concat(blocks, ignore_index=True).drop_duplicates("step", keep="first")
+    thermo = thermo.set_index("step")
+    checks = [c for c in pl.strength.check_steps(start, pl.every) if c <= step]
+    have = [c for c in checks if c in thermo.index]
+    force = {int(c): float(strength_force(thermo.loc[c, "platen_a_fx"],
+                                          thermo.loc[c, "platen_b_fx"])) for c in have}
+    try:
+        expected, reason, peak = strength_end(pl.strength, start, pl.every, force)
+    except KeyError as err:
+        raise ReadError(f"thermo output lacks the strength check step {err}") from None
+    if expected != step:
+        raise ReadError(f"LIGGGHTS ended the diametral test at step {step}, the stop rule "
+                        f"holds at step {expected}")
+    new = plan(setup, pl.mode, settled_step, strength_end=step)
+    return new, strength_record(pl.strength, start, step, reason, peak, dt=pl.dt,
+                                simulator="liggghts")
 
 
 def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, Any]:
@@ -155,12 +192,22 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
         raise SimulationFailed(f"LIGGGHTS left no {', '.join(missing)}", log=str(log))
     raw = jobdir / results.RAW_DIR
     try:
-        blocks = parse_thermo(jobdir / THERMO_FILE)
+        columns = None
+        if pl.strength is not None:
+            columns = [*THERMO_COLUMNS.values(), *strength_deck.THERMO_COLUMNS.values()]
+        blocks = parse_thermo(jobdir / THERMO_FILE, columns)
         record = start
         if pl.settle_loop:
             pl, record = _settled(blocks, pl, setup, log)
         elif start is None:  # settled for the fixed time
             record = _fixed_settling_record(blocks, pl, setup)
+        test_record = None
+        if _runs_strength(pl):
+            pl, test_record = _strength_ended(blocks, pl, setup, log,
+                                              None if record is None else int(record["step"]))
+            states = parse_dump(jobdir / strength_deck.STRENGTH_DUMP)
+            states = states[states["step"].isin(pl.grid)]
+            states = states[list(STRENGTH_STATE_COLUMNS)].sort_values(["step", "id"])
         info["n_steps"] = pl.n_steps
         ts = timeseries_frame(blocks, pl)
         snaps = {n: snapshot_frame(parse_dump(jobdir / snapshot_dump(n))) for n in pl.snapshots}
@@ -187,6 +234,10 @@ def run(jobdir: Path, setup: dict[str, Any], options: RunOptions) -> dict[str, A
         write_text_atomic(results.snapshot_path(jobdir, name), csv_text(frame))
     if settled is not None:
         write_text_atomic(raw / SETTLED_FILE, csv_text(settled))
+    if test_record is not None:
+        write_text_atomic(raw / STRENGTH_STATES, csv_text(states.reset_index(drop=True)))
+        write_json_atomic(raw / STRENGTH_FILE, test_record)
+        info["strength"] = test_record
     full = pd.concat(blocks, ignore_index=True)
     for key, col in (
         ("rayleigh_fraction_max", "rayleigh_fraction"),

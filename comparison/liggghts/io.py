@@ -25,7 +25,7 @@ import pandas as pd
 
 from comparison.backends import RunOptions
 from comparison.config.errors import InputError, ReadError, SimulationFailed
-from comparison.formats import PARTICLE_COLUMNS, SETTLED_COLUMNS, particle_lines
+from comparison.formats import PARTICLE_COLUMNS, SETTLED_COLUMNS, STRENGTH_COLUMNS, particle_lines
 from comparison.layout import PARTICLE_FILE
 from comparison.liggghts.deck import Atom
 from comparison.liggghts.plan import Plan
@@ -328,7 +328,21 @@ def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
             "output rows missing"
         )
     t = thermo.loc[grid]
-    return pd.DataFrame(
+    extra: dict[str, np.ndarray] = {}
+    if pl.strength is not None:
+        from comparison.inputs.strength import platen_force
+
+        a_fx = t["platen_a_fx"].to_numpy(float)
+        b_fx = t["platen_b_fx"].to_numpy(float)
+        extra = {
+            "platen_gap": (t["platen_b_x"] - t["platen_a_x"]).to_numpy(float),
+            "platen_force": platen_force(a_fx, b_fx),
+            "platen_force_a": -a_fx,
+            "platen_force_b": b_fx,
+            "lower_punch_shear": np.hypot(t["lower_punch_fx"].to_numpy(float),
+                                          t["lower_punch_fy"].to_numpy(float)),
+        }
+    frame = pd.DataFrame(
         {
             "time": (grid // pl.every) * pl.save_interval,
             "punch_z": t["upper_punch_z"].to_numpy(float),
@@ -342,6 +356,9 @@ def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
             "bed_top": t["bed_top"].to_numpy(float),
         }
     )[results.TIMESERIES_COLUMNS]
+    for name in STRENGTH_COLUMNS if extra else ():
+        frame[name] = extra[name]
+    return frame
 
 
 def snapshot_frame(dump: pd.DataFrame) -> pd.DataFrame:

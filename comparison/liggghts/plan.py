@@ -17,6 +17,7 @@ from comparison.config.errors import InputError
 from comparison.formats import MODES
 from comparison.inputs.schedule import SettlingPlan
 from comparison.inputs.stepplan import StepPlanError, step_plan_of
+from comparison.inputs.strength import StrengthPlan
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,10 @@ class Plan:
     #: end of settling on are then those of a settling of ``settling.max_step`` steps
     #: until :func:`plan` is given the settled step.
     settle_loop: bool = False
+    #: The diametral test (``derived.strength``); None without one. With it the deck ends
+    #: in the test's stop loop: ``last_step`` is its latest end until :func:`plan` is
+    #: given the step it ended at.
+    strength: StrengthPlan | None = None
 
     @property
     def n_steps(self) -> int:
@@ -69,13 +74,15 @@ class Plan:
         return np.arange(start, self.last_step + 1, self.every, dtype=np.int64)
 
 
-def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> Plan:
+def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None,
+         strength_end: int | None = None) -> Plan:
     """The plan of ``setup`` in ``mode`` (full, settle, from_settled).
 
     ``settled_step``: the step at which settling ended (a from_settled run's start,
     or what a run that settled until rest found); None: the planned end of settling
-    (``settling.max_step``). A setup whose times make no step plan raises
-    :class:`InputError` naming the key.
+    (``settling.max_step``). ``strength_end``: the step the diametral test ended at
+    (the run's last step; None: its latest end). A setup whose times make no step plan
+    raises :class:`InputError` naming the key.
     """
     if mode not in MODES:
         raise InputError(f"unknown run mode {mode!r}; allowed: {', '.join(MODES)}")
@@ -92,7 +99,8 @@ def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> P
         sp.stage_steps(settled_step),
         sp.run_snapshots(mode, settled_step),
         first,
-        last,
+        last if strength_end is None or mode == "settle" else int(strength_end),
         sp.settling,
         sp.settling.until == "rest" and mode != "from_settled",
+        sp.strength,
     )

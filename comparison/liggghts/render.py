@@ -19,6 +19,7 @@ from comparison.config.sections import spec_process
 from comparison.domain import domain_box
 from comparison.layout import STL_FILES
 from comparison.liggghts import deck as lr
+from comparison.liggghts import strength as strength_deck
 from comparison.liggghts.io import (
     SETTLED_DUMP,
     SETTLED_DUMP_COLUMNS,
@@ -77,11 +78,13 @@ def _settling_cohesion(spec: dict[str, Any], mode: str) -> bool:
     return on
 
 
-def _cohesion_matrix(n_types: int, k: float, wall_cohesion: bool) -> list[list[float]]:
-    """k between particle types; against the wall type k or 0."""
-    wall = n_types - 1
+def _cohesion_matrix(n_types: int, k: float, wall_cohesion: bool,
+                     n_walls: int = 1) -> list[list[float]]:
+    """k between particle types; against the wall types (the last ``n_walls``) k or 0."""
+    first_wall = n_types - n_walls
     return [
-        [k if (i != wall and j != wall) or wall_cohesion else 0.0 for j in range(n_types)]
+        [k if (i < first_wall and j < first_wall) or wall_cohesion else 0.0
+         for j in range(n_types)]
         for i in range(n_types)
     ]
 
@@ -137,6 +140,8 @@ def _blocks(setup: dict[str, Any], pl: Plan, punch_walls: str, vtk: bool) -> lis
     """The deck's blocks: the commands at every event step, each ending with its ``run``.
 
     ``punch_walls``: the ``fix wall/gran`` line of the two punches (after matrix removal).
+    With the diametral test its stage's block is the last: it ends in the test's stop
+    loop (:mod:`comparison.liggghts.strength`).
     """
     v = float(setup["spec"]["punch_speed"])
     stage_commands: dict[str, list[str]] = {
@@ -157,12 +162,21 @@ def _blocks(setup: dict[str, Any], pl: Plan, punch_walls: str, vtk: bool) -> lis
             punch_walls,
         ],
     }
+    test = pl.strength
+    if test is not None:
+        stage_commands["strength"] = strength_deck.start_lines(test, pl.every)
     stage_titles = {
         "settling": "settling, upper punch at rest",
         "compaction": f"compaction, upper punch down at {lr.fmt(v)} m/s",
         "retraction": f"retraction, upper punch up at {lr.fmt(v)} m/s",
         "rest": "rest: matrix removed, upper punch at rest",
     }
+    if test is not None:
+        stage_titles["rest"] = "rest: matrix removed, upper punch at rest, platens waiting"
+        stage_titles["strength"] = (
+            f"diametral test: platens close at {lr.fmt(test.platen_speed)} m/s each until "
+            f"the force falls to {lr.fmt(test.force_fraction)} of its peak or the gap to "
+            f"{lr.fmt(1.0 - test.max_strain)} x the die diameter")
     events: dict[int, list[str]] = {}
     titles: dict[int, list[str]] = {}
     for name, step in pl.snapshots.items():
@@ -192,8 +206,13 @@ def _blocks(setup: dict[str, Any], pl: Plan, punch_walls: str, vtk: bool) -> lis
         titles[zero] = ["zero-length step: the wall forces of the initial state"]
         events[zero] = ["timestep        0.0"]
         events[pl.first_step].insert(0, f"timestep        {lr.fmt(pl.dt)}")
-    events.setdefault(pl.last_step, [])
-    titles.setdefault(pl.last_step, ["end"])
+    loop_start = None if test is None else pl.stages["strength"][0]
+    if loop_start is not None and pl.first_step <= loop_start <= pl.last_step:
+        # the test's stop loop runs to wherever the test ends: nothing after its start
+        events = {k: v for k, v in events.items() if k <= loop_start}
+    else:
+        events.setdefault(pl.last_step, [])
+        titles.setdefault(pl.last_step, ["end"])
     steps = sorted(s for s in events if pl.start_step <= s <= pl.last_step)
     settled = pl.stages["settling"][1]
     if pl.settle_loop:
@@ -207,6 +226,8 @@ def _blocks(setup: dict[str, Any], pl: Plan, punch_walls: str, vtk: bool) -> lis
         label = ""
         if pl.settle_loop and step == 0:
             commands.extend(settle_loop_lines(pl))  # runs to wherever settling ends
+        elif test is not None and step == loop_start:
+            commands.extend(strength_deck.loop_lines(test, step, pl.every))
         elif i + 1 < len(steps):
             commands.append(f"run             {steps[i + 1] - step}")
         if pl.settle_loop and step >= settled:
@@ -248,8 +269,13 @@ def render(
     mats = spec["materials"]
     names = list(spec["mixture"])
     type_names = [*names, spec["wall_material"]]
+    wall_type = len(type_names)
+    test = pl.strength
+    platen_type = wall_type
+    if test is not None and test.platen_material != spec["wall_material"]:
+        type_names.append(test.platen_material)  # the platens' own atom type
+        platen_type = len(type_names)
     n_types = len(type_names)
-    wall_type = n_types
     young = [float(mats[n]["young"]) for n in type_names]
     inter = spec["interactions"]
     wall_cohesion = bool(inter["wall_cohesion"])
@@ -263,7 +289,8 @@ def render(
         [float(mats[n]["poisson"]) for n in type_names],
         restitution=float(inter["restitution"]),
         friction=float(inter["friction"]),
-        cohesion_energy_density=_cohesion_matrix(n_types, k_deck, wall_cohesion)
+        cohesion_energy_density=_cohesion_matrix(n_types, k_deck, wall_cohesion,
+                                                 n_types - len(names))
         if cohesion
         else None,
     )
@@ -275,8 +302,12 @@ def render(
         f"type {wall_type} stress on reference_point 0.0 0.0 "
         f"{lr.fmt(spec['geometry']['initial_gap'])}",
     ]
-    wall_gran = model.wall_gran("walls", list(MESHES), cohesion=wall_cohesion)
-    punch_walls = model.wall_gran("walls", list(MESHES[1:]), cohesion=wall_cohesion)
+    platens: list[str] = []
+    if test is not None:
+        meshes.extend(strength_deck.mesh_lines(test, platen_type))
+        platens = list(strength_deck.PLATENS)
+    wall_gran = model.wall_gran("walls", [*MESHES, *platens], cohesion=wall_cohesion)
+    punch_walls = model.wall_gran("walls", [*MESHES[1:], *platens], cohesion=wall_cohesion)
     body_forces = []
     gravity = [float(x) for x in spec["process"]["gravity"]]
     g = math.sqrt(sum(x * x for x in gravity))
@@ -351,6 +382,15 @@ def render(
         )
     title = f"die compaction, study {setup.get('study', '?')}, law {spec['law']}, mode {mode}"
     keywords = list(THERMO_COLUMNS)
+    if test is not None:
+        keywords.extend(strength_deck.THERMO_COLUMNS)
+        notes.append(
+            f"diametral test: platens (type {platen_type}, {test.platen_material}) from x = "
+            f"{lr.fmt_seq(test.platen_x())} m at {lr.fmt(test.platen_speed)} m/s each; the "
+            f"force is checked at every saved row from {test.first_check} steps into the "
+            f"stage; it ends when the force is at most {lr.fmt(test.force_fraction)} of its "
+            f"peak, at the latest after {test.max_steps} steps (strain "
+            f"{lr.fmt(test.max_strain)})")
     context: dict[str, Any] = dict(
         title=title,
         deck=DECK,
@@ -370,7 +410,9 @@ def render(
         body_forces=body_forces,
         dt_check=f"dt_check all check/timestep/gran {pl.every} 0.1 0.1 warn no",
         thermo_file=THERMO_FILE,
-        thermo_legend=" ".join(f"{k}={c}" for k, c in THERMO_COLUMNS.items() if k != c),
+        thermo_legend=" ".join(
+            f"{k}={c}" for k, c in {**THERMO_COLUMNS, **(
+                strength_deck.THERMO_COLUMNS if test is not None else {})}.items() if k != c),
         thermo_keywords=" ".join(keywords),
         vtk=vtk_lines,
         blocks=_blocks(setup, pl, punch_walls, vtk),

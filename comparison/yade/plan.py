@@ -65,6 +65,7 @@ def plan(setup: dict[str, Any], mode: str, settled_step: int | None = None) -> d
         "snapshots": snapshots,
         "stages": stages,
         "removal": bounds["rest"][0],
+        "strength_start": bounds["strength"][0] if "strength" in bounds else None,
         "events": events,
         "settling": sp.settling,
         "settle_loop": sp.settling.until == "rest" and mode != "from_settled"

@@ -57,7 +57,8 @@ from typing import Any
 import numpy as np
 
 from comparison.domain import domain_box
-from comparison.layout import RAW_DIR, SETUP_FILE, STL_FILES
+from comparison.inputs.strength import PLATENS, StrengthPlan
+from comparison.layout import PLATEN_FILES, RAW_DIR, SETUP_FILE, STL_FILES
 from comparison.yade import engines as yade_engines
 from comparison.yade import mesh as yade_mesh
 from comparison.yade import model as yade_model
@@ -144,14 +145,33 @@ class Scene:
                 self.model, w["young"], w["poisson"], w["density"], wall=True, label="wall"
             )
         )
+        #: the diametral test (derived.strength): its platens' material
+        self.strength: StrengthPlan | None = None
+        platen = wall
+        if "strength" in self.setup["derived"]:
+            self.strength = StrengthPlan.from_dict(self.setup["derived"]["strength"])
+            pm = mats[self.strength.platen_material]
+            self.platen_young_poisson = (pm["young"], pm["poisson"])
+            platen = O.materials.append(
+                yade_engines.frict_mat(self.model, pm["young"], pm["poisson"], pm["density"],
+                                       wall=True, label="platen")
+            )
         self.add_spheres(particles)
-        self.add_facets(wall)
+        self.add_facets(wall, platen)
         upper_stl = self.stl["upper_punch"]
         self.upper_ref = O.bodies[upper_stl[0]].state.pos[2]
         self.upper_z0 = float(spec["geometry"]["initial_gap"])
         self.punch = TranslationEngine(
             ids=upper_stl, translationAxis=(0, 0, 1), velocity=0.0, label="punch"
         )
+        #: the platens' motions (+x for platen_a, -x for platen_b; at rest until the test)
+        self.platens = {
+            name: TranslationEngine(ids=self.stl[name], translationAxis=(sign, 0, 0),
+                                    velocity=0.0, label=name)
+            for name, sign in zip(PLATENS, (1.0, -1.0), strict=True) if name in self.stl
+        }
+        self.platen_ref = {name: O.bodies[self.stl[name][0]].state.pos[0]
+                           for name in self.platens}
         self.verlet = opts.verlet_radii * float(self.radius.min())
         self.wall_young_poisson = (w["young"], w["poisson"])
         self.install()
@@ -181,16 +201,19 @@ class Scene:
         self.material = [p["material"] for p in particles]
         self.active = np.ones(len(spheres), dtype=bool)
 
-    def add_facets(self, wall: int) -> None:
-        """The facets of each STL file (``ymport.stl``, material ``wall``): ``self.stl``."""
+    def add_facets(self, wall: int, platen: int | None = None) -> None:
+        """The facets of each STL file (``ymport.stl``, material ``wall``; the diametral
+        test's platens material ``platen``): ``self.stl``."""
         from yade import O, ymport
 
         files = self.setup["derived"]["files"]
         self.stl: dict[str, list[int]] = {}
-        for name in STL_FILES:  # matrix, lower punch, upper punch
+        names = [*STL_FILES, *(PLATEN_FILES if self.strength is not None else ())]
+        for name in names:  # matrix, lower punch, upper punch (, platens)
             path = self.jobdir / files[name]
             try:
-                fs = ymport.stl(str(path), fixed=True, material=wall)
+                fs = ymport.stl(str(path), fixed=True,
+                                material=platen if name in PLATEN_FILES else wall)
             except Exception as err:
                 raise InputProblem(f"cannot read {path}: {err}") from None
             if not fs:
@@ -212,16 +235,25 @@ class Scene:
         mesh_walls = []
         if self.opts.surfaces == "mesh":  # LIGGGHTS's mesh contacts, computed by the callback
             material = self.model.wall_material(young, poisson)
+            platen_material = material
+            if self.strength is not None:
+                platen_material = self.model.wall_material(*self.platen_young_poisson)
             skin = yade_model.DEFAULT_SKIN_RADII * float(self.radius.min())
             for name, ids in self.stl.items():
                 for i in ids:
                     O.bodies[i].mask = DISABLED_MASK
                 tri = yade_mesh.read_ascii_stl(self.jobdir / files[name])
-                wall = yade_walls.MeshWall(name, yade_mesh.topology(tri), material, skin)
+                wall = yade_walls.MeshWall(name, yade_mesh.topology(tri),
+                                           platen_material if name in PLATENS else material,
+                                           skin)
                 anchor = None
                 if name == "upper_punch":  # it moves with its facets: where they are now
                     anchor = ids[0]
                     wall.offset = np.array([0.0, 0.0, self.punch_z() - self.upper_z0])
+                elif name in PLATENS:  # the platens move with their facets too
+                    anchor = ids[0]
+                    wall.offset = np.array([self.platen_x(name) - self.platen_x0(name), 0.0,
+                                            0.0])
                 mesh_walls.append((wall, anchor))
             facet_ids, groups = [], []
         else:
@@ -236,7 +268,7 @@ class Scene:
             facet_ids=facet_ids,
             rigid_groups=groups,
             gravity=tuple(self.spec["process"]["gravity"]),
-            extra_engines=[self.punch],
+            extra_engines=[self.punch, *self.platens.values()],
             verlet_dist=self.verlet,
             mesh_walls=mesh_walls,
             # facets never interact with each other: without this the collider keeps every
@@ -278,14 +310,30 @@ class Scene:
 
     def wall_force_z(self, name: str) -> float:
         """z force the particles exert on wall ``name`` (last step)."""
+        return self.wall_force(name, 2)
+
+    def wall_force(self, name: str, axis: int) -> float:
+        """The force the particles exert on wall ``name`` along ``axis`` (last step)."""
         from yade import O
 
         if self.opts.surfaces == "mesh":
             if name not in self.callback.mesh_walls:
                 return 0.0
-            return float(self.callback.wall(name).force[2])
+            return float(self.callback.wall(name).force[axis])
         f = O.forces.f
-        return math.fsum(f(i)[2] for i in self.stl[name] if O.bodies[i] is not None)
+        return math.fsum(f(i)[axis] for i in self.stl[name] if O.bodies[i] is not None)
+
+    def platen_x0(self, name: str) -> float:
+        """x of platen ``name`` before the test [m] (its STL position)."""
+        assert self.strength is not None
+        return self.strength.platen_x()[PLATENS.index(name)]
+
+    def platen_x(self, name: str) -> float:
+        """x of platen ``name`` now [m]: where it stood plus its facets' travel."""
+        from yade import O
+
+        return self.platen_x0(name) + (O.bodies[self.stl[name][0]].state.pos[0]
+                                       - self.platen_ref[name])
 
     def check_and_park(self, step: int) -> None:
         """Fail on a non-finite state; take particles out that left the box."""

@@ -40,10 +40,24 @@ from typing import Any
 
 import numpy as np
 
-from comparison.formats import SETTLED_COLUMNS, SNAPSHOT_COLUMNS, TIMESERIES_COLUMNS
+from comparison.formats import (
+    SETTLED_COLUMNS,
+    SNAPSHOT_COLUMNS,
+    STRENGTH_COLUMNS,
+    TIMESERIES_COLUMNS,
+)
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
+from comparison.inputs.strength import STAGE, platen_force, strength_end, strength_record
 from comparison.io import write_json_atomic
-from comparison.layout import RAW_TIMESERIES, SETTLED_FILE, SETTLING_FILE, snapshot_file
+from comparison.layout import (
+    RAW_TIMESERIES,
+    SETTLED_FILE,
+    SETTLING_FILE,
+    STRENGTH_FILE,
+    STRENGTH_STATE_COLUMNS,
+    STRENGTH_STATES,
+    snapshot_file,
+)
 from comparison.layout import YADE_RUN_FILE as RUN_FILE
 from comparison.yade.exits import NonFinite
 from comparison.yade.io import write_csv
@@ -64,6 +78,11 @@ class CompactionRun(Scene):
         self.stage_times: dict[str, dict[str, float]] = {}
         self.rows: list[list[float]] = []
         self.counts: dict[str, dict[str, dict[str, int]]] = {}
+        #: the diametral test: platen force at its checks, the particles at its saved
+        #: rows, and how it ended (raw/strength.json)
+        self.strength_forces: dict[int, float] = {}
+        self.strength_states: list[list[float]] = []
+        self.strength_done: dict[str, Any] | None = None
 
     def build(self) -> None:
         """The scene, and the VTK exporter with ``--vtk``."""
@@ -96,6 +115,15 @@ class CompactionRun(Scene):
             self.contact_count(),
             self.bed_top(),
         ]
+        if self.strength is not None:
+            fa, fb = self.wall_force("platen_a", 0), self.wall_force("platen_b", 0)
+            row += [
+                self.platen_x("platen_b") - self.platen_x("platen_a"),
+                platen_force(fa, fb),
+                -fa,
+                fb,
+                math.hypot(self.wall_force("lower_punch", 0), self.wall_force("lower_punch", 1)),
+            ]
         if not all(math.isfinite(v) for v in row):
             raise NonFinite(f"non-finite measurement {row} at step {step}")
         self.rows.append(row)
@@ -142,7 +170,46 @@ class CompactionRun(Scene):
 
     def write_timeseries(self) -> None:
         """``raw/timeseries.csv``: the rows recorded so far."""
-        write_csv(self.raw / RAW_TIMESERIES, TIMESERIES_COLUMNS, self.rows)
+        columns = TIMESERIES_COLUMNS + (STRENGTH_COLUMNS if self.strength is not None else [])
+        write_csv(self.raw / RAW_TIMESERIES, columns, self.rows)
+
+    def strength_state(self, step: int) -> None:
+        """The active spheres at a saved row of the diametral test (STRENGTH_STATE_COLUMNS)."""
+        x = self.positions()
+        for i in np.flatnonzero(self.active).tolist():
+            self.strength_states.append([step, self.particle_ids[i], float(self.radius[i]),
+                                         float(x[0, i]), float(x[1, i]), float(x[2, i])])
+
+    def strength_check(self, step: int) -> bool:
+        """At a saved row of the diametral test: keep the particles, and at a check step
+        the platen force; True when the test ends here (the stop rule of
+        :func:`comparison.inputs.strength.strength_end`)."""
+        test = self.strength
+        if test is None or self.opts.mode == "settle":
+            return False
+        start = self.plan["strength_start"]
+        if step < start or step not in self.plan["saves"]:
+            return False
+        self.strength_state(step)
+        checks = test.check_steps(start, self.plan["save_every"])
+        if step not in checks:
+            return False
+        fa, fb = self.wall_force("platen_a", 0), self.wall_force("platen_b", 0)
+        self.strength_forces[step] = platen_force(fa, fb)
+        peak = max(self.strength_forces.values())
+        last = step == checks[-1]
+        if not (last or (peak > 0.0 and self.strength_forces[step]
+                         <= test.force_fraction * peak)):
+            return False
+        end, reason, peak = strength_end(test, start, self.plan["save_every"],
+                                         self.strength_forces)
+        if end != step:
+            raise RuntimeError(f"the test stopped at step {step}, its rule says {end}")
+        self.strength_done = strength_record(test, start, step, reason, peak,
+                                             dt=self.plan["dt"], simulator="yade")
+        print(f"[compaction] diametral test ended at step {step} ({reason}): peak platen "
+              f"force {peak:.6g} N", flush=True)
+        return True
 
     # ---------------------------------------------------------- stage loop
 
@@ -158,6 +225,10 @@ class CompactionRun(Scene):
                 flush=True,
             )
         self.punch.velocity = float(s["punch_velocity"])
+        if self.strength is not None:
+            moving = s["name"] == STAGE
+            for engine in self.platens.values():
+                engine.velocity = self.strength.platen_speed if moving else 0.0
         if step >= self.plan["removal"] and not self.matrix_removed:
             self.remove_matrix()
             self.matrix_removed = True
@@ -277,6 +348,8 @@ class CompactionRun(Scene):
             stage["steps"] += event - step
             step = event
             self.at_event(step)
+            if self.strength_check(step):
+                break
         if self.opts.mode == "settle":
             self.settled()
         return time.perf_counter() - t0
@@ -321,6 +394,7 @@ class CompactionRun(Scene):
             "stages": self.stage_times,
             "closed_servers": self.closed_servers,
             "settling": self.settling,
+            "strength": self.strength_done,
             "surfaces": self.opts.surfaces,
             "contact_model": self.model.describe(),
             "threads": O.numThreads,
@@ -353,6 +427,9 @@ def main(argv: list[str], closed_servers: list[str]) -> None:
     job.write_timeseries()
     if job.settling is not None:
         write_json_atomic(job.raw / SETTLING_FILE, job.settling)
+    if job.strength_done is not None:
+        write_csv(job.raw / STRENGTH_STATES, list(STRENGTH_STATE_COLUMNS), job.strength_states)
+        write_json_atomic(job.raw / STRENGTH_FILE, job.strength_done)
     write_json_atomic(job.raw / RUN_FILE, job.info(seconds, "ok"))
     steps = O.iter - job.iter_offset
     print(

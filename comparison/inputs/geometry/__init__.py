@@ -23,6 +23,7 @@ from comparison.inputs.geometry.meshes import (
     die_meshes,
     facet_counts,
     min_angle_degrees,
+    platen_meshes,
 )
 from comparison.inputs.geometry.stl import stl_text, write_die_stls, write_stl
 from comparison.polygon import polygon_area, sagitta, segments_for_tolerance
@@ -38,6 +39,7 @@ __all__ = [
     "die_segments",
     "facet_counts",
     "min_angle_degrees",
+    "platen_meshes",
     "polygon_area",
     "punch_segments",
     "sagitta",

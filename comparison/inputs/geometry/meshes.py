@@ -157,3 +157,23 @@ def min_angle_degrees(mesh: trimesh.Trimesh) -> float:
     ``axial_divisions`` raise the smallest angle of the die wall facets.
     """
     return math.degrees(float(np.min(mesh.face_angles)))
+
+
+def platen_mesh(x: float, half_width: float, height: float, *, facing: float,
+                name: str) -> trimesh.Trimesh:
+    """A flat rectangular platen of the diametral test: the plane at ``x``, y from
+    ``-half_width`` to ``half_width``, z from 0 to ``height``, two triangles whose normal
+    is ``facing`` (+1: +x, -1: -x; towards the die axis)."""
+    w, h = half_width, height
+    vertices = np.array([[x, -w, 0.0], [x, w, 0.0], [x, w, h], [x, -w, h]])
+    faces = np.array([[0, 1, 2], [0, 2, 3]]) if facing > 0 else np.array([[0, 2, 1], [0, 3, 2]])
+    return _make_mesh(vertices, faces, name)
+
+
+def platen_meshes(x: tuple[float, float], half_width: float,
+                  height: float) -> dict[str, trimesh.Trimesh]:
+    """Both platens (``platen_a`` at ``x[0]`` facing +x, ``platen_b`` at ``x[1]`` facing -x)."""
+    return {
+        "platen_a": platen_mesh(x[0], half_width, height, facing=1.0, name="platen_a"),
+        "platen_b": platen_mesh(x[1], half_width, height, facing=-1.0, name="platen_b"),
+    }

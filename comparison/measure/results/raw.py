@@ -46,11 +46,14 @@ from comparison.layout import (
     PARTICLE_FILE,
     RAW_DIR,
     RAW_TIMESERIES,
+    STRENGTH_FILE,
+    STRENGTH_STATES,
     TIMESERIES_FILE,
     snapshot_file,
 )
 from comparison.measure import stability
 from comparison.measure.results import limit as timestep_limit
+from comparison.measure.results import strength as test_metrics
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
 from comparison.measure.results.spheres import (
     bed_top,
@@ -147,6 +150,9 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
             v_spheres, area * spec["process"]["retraction_gap"]),
         "porosity_factory": None if factory is None else 1.0 - float(factory),
     }
+    test, curve = strength_of(jobdir, setup, ts, final)
+    if curve is not None:
+        ts.loc[curve.index, "platen_displacement"] = curve["platen_displacement"]
     wall_time = float(run_info["wall_time"])
     n_steps = int(run_info["n_steps"])
     results = {
@@ -169,6 +175,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
         **stability.of_timeseries(ts, setup).as_dict(),
         **limit_of(snaps["max_compaction"], jobdir, setup),
         **settling_results(read_settling(jobdir)),
+        **test,
         "wall_time": wall_time,
         "n_steps": n_steps,
         "steps_per_second": n_steps / wall_time if wall_time > 0 else None,
@@ -176,12 +183,45 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
     }
     out = ts[["time", "stage", "punch_z", "punch_gap", "punch_force", "lower_punch_force",
               *(c for c in TIMESERIES_COLUMNS if c.startswith("kinetic_energy") and c in ts),
-              "n_particles", *(c for c in ("n_contacts", "bed_top") if c in ts)]]
+              "n_particles", *(c for c in ("n_contacts", "bed_top") if c in ts),
+              *(c for c in STRENGTH_OUTPUT_COLUMNS if c in ts)]]
     write_text_atomic(jobdir / TIMESERIES_FILE, out.to_csv(index=False, float_format="%.10g"))
     from comparison.integrity import write_results
 
     write_results(jobdir, results)
     return results
+
+
+#: timeseries.csv's columns of the diametral test (a job with ``process.strength`` only).
+STRENGTH_OUTPUT_COLUMNS = ("platen_gap", "platen_displacement", "platen_force",
+                           "platen_force_a", "platen_force_b", "lower_punch_shear")
+
+
+def strength_of(jobdir: Path, setup: dict[str, Any], ts: pd.DataFrame,
+                final: pd.DataFrame) -> tuple[dict[str, Any], pd.DataFrame | None]:
+    """The diametral test's keys (:mod:`comparison.measure.results.strength`; all None
+    without a test) and its rows with ``platen_displacement`` (None without a test)."""
+    keys: dict[str, Any] = dict.fromkeys(test_metrics.RESULT_KEYS)
+    raw = jobdir / RAW_DIR
+    if "strength" not in setup["derived"] or not (raw / STRENGTH_FILE).is_file():
+        return keys, None
+    import json
+
+    record = json.loads((raw / STRENGTH_FILE).read_text())
+    start = next(s["start"] for s in setup["derived"]["schedule"] if s["name"] == "strength")
+    rows = ts[ts["time"] >= start - 1e-9]
+    if rows.empty or "platen_force" not in rows:
+        raise ValueError("raw timeseries holds no row of the diametral test")
+    states = pd.read_csv(raw / STRENGTH_STATES)
+    density = particle_table(jobdir).set_index("id")["density"]
+    r = final["radius"].to_numpy(float)
+    mass = float((density.loc[final["id"]].to_numpy(float) * 4.0 / 3.0 * np.pi * r**3).sum())
+    spec = setup["spec"]
+    values, curve = test_metrics.strength_results(
+        rows, final, states, record, dt=float(spec["timestep"]), mass=mass,
+        gravity=spec["process"]["gravity"], friction=float(spec["interactions"]["friction"]))
+    keys.update(values)
+    return keys, curve
 
 
 def _stage_at(t: float, stages: list[dict[str, Any]]) -> str:

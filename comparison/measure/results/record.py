@@ -20,6 +20,7 @@ from comparison.config.errors import ReadError, SimulationFailed
 from comparison.layout import RAW_DIR, RAW_TIMESERIES, TIMESERIES_FILE
 from comparison.measure import stability
 from comparison.measure.results import limit as timestep_limit
+from comparison.measure.results import strength as strength_metrics
 from comparison.measure.results.settling import read_settling, settled_setup, settling_results
 
 #: Keys every results.json has, whatever the status.
@@ -36,6 +37,7 @@ RESULT_KEYS = (
     *stability.RESULT_KEYS, *timestep_limit.RESULT_KEYS,
     "settling_until", "settling_time_taken", "settling_steps", "settling_at_rest",
     "settling_kinetic_energy", "settling_kinetic_energy_threshold",
+    *strength_metrics.RESULT_KEYS,
 )
 
 
