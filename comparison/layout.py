@@ -19,6 +19,15 @@ PLATEN_FILES = {"platen_a": "platen_a.stl", "platen_b": "platen_b.stl"}
 INPUT_FILES = (PARTICLE_FILE, *STL_FILES.values())
 #: Input files a job has only with some study keys (the platens): hashed when present.
 OPTIONAL_INPUT_FILES = tuple(PLATEN_FILES.values())
+
+
+def input_files(setup: dict) -> tuple[str, ...]:
+    """The input files of a job (its setup.json's ``derived.files``): :data:`INPUT_FILES`
+    and the optional ones it lists (the platens of a job with the diametral test)."""
+    listed = set(setup.get("derived", {}).get("files", {}).values())
+    return (*INPUT_FILES, *(n for n in OPTIONAL_INPUT_FILES if n in listed))
+
+
 #: raw/strength.json: where the diametral test started and ended, and why.
 STRENGTH_FILE = "strength.json"
 #: raw/strength_states.csv: the particles (step, id, radius, x, y, z) at every saved row

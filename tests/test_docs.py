@@ -121,7 +121,10 @@ def test_the_results_reference_names_every_key_and_column():
     keys, columns = text.split("## `timeseries.csv`")
     missing = [k for k in results.RESULT_KEYS if f"`{k}`" not in keys]
     assert not missing, missing
-    written = ["time", "stage", "punch_z", "punch_gap", *results.TIMESERIES_COLUMNS[2:]]
+    from comparison.measure.results.raw import STRENGTH_OUTPUT_COLUMNS
+
+    written = ["time", "stage", "punch_z", "punch_gap", *results.TIMESERIES_COLUMNS[2:],
+               *STRENGTH_OUTPUT_COLUMNS]
     missing = [c for c in written if f"`{c}`" not in columns]
     assert not missing, missing
 

@@ -266,3 +266,69 @@ def test_strength_results_on_a_known_test():
     assert out["strength_end_displacement"] == pytest.approx(0.4)
     assert set(out) == set(M.RESULT_KEYS)
     assert np.isfinite(out["tensile_strength"])
+
+
+# ------------------------------------------------------------------ stability, converge
+
+
+def test_refined_strength_job_is_the_job_of_that_timestep(tmp_path):
+    from comparison.diagnostics import converge as C
+    from comparison.jobs import prepare
+
+    def prepared(root: Path, extra: list[tuple[str, str]]) -> tuple[object, Path]:
+        root.mkdir()
+        path = tiny_study(root, [STRENGTH_LINE, *extra])
+        job = job_of(path)
+        (_, d, _), = prepare([job], root / "jobs")
+        return job, d
+
+    _, d = prepared(tmp_path / "a", [])
+    fine_job, fine_dir = prepared(tmp_path / "b", [("{id: 17, timestep: {MP: 2.0e-6}",
+                                                    "{id: 17, timestep: {MP: 1.0e-6}")])
+    setup = json.loads((d / "setup.json").read_text())
+    refined = C.refined_setup(setup, 2)
+    assert refined["job_id"] == fine_job.job_id
+    assert refined["derived"] == json.loads((fine_dir / "setup.json").read_text())["derived"]
+    level = C.prepare_level(d, tmp_path / "conv", 2)
+    assert (level / "platen_b.stl").read_bytes() == (d / "platen_b.stl").read_bytes()
+    assert step_plan(refined).strength.max_steps == 2 * step_plan(setup).strength.max_steps
+
+
+def test_converge_judges_the_strength_metrics_of_a_test_only():
+    from comparison.diagnostics import converge as C
+
+    base = dict(max_punch_force=100.0, eliminated_contacts_percent=2.0, porosity_initial=0.6,
+                porosity_final=0.2, stable=True, instability_gap=None,
+                peak_kinetic_energy=1.0, peak_kinetic_energy_rotational=0.5, wall_time=1.0)
+    coarse = {"status": "ok", **base, "strength_peak_force": 10.0, "tensile_strength": 1e5,
+              "strength_peak_displacement": 1e-4, "strength_stable": True}
+    fine = {**coarse, "strength_peak_force": 10.2, "tensile_strength": 1.06e5}
+    rows = {r["metric"]: r["verdict"] for r in C.table([coarse, fine], strength=True)}
+    assert rows["strength_peak_force"] == "converged"  # 2 % < 3 %
+    assert rows["tensile_strength"] == "not converged"  # 6 %
+    assert rows["strength_stable"] == "converged"
+    assert "strength_peak_force" not in {r["metric"] for r in C.table([coarse, fine])}
+
+
+def test_energy_flags_for_the_strength_rows():
+    from comparison.measure import stability
+
+    n = 40
+    time = np.arange(n) * 1e-3
+    setup = {"spec": {"materials": {"m": {"density": 1000.0}}},
+             "derived": {"solid_volume": 1e-6, "mass_fractions": {"m": 1.0},
+                         "rayleigh_time": 1e-5,
+                         "schedule": [{"name": "rest", "start": 0.0, "end": 0.0},
+                                      {"name": "strength", "start": 0.0, "end": 0.04}],
+                         "strength": {}}}
+    gap = 0.02 - 0.02 * time  # closing at 0.02 m/s
+    quiet = pd.DataFrame({"time": time, "platen_gap": gap, "platen_force": np.full(n, 50.0),
+                          "kinetic_energy": np.full(n, 1e-9)})
+    out = stability.of_strength(quiet, setup)
+    assert set(out) == set(stability.STRENGTH_RESULT_KEYS)
+    assert out["strength_stable"] is True
+    growing = quiet.assign(kinetic_energy=1e-9 * np.exp(np.arange(n) / 2.0))
+    out = stability.of_strength(growing, setup)
+    assert out["strength_stable"] is False and out["strength_instability_gap"] is not None
+    assert stability.of_strength(quiet, {**setup, "derived": {
+        k: v for k, v in setup["derived"].items() if k != "strength"}})["strength_stable"] is None

@@ -98,3 +98,20 @@ def test_liggghts_runs_the_diametral_test(liggghts_run):
 @pytest.mark.yade
 def test_yade_runs_the_diametral_test(yade_run):
     check_test(*yade_run)
+
+
+@pytest.mark.liggghts
+def test_converge_reruns_the_test_at_half_the_timestep(liggghts_run, tmp_path):
+    from comparison.diagnostics import converge as C
+
+    jobdir, _ = liggghts_run
+    record = C.converge(jobdir, 2, out=tmp_path / "conv")
+    rows = {r["metric"]: r for r in record["metrics"]}
+    for metric in ("strength_peak_force", "tensile_strength", "strength_peak_displacement",
+                   "strength_stable"):
+        assert metric in rows
+        assert all(v is not None for v in rows[metric]["values"]), metric
+    fine = record["levels"][1]
+    assert fine["status"] == "ok", fine["failure_reason"]
+    res = json.loads((Path(fine["dir"]) / "results.json").read_text())
+    assert res["tensile_strength"] > 0

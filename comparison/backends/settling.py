@@ -23,7 +23,7 @@ from comparison.backends.contract import RunOptions, backend
 from comparison.config.errors import SimulationFailed
 from comparison.config.sections import spec_process
 from comparison.io import content_id, write_json_atomic
-from comparison.layout import INPUT_FILES, SETTLED_FILE, SETUP_FILE
+from comparison.layout import SETTLED_FILE, SETUP_FILE, input_files
 from comparison.measure import results
 
 #: Where a campaign keeps its shared settling runs: ``<jobs dir>/_settled/<settle_key>/``.
@@ -100,7 +100,7 @@ def settle_bed(jobdir: Path, setup: dict[str, Any], settle_dir: Path, simulator:
                                        log=status.get("log"))
         spec = settle_spec(setup, simulator)
         settle_setup = {**setup, "spec": {**setup["spec"], **spec}}
-        for name in INPUT_FILES:
+        for name in input_files(setup):
             shutil.copyfile(jobdir / name, settle_dir / name)
         write_json_atomic(settle_dir / SETUP_FILE, settle_setup)
         raw = settle_dir / results.RAW_DIR

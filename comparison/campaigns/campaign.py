@@ -42,7 +42,7 @@ from comparison import claims
 from comparison.backends import RunOptions, run_job
 from comparison.campaigns import cost
 from comparison.jobs import Job, prepare
-from comparison.layout import CLAIM_FILE, INPUT_FILES, SETUP_FILE
+from comparison.layout import CLAIM_FILE, INPUT_FILES, OPTIONAL_INPUT_FILES, SETUP_FILE
 from comparison.measure import results
 
 
@@ -203,7 +203,7 @@ def _claimed_run(d: Path, options: RunOptions, writer: str, stale_after: float,
 
 def _unrun(jobdir: Path) -> None:
     """Put a job directory back as prepared: its inputs and setup.json, nothing else."""
-    keep = {*INPUT_FILES, SETUP_FILE, CLAIM_FILE}
+    keep = {*INPUT_FILES, *OPTIONAL_INPUT_FILES, SETUP_FILE, CLAIM_FILE}
     for p in Path(jobdir).iterdir():
         if p.name in keep or p.name.startswith(f".{CLAIM_FILE}."):
             continue

@@ -273,6 +273,9 @@ def _outcomes(out: Path, job_ids: list[str]) -> tuple[list[str], list[str]]:
         elif res.get("stable", True) is False:
             unstable.append(f"job {job_id} is flagged unstable "
                             f"(instability_gap {res.get('instability_gap')})")
+        elif res.get("strength_stable", True) is False:
+            unstable.append(f"job {job_id} is flagged unstable in the diametral test "
+                            f"(platen gap {res.get('strength_instability_gap')})")
     return failed, unstable
 
 

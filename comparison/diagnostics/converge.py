@@ -39,9 +39,9 @@ from comparison.config.errors import InputError
 from comparison.inputs.schedule import steps
 from comparison.inputs.stepplan import with_step_plan
 from comparison.io import content_id, write_json_atomic, write_text_atomic
-from comparison.layout import PARTICLE_FILE, SETUP_FILE, STL_FILES
+from comparison.layout import PARTICLE_FILE, PLATEN_FILES, SETUP_FILE, STL_FILES
 from comparison.measure import results
-from comparison.targets import CONVERGE
+from comparison.targets import CONVERGE, CONVERGE_STRENGTH
 
 CONVERGE_DIR = "_converge"
 CONVERGE_JSON = "converge.json"
@@ -72,6 +72,9 @@ def refined_setup(setup: dict[str, Any], factor: int) -> dict[str, Any]:
         derived["settling"] = {**derived["settling"], **{
             k: int(derived["settling"][k]) * factor
             for k in ("check_every", "first_check", "max_step")}}
+    if derived.get("strength"):  # the diametral test's checks, in the finer steps
+        derived["strength"] = {**derived["strength"], **{
+            k: int(derived["strength"][k]) * factor for k in ("first_check", "max_steps")}}
     parent = setup.get("converge", {}).get("parent", setup["job_id"])
     return with_step_plan({**setup, "job_id": job_id, "spec": spec, "derived": derived,
                            "converge": {"parent": parent, "factor": factor}})
@@ -86,7 +89,8 @@ def prepare_level(jobdir: Path, out: Path, factor: int) -> Path:
     if existing.exists() and json.loads(existing.read_text()).get("spec") == setup["spec"]:
         return target
     target.mkdir(parents=True, exist_ok=True)
-    for name in (PARTICLE_FILE, *STL_FILES.values()):
+    platens = PLATEN_FILES.values() if setup["derived"].get("strength") else ()
+    for name in (PARTICLE_FILE, *STL_FILES.values(), *platens):
         shutil.copyfile(jobdir / name, target / name)
     write_text_atomic(existing, json.dumps(setup, indent=2, sort_keys=True) + "\n")
     return target
@@ -126,13 +130,20 @@ def _number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def table(levels: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def metrics(strength: bool = False) -> dict[str, tuple[str, float]]:
+    """The metrics judged (kind, tolerance): :data:`CONVERGE`, and with the diametral
+    test :data:`CONVERGE_STRENGTH` too."""
+    return {**CONVERGE, **(CONVERGE_STRENGTH if strength else {})}
+
+
+def table(levels: list[dict[str, Any]], strength: bool = False) -> list[dict[str, Any]]:
     """One row per metric: values per level, changes to the next finer level, verdict.
 
-    ``levels`` are results.json dicts, coarsest first (a failed level: status failed).
+    ``levels`` are results.json dicts, coarsest first (a failed level: status failed);
+    ``strength``: the job has the diametral test (its metrics are judged too).
     """
     rows = []
-    for metric, (kind, tol) in CONVERGE.items():
+    for metric, (kind, tol) in metrics(strength).items():
         values = [lv.get(metric) if lv.get("status") == "ok" else None for lv in levels]
         changes = [change(kind, a, b) for a, b in itertools.pairwise(values)]
         if kind == "none":
@@ -166,7 +177,8 @@ def converge(jobdir: Path, levels: int = 2, out: Path | None = None,
         if res is None:
             res = run_job(d, options)
         recs.append(res)
-    rows = table(recs)
+    strength = bool(setup["derived"].get("strength"))
+    rows = table(recs, strength)
     factors = LEVELS[levels]
     record = {
         "job_id": setup["job_id"],
@@ -181,7 +193,8 @@ def converge(jobdir: Path, levels: int = 2, out: Path | None = None,
                    for f, d, r in zip(factors, dirs, recs, strict=True)],
         "metrics": rows,
         "converged": all(r["verdict"] != "not converged" for r in rows),
-        "tolerances": {k: {"kind": k2, "tolerance": t} for k, (k2, t) in CONVERGE.items()},
+        "tolerances": {k: {"kind": k2, "tolerance": t}
+                       for k, (k2, t) in metrics(strength).items()},
     }
     write_json_atomic(out / CONVERGE_JSON, record)
     write_text_atomic(out / CONVERGE_CSV, csv_text(record))

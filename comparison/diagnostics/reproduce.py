@@ -29,7 +29,7 @@ import pandas as pd
 from comparison.backends import RunOptions, run_job
 from comparison.config.errors import InputError
 from comparison.io import content_id
-from comparison.layout import INPUT_FILES, SETUP_FILE
+from comparison.layout import INPUT_FILES, OPTIONAL_INPUT_FILES, SETUP_FILE
 from comparison.measure import results
 
 COMPARED = ("max_punch_force", "eliminated_contacts_percent", "contacts_t1", "contacts_t2",
@@ -115,7 +115,7 @@ def reproduce(jobdir: Path, *, rtol: float = 1e-6, keep: Path | None = None) -> 
     scratch_root = Path(tempfile.mkdtemp(prefix="reproduce-")) if keep is None else keep
     work = scratch_root / jobdir.name
     work.mkdir(parents=True, exist_ok=True)
-    for name in INPUTS:
+    for name in (*INPUTS, *(n for n in OPTIONAL_INPUT_FILES if (jobdir / n).is_file())):
         shutil.copyfile(jobdir / name, work / name)
     settled = jobdir.parent / "_settled"
     if settled.is_dir() and not (scratch_root / "_settled").exists():

@@ -37,7 +37,14 @@ from comparison import backends
 from comparison.backends import load_setup, run_job
 from comparison.config.errors import InputError
 from comparison.io import finite, write_json_atomic, write_text_atomic
-from comparison.layout import CLAIM_FILE, INPUT_FILES, RESULTS_FILE, SETTLED_FILE, SETUP_FILE
+from comparison.layout import (
+    CLAIM_FILE,
+    INPUT_FILES,
+    OPTIONAL_INPUT_FILES,
+    RESULTS_FILE,
+    SETTLED_FILE,
+    SETUP_FILE,
+)
 from comparison.measure import results
 from comparison.targets import BULK
 
@@ -182,7 +189,9 @@ def _prepare(jobdir: Path, setup: dict[str, Any], settle_dir: Path, state: pd.Da
     if (copy / RESULTS_FILE).is_file():
         return copy
     copy.mkdir(parents=True, exist_ok=True)
-    for name in (SETUP_FILE, *INPUT_FILES):
+    for name in (SETUP_FILE, *INPUT_FILES, *OPTIONAL_INPUT_FILES):
+        if name in OPTIONAL_INPUT_FILES and not (jobdir / name).is_file():
+            continue
         shutil.copyfile(jobdir / name, copy / name)
     if settle_dir.parent.name == backends.SHARED_SETTLE_DIR:
         target = where / backends.SHARED_SETTLE_DIR / settle_dir.name

@@ -152,6 +152,11 @@ def assess(time: np.ndarray, gap: np.ndarray, force: np.ndarray, kinetic: np.nda
 
 #: The results.json keys :func:`of_timeseries` fills (all None when not measurable).
 RESULT_KEYS = tuple(Stability.__dataclass_fields__)
+#: The keys :func:`of_strength` fills: the same criterion on the diametral test's rows
+#: (``strength_instability_gap`` is the platen gap); None without a test.
+STRENGTH_FIELDS = ("stable", "instability_gap", "instability_time", "max_energy_ratio",
+                   "max_energy_growth")
+STRENGTH_RESULT_KEYS = tuple(f"strength_{k}" for k in STRENGTH_FIELDS)
 
 
 def bed_mass(setup: dict[str, Any]) -> float:
@@ -160,6 +165,27 @@ def bed_mass(setup: dict[str, Any]) -> float:
     mats = spec["materials"]
     return float(derived["solid_volume"]) / sum(
         w / float(mats[m]["density"]) for m, w in derived["mass_fractions"].items())
+
+
+def of_strength(ts: Any, setup: dict[str, Any]) -> dict[str, Any]:
+    """:func:`assess` on the diametral test's rows (``process.strength``): the platens
+    play the punch, their gap closing at twice the platen speed and the platen force
+    doing the work (E_ref = 1/2 M (2v)^2 + F 2v tau: both platens push). The keys of
+    :data:`STRENGTH_RESULT_KEYS`, all None without a test."""
+    out: dict[str, Any] = dict.fromkeys(STRENGTH_RESULT_KEYS)
+    if "strength" not in setup["derived"] or "platen_force" not in ts:
+        return out
+    start = next(s["start"] for s in setup["derived"]["schedule"] if s["name"] == "strength")
+    cols = ["time", "platen_gap", "platen_force", "kinetic_energy"]
+    ts = ts[np.isfinite(ts[cols].to_numpy(float)).all(axis=1)]
+    time = ts["time"].to_numpy(float)
+    rot = ts["kinetic_energy_rotational"] if "kinetic_energy_rotational" in ts else None
+    verdict = assess(time, ts["platen_gap"].to_numpy(float),
+                     ts["platen_force"].to_numpy(float), ts["kinetic_energy"].to_numpy(float),
+                     None if rot is None else rot.to_numpy(float), mass=bed_mass(setup),
+                     tau=float(setup["derived"]["rayleigh_time"]),
+                     compaction=time >= start - 1e-9).as_dict()
+    return {f"strength_{k}": verdict[k] for k in STRENGTH_FIELDS}
 
 
 def of_timeseries(ts: Any, setup: dict[str, Any]) -> Stability:

@@ -29,7 +29,7 @@ import pandas as pd
 from comparison import simulators
 from comparison.config.errors import ReadError, SimulationFailed
 from comparison.diagnostics.frozen.parity import FORCE_COLUMNS
-from comparison.layout import STL_FILES, YADE_LOG_FILE
+from comparison.layout import OPTIONAL_INPUT_FILES, STL_FILES, YADE_LOG_FILE
 from comparison.liggghts import deck as lr
 from comparison.liggghts import io as lio
 from comparison.liggghts.plan import plan
@@ -104,8 +104,9 @@ def run_deck(jobdir: Path, workdir: Path, files: dict[str, str], outputs: tuple[
     """Run a deck of the job in ``workdir`` (its STL files copied, ``files`` written, stale
     ``outputs`` and thermo removed); the log. LIGGGHTS errors raise SimulationFailed."""
     workdir.mkdir(parents=True, exist_ok=True)
-    for name in STL_FILES.values():
-        shutil.copyfile(Path(jobdir) / name, workdir / name)
+    for name in (*STL_FILES.values(), *OPTIONAL_INPUT_FILES):
+        if (Path(jobdir) / name).is_file():  # the platens only with the diametral test
+            shutil.copyfile(Path(jobdir) / name, workdir / name)
     lr.write_files(files, workdir)
     for name in (*outputs, lio.THERMO_FILE):
         (workdir / name).unlink(missing_ok=True)

@@ -173,6 +173,7 @@ def measure(jobdir: Path, setup: dict[str, Any], run_info: dict[str, Any]) -> di
         "particles_lost": lost,
         "kinetic_energy_final": float(ts["kinetic_energy"].iloc[-1]),
         **stability.of_timeseries(ts, setup).as_dict(),
+        **stability.of_strength(ts, setup),
         **limit_of(snaps["max_compaction"], jobdir, setup),
         **settling_results(read_settling(jobdir)),
         **test,

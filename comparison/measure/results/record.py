@@ -37,7 +37,7 @@ RESULT_KEYS = (
     *stability.RESULT_KEYS, *timestep_limit.RESULT_KEYS,
     "settling_until", "settling_time_taken", "settling_steps", "settling_at_rest",
     "settling_kinetic_energy", "settling_kinetic_energy_threshold",
-    *strength_metrics.RESULT_KEYS,
+    *strength_metrics.RESULT_KEYS, *stability.STRENGTH_RESULT_KEYS,
 )
 
 
