@@ -332,3 +332,36 @@ def test_energy_flags_for_the_strength_rows():
     assert out["strength_stable"] is False and out["strength_instability_gap"] is not None
     assert stability.of_strength(quiet, {**setup, "derived": {
         k: v for k, v in setup["derived"].items() if k != "strength"}})["strength_stable"] is None
+
+
+# ------------------------------------------------------------------ processes as data
+
+
+def test_the_process_as_data(tmp_path):
+    from comparison.inputs.process import moving_meshes, process_stages, speed_along
+
+    (tmp_path / "a").mkdir()
+    plain = process_stages(resolved_setup(job_of(tiny_study(tmp_path / "a"))))
+    assert [(s.name, s.motions, s.removes, s.stop) for s in plain] == [
+        ("settling", {}, (), "time"),
+        ("compaction", {"upper_punch": (0.0, 0.0, -0.5)}, (), "time"),
+        ("retraction", {"upper_punch": (0.0, 0.0, 0.5)}, (), "time"),
+        ("rest", {}, ("matrix",), "time"),
+    ]
+    (tmp_path / "b").mkdir()
+    test = process_stages(resolved_setup(job_of(tiny_with(tmp_path / "b"))))
+    assert [s.name for s in test][-1] == "strength"
+    assert test[-1].motions == {"platen_a": (0.05, 0.0, 0.0), "platen_b": (-0.05, 0.0, 0.0)}
+    assert test[-1].stop == "force_drop"
+    axes = moving_meshes(test)
+    assert axes == {"upper_punch": (0.0, 0.0, -1.0), "platen_a": (1.0, 0.0, 0.0),
+                    "platen_b": (-1.0, 0.0, 0.0)}
+    assert speed_along((0.0, 0.0, 0.25), axes["upper_punch"]) == -0.25
+
+
+def test_the_strength_campaign_config():
+    study = load_study(Path(__file__).parent.parent / "configs" / "strength.yaml")
+    assert {name: p.count for name, p in study.psds.items()} == {"MP": 556, "MP346": 346}
+    assert study.process.creation == "shared" and len(study.seeds) == 3
+    assert study.process.strength is not None
+    assert len(expand(study)) == 36

@@ -17,6 +17,7 @@ from typing import Any
 from comparison.config.errors import InputError
 from comparison.config.sections import spec_process
 from comparison.domain import domain_box
+from comparison.inputs.process import ProcessStage, process_stages
 from comparison.layout import STL_FILES
 from comparison.liggghts import deck as lr
 from comparison.liggghts import strength as strength_deck
@@ -136,47 +137,55 @@ def settle_loop_lines(pl: Plan) -> list[str]:
     ]
 
 
-def _blocks(setup: dict[str, Any], pl: Plan, punch_walls: str, vtk: bool) -> list[Block]:
+def _motion_fix(mesh: str) -> str:
+    """The ``fix move/mesh`` id of a mesh's motion (``move_upper`` for the upper punch)."""
+    return "move_upper" if mesh == "upper_punch" else f"move_{mesh}"
+
+
+def stage_lines(stages: list[ProcessStage], k: int, walls: Callable[[list[str]], str],
+                meshes: list[str], vtk: bool, every: int, test: Any) -> list[str]:
+    """The commands at the first step of stage ``k`` of ``stages`` (the process as data,
+    :mod:`comparison.inputs.process`): ``unfix`` the motions of the stage before, take
+    the meshes it removes out (output, contact fix, mesh; ``walls(rest)`` is the new
+    contact fix of the ``rest`` of ``meshes``), then ``fix move/mesh`` each motion and the
+    stage's own output. ``meshes`` is updated (the meshes left)."""
+    stage = stages[k]
+    lines = [f"unfix           {_motion_fix(m)}" for m in (stages[k - 1].motions if k else {})]
+    if stage.removes:
+        names = " and ".join(stage.removes)
+        lines.append(f"# {names} removal: drop its output and contact fix, then the mesh")
+        lines.extend(f"undump          vtk_{m}" for m in stage.removes if vtk)
+        lines.append("unfix           walls")
+        lines.extend(f"unfix           {m}" for m in stage.removes)
+        meshes[:] = [m for m in meshes if m not in stage.removes]
+        lines.append(walls(meshes))
+    for mesh, v in stage.motions.items():
+        lines.append(f"fix             {_motion_fix(mesh)} all move/mesh mesh {mesh} linear "
+                     f"{lr.fmt_seq(v)}")
+    if stage.stop == "force_drop":
+        lines.extend(strength_deck.output_lines(test, every))
+    return lines
+
+
+def _blocks(setup: dict[str, Any], pl: Plan, walls: Callable[[list[str]], str],
+            meshes: list[str], vtk: bool) -> list[Block]:
     """The deck's blocks: the commands at every event step, each ending with its ``run``.
 
-    ``punch_walls``: the ``fix wall/gran`` line of the two punches (after matrix removal).
+    The stages are the job's process (:func:`comparison.inputs.process.process_stages`):
+    each stage's first step gets :func:`stage_lines` and its title. ``walls(names)`` is
+    the ``fix wall/gran`` line of the meshes ``names`` (all of ``meshes`` at the start).
     With the diametral test its stage's block is the last: it ends in the test's stop
     loop (:mod:`comparison.liggghts.strength`).
     """
-    v = float(setup["spec"]["punch_speed"])
-    stage_commands: dict[str, list[str]] = {
-        "settling": [],
-        "compaction": [
-            f"fix             move_upper all move/mesh mesh upper_punch linear 0.0 0.0 {lr.fmt(-v)}"
-        ],
-        "retraction": [
-            "unfix           move_upper",
-            f"fix             move_upper all move/mesh mesh upper_punch linear 0.0 0.0 {lr.fmt(v)}",
-        ],
-        "rest": [
-            "unfix           move_upper",
-            "# matrix removal: drop its output and contact fix, then the mesh",
-            *(["undump          vtk_matrix"] if vtk else []),
-            "unfix           walls",
-            "unfix           matrix",
-            punch_walls,
-        ],
-    }
+    stages = process_stages(setup)
+    if [s.name for s in stages] != list(pl.stages):
+        raise InputError(f"the process's stages {[s.name for s in stages]} are not the "
+                         f"step plan's {list(pl.stages)}", key="derived.schedule")
+    left = list(meshes)
+    stage_commands = {s.name: stage_lines(stages, k, walls, left, vtk, pl.every, pl.strength)
+                      for k, s in enumerate(stages)}
+    stage_titles = {s.name: s.title for s in stages}
     test = pl.strength
-    if test is not None:
-        stage_commands["strength"] = strength_deck.start_lines(test, pl.every)
-    stage_titles = {
-        "settling": "settling, upper punch at rest",
-        "compaction": f"compaction, upper punch down at {lr.fmt(v)} m/s",
-        "retraction": f"retraction, upper punch up at {lr.fmt(v)} m/s",
-        "rest": "rest: matrix removed, upper punch at rest",
-    }
-    if test is not None:
-        stage_titles["rest"] = "rest: matrix removed, upper punch at rest, platens waiting"
-        stage_titles["strength"] = (
-            f"diametral test: platens close at {lr.fmt(test.platen_speed)} m/s each until "
-            f"the force falls to {lr.fmt(test.force_fraction)} of its peak or the gap to "
-            f"{lr.fmt(1.0 - test.max_strain)} x the die diameter")
     events: dict[int, list[str]] = {}
     titles: dict[int, list[str]] = {}
     for name, step in pl.snapshots.items():
@@ -306,8 +315,11 @@ def render(
     if test is not None:
         meshes.extend(strength_deck.mesh_lines(test, platen_type))
         platens = list(strength_deck.PLATENS)
-    wall_gran = model.wall_gran("walls", [*MESHES, *platens], cohesion=wall_cohesion)
-    punch_walls = model.wall_gran("walls", [*MESHES[1:], *platens], cohesion=wall_cohesion)
+
+    def walls(names: list[str]) -> str:
+        return model.wall_gran("walls", names, cohesion=wall_cohesion)
+
+    wall_gran = walls([*MESHES, *platens])
     body_forces = []
     gravity = [float(x) for x in spec["process"]["gravity"]]
     g = math.sqrt(sum(x * x for x in gravity))
@@ -415,7 +427,7 @@ def render(
                 strength_deck.THERMO_COLUMNS if test is not None else {})}.items() if k != c),
         thermo_keywords=" ".join(keywords),
         vtk=vtk_lines,
-        blocks=_blocks(setup, pl, punch_walls, vtk),
+        blocks=_blocks(setup, pl, walls, [*MESHES, *platens], vtk),
     )
     if edit is not None:
         edit(context)

@@ -50,15 +50,11 @@ def mesh_lines(test: StrengthPlan, mesh_type: int) -> list[str]:
     ]
 
 
-def start_lines(test: StrengthPlan, every: int) -> list[str]:
-    """The stage's first commands: the platens' motion and the particles' dump."""
-    v = lr.fmt(test.platen_speed)
+def output_lines(test: StrengthPlan, every: int) -> list[str]:
+    """The stage's own output (after the platens' motions): the particles' dump."""
     cols = " ".join(STRENGTH_DUMP_COLUMNS)
     fmt = " ".join("%d" if c == "id" else "%.17g" for c in STRENGTH_DUMP_COLUMNS)
     return [
-        f"fix             move_platen_a all move/mesh mesh platen_a linear {v} 0.0 0.0",
-        f"fix             move_platen_b all move/mesh mesh platen_b linear "
-        f"{lr.fmt(-test.platen_speed)} 0.0 0.0",
         f"dump            strength all custom {every} {STRENGTH_DUMP} {cols}",
         f'dump_modify     strength sort id format "{fmt}"',
     ]

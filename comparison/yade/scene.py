@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from comparison.domain import domain_box
+from comparison.inputs.process import moving_meshes, process_stages
 from comparison.inputs.strength import PLATENS, StrengthPlan
 from comparison.layout import PLATEN_FILES, RAW_DIR, SETUP_FILE, STL_FILES
 from comparison.yade import engines as yade_engines
@@ -161,15 +162,20 @@ class Scene:
         upper_stl = self.stl["upper_punch"]
         self.upper_ref = O.bodies[upper_stl[0]].state.pos[2]
         self.upper_z0 = float(spec["geometry"]["initial_gap"])
-        self.punch = TranslationEngine(
-            ids=upper_stl, translationAxis=(0, 0, 1), velocity=0.0, label="punch"
-        )
-        #: the platens' motions (+x for platen_a, -x for platen_b; at rest until the test)
-        self.platens = {
-            name: TranslationEngine(ids=self.stl[name], translationAxis=(sign, 0, 0),
-                                    velocity=0.0, label=name)
-            for name, sign in zip(PLATENS, (1.0, -1.0), strict=True) if name in self.stl
+        #: the process as data (comparison.inputs.process): its stages, and one
+        #: TranslationEngine per mesh a stage moves, along its motions' line, at rest
+        self.stages = {s.name: s for s in process_stages(self.setup)}
+        self.motions = {
+            mesh: TranslationEngine(ids=self.stl[mesh], translationAxis=axis, velocity=0.0,
+                                    label="punch" if mesh == "upper_punch" else mesh)
+            for mesh, axis in moving_meshes(list(self.stages.values())).items()
         }
+        self.motion_axes = moving_meshes(list(self.stages.values()))
+        self.punch = self.motions.get("upper_punch") or TranslationEngine(
+            ids=upper_stl, translationAxis=(0, 0, 1), velocity=0.0, label="punch")
+        self.motions.setdefault("upper_punch", self.punch)
+        self.motion_axes.setdefault("upper_punch", (0.0, 0.0, 1.0))
+        self.platens = {name: self.motions[name] for name in PLATENS if name in self.motions}
         self.platen_ref = {name: O.bodies[self.stl[name][0]].state.pos[0]
                            for name in self.platens}
         self.verlet = opts.verlet_radii * float(self.radius.min())
@@ -268,7 +274,7 @@ class Scene:
             facet_ids=facet_ids,
             rigid_groups=groups,
             gravity=tuple(self.spec["process"]["gravity"]),
-            extra_engines=[self.punch, *self.platens.values()],
+            extra_engines=list(self.motions.values()),
             verlet_dist=self.verlet,
             mesh_walls=mesh_walls,
             # facets never interact with each other: without this the collider keeps every
@@ -283,14 +289,18 @@ class Scene:
 
     def remove_matrix(self) -> None:
         """Erase the die: its facets and, with mesh walls, the callback's matrix wall."""
+        self.remove_mesh("matrix")
+
+    def remove_mesh(self, name: str) -> None:
+        """Erase mesh ``name``: its facets and, with mesh walls, the callback's wall."""
         from yade import O
 
         if self.callback is not None:
-            self.callback.remove_facets(self.stl["matrix"])
-        for i in self.stl["matrix"]:
+            self.callback.remove_facets(self.stl[name])
+        for i in self.stl[name]:
             O.bodies.erase(i)
         if self.callback is not None:
-            self.callback.remove_wall("matrix")
+            self.callback.remove_wall(name)
 
     # ---------------------------------------------------------- measurements
 

@@ -46,8 +46,9 @@ from comparison.formats import (
     STRENGTH_COLUMNS,
     TIMESERIES_COLUMNS,
 )
+from comparison.inputs.process import speed_along
 from comparison.inputs.schedule import settled_row_time, settling_end, settling_record
-from comparison.inputs.strength import STAGE, platen_force, strength_end, strength_record
+from comparison.inputs.strength import platen_force, strength_end, strength_record
 from comparison.io import write_json_atomic
 from comparison.layout import (
     RAW_TIMESERIES,
@@ -87,7 +88,8 @@ class CompactionRun(Scene):
     def build(self) -> None:
         """The scene, and the VTK exporter with ``--vtk``."""
         super().build()
-        self.matrix_removed = False
+        #: meshes taken out of the scene so far (process stages' removals)
+        self.removed: set[str] = set()
         if self.opts.vtk:
             from yade import export
 
@@ -224,14 +226,16 @@ class CompactionRun(Scene):
                 f"punch velocity {s['punch_velocity']:g} m/s; {rate:.0f} steps/s so far",
                 flush=True,
             )
-        self.punch.velocity = float(s["punch_velocity"])
-        if self.strength is not None:
-            moving = s["name"] == STAGE
-            for engine in self.platens.values():
-                engine.velocity = self.strength.platen_speed if moving else 0.0
-        if step >= self.plan["removal"] and not self.matrix_removed:
-            self.remove_matrix()
-            self.matrix_removed = True
+        stage = self.stages[s["name"]]  # the process as data: its motions and removals
+        for mesh, engine in self.motions.items():
+            v = stage.motions.get(mesh, (0.0, 0.0, 0.0))
+            engine.velocity = speed_along(v, self.motion_axes[mesh])
+        for other in self.plan["stages"]:  # the removals of every stage begun, once
+            if other["first"] <= step:
+                for mesh in self.stages[other["name"]].removes:
+                    if mesh not in self.removed:
+                        self.remove_mesh(mesh)
+                        self.removed.add(mesh)
 
     def at_event(self, step: int, snapshots: bool = True) -> None:
         """What happens at an event step: parking, rows, VTK, snapshots, end of settling."""
