@@ -21,7 +21,10 @@ def test_setup_json_carries_every_process_key():
     process = J.resolved_setup(_job())["spec"]["process"]
     given = {"settling_time", "settling"} & set(process)
     assert len(given) == 1  # of the two settling protocols only the one given (old ids hold)
-    keys = {f.name for f in dataclasses.fields(Process)} - {"settling_time", "settling"}
+    # the diametral test (``strength``) is left out when absent, as a settling protocol is
+    keys = {f.name for f in dataclasses.fields(Process)} - {"settling_time", "settling",
+                                                             "strength"}
+    assert "strength" not in process
     assert keys | given == set(process)
 
 

@@ -41,6 +41,7 @@ from comparison.report.stats import (
     laws_within_simulator,
     same_law_across_simulators,
 )
+from comparison.report.strength import strength_section
 
 #: The figures: file -> caption.
 FIGURE_CAPTIONS = {
@@ -125,7 +126,8 @@ def build(out: Path, margins: Margins | None = None) -> Report:
                                         "status", "failure_reason"]].fillna("")))
     write_text_atomic(folder / "results.csv", df.to_csv(index=False))
     rep.files = ["results.csv"] + [n for n in ("equivalence.csv", "parity.csv", "summary.csv",
-                                               "findings.csv", "spread.csv")
+                                               "findings.csv", "spread.csv",
+                                               "strength.csv", "strength_equivalence.csv")
                                    if (folder / n).exists()]
     return rep
 
@@ -210,6 +212,7 @@ def _analyse(rep: Report, ok: pd.DataFrame, df: pd.DataFrame, study: dict | None
         write_text_atomic(folder / "spread.csv", spreads.to_csv(index=False))
     rep.details.append(spread_section(spreads))
     rep.details.append(porosity_section(ok))
+    rep.details.append(strength_section(ok, rep.out, folder))  # empty without the test
     tc = timestep_convergence(df, rep.out)
     rep.details.append(
         "<h2>Stability and timestep convergence (setups 1–6)</h2>"

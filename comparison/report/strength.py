@@ -1,0 +1,170 @@
+"""The report's "Compact strength" section: the diametral test's σ_t per law and code.
+
+For a campaign whose jobs ran the diametral test (``process.strength``,
+``docs/explanation/strength.md``): σ_t = 2F/(πDt) per PSD, law and simulator (mean and
+standard deviation over seeds), YADE against LIGGGHTS per law and law against law within
+each code through the report's TOST (:func:`comparison.report.stats.tost`, paired by
+setup, PSD and seed, margin :data:`STRENGTH_MARGIN_PERCENT` of the pair's mean σ_t), and
+the platen force against displacement (colour: law; line style: simulator; line: mean over
+seeds, band: their range). Nothing here when no job has a σ_t.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from comparison.layout import TIMESERIES_FILE
+from comparison.report.data import law_order
+from comparison.report.html import figure, paragraph, table
+from comparison.report.stats import MATCH_KEY, tost
+
+#: The TOST margin of σ_t, percent of the pair's mean: provisional (no measured spread of
+#: σ_t yet; the max punch force's default margin is 5 %).
+STRENGTH_MARGIN_PERCENT = 10.0
+FIGURE = "strength_curve.png"
+CAPTION = ("Diametral test: platen force against the platen gap's closure. Colour: law; "
+           "solid line LIGGGHTS, dashed YADE; line: mean over seeds, band: range over seeds "
+           "(none: one seed).")
+
+
+def has_strength(ok: pd.DataFrame) -> bool:
+    """Whether any finished job has a tensile strength."""
+    return "tensile_strength" in ok and ok["tensile_strength"].notna().any()
+
+
+def strength_table(ok: pd.DataFrame) -> pd.DataFrame:
+    """Per PSD, law and simulator: jobs, σ_t (kPa) mean and sd, peak force (N), D and t
+    (mm), contacts broken by the peak, fragments at the end (means over seeds)."""
+    rows = []
+    sel = ok[ok["tensile_strength"].notna()]
+    for (psd, law, sim), g in sel.groupby(["psd", "law", "simulator"]):
+        sd = float(g["tensile_strength"].std(ddof=1)) / 1e3 if len(g) > 1 else np.nan
+        rows.append({"psd": psd, "law": law, "simulator": sim, "jobs": len(g),
+                     "σ_t mean (kPa)": float(g["tensile_strength"].mean()) / 1e3,
+                     "σ_t sd (kPa)": sd,
+                     "peak force (N)": float(g["strength_peak_force"].mean()),
+                     "D (mm)": 1e3 * float(g["strength_diameter"].mean()),
+                     "t (mm)": 1e3 * float(g["strength_thickness"].mean()),
+                     "broken by peak": float(g["strength_contacts_broken_peak"].mean()),
+                     "fragments": float(g["strength_fragments"].mean())})
+    out = pd.DataFrame(rows)
+    if len(out):
+        order = {law: i for i, law in enumerate(law_order(out["law"]))}
+        out = out.sort_values(["psd", "law", "simulator"],
+                              key=lambda c: c.map(order) if c.name == "law" else c)
+    return out.reset_index(drop=True)
+
+
+def strength_equivalence(ok: pd.DataFrame,
+                         margin_percent: float = STRENGTH_MARGIN_PERCENT) -> pd.DataFrame:
+    """TOST on σ_t: every law YADE − LIGGGHTS, and every pair of laws within each code
+    (paired by setup, PSD and seed; margin ``margin_percent`` of the pair's mean)."""
+    sel = ok[ok["tensile_strength"].notna()]
+    rows = []
+    laws = law_order(sel["law"].unique())
+    sims = sorted(sel["simulator"].unique())
+    pairs = [((law, "yade"), (law, "liggghts"), "YADE − LIGGGHTS") for law in laws
+             if {"yade", "liggghts"} <= set(sims)]
+    pairs += [((a, sim), (b, sim), f"{a} − {b} in {sim}") for sim in sims
+              for a, b in itertools.combinations(laws, 2)]
+    for (la, sa), (lb, sb), label in pairs:
+        left = sel[(sel["law"] == la) & (sel["simulator"] == sa)].set_index(MATCH_KEY)
+        right = sel[(sel["law"] == lb) & (sel["simulator"] == sb)].set_index(MATCH_KEY)
+        both = left["tensile_strength"].to_frame("tensile_strength_a").join(
+            right["tensile_strength"].to_frame("tensile_strength_b"), how="inner")
+        if both.empty:
+            continue
+        a, b = both["tensile_strength_a"].to_numpy(), both["tensile_strength_b"].to_numpy()
+        scale = float(np.mean(np.abs(np.concatenate([a, b]))))
+        res = tost(a - b, margin_percent / 100.0 * scale)
+        rows.append({"comparison": label, "law": la if la == lb else f"{la} / {lb}",
+                     "n": res["n"], "mean diff (kPa)": res["mean_diff"] / 1e3,
+                     "90 % CI (kPa)": "" if np.isnan(res["ci_low"]) else
+                     f"[{res['ci_low'] / 1e3:+.3g}, {res['ci_high'] / 1e3:+.3g}]",
+                     "margin (kPa)": res["margin"] / 1e3, "verdict": res["verdict"]})
+    return pd.DataFrame(rows)
+
+
+def curves(ok: pd.DataFrame, out: Path) -> dict[tuple[str, str, str], list[pd.DataFrame]]:
+    """The test's rows (platen displacement, force) of every job, by PSD, law, simulator."""
+    got: dict[tuple[str, str, str], list[pd.DataFrame]] = {}
+    for _, row in ok[ok["tensile_strength"].notna()].iterrows():
+        try:
+            ts = pd.read_csv(Path(out) / row["job_id"] / TIMESERIES_FILE)
+        except (OSError, ValueError):
+            continue
+        if "platen_displacement" not in ts:
+            continue
+        rows = ts[ts["stage"] == "strength"][["platen_displacement", "platen_force"]].dropna()
+        if len(rows):
+            got.setdefault((row["psd"], row["law"], row["simulator"]), []).append(rows)
+    return got
+
+
+def figure_strength_curve(ok: pd.DataFrame, out: Path, path: Path) -> bool:
+    """Platen force against displacement, one panel per PSD (module doc); False when no
+    job has the test's rows."""
+    from comparison.report.figures import SIM_STYLE, _legend, _plt, colour
+
+    got = curves(ok, out)
+    if not got:
+        return False
+    psds = sorted({k[0] for k in got})
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(psds), figsize=(5.5 * len(psds), 4.4), squeeze=False)
+    laws, sims = set(), set()
+    for ax, psd in zip(axes[0], psds, strict=True):
+        for (p, law, sim), runs in sorted(got.items()):
+            if p != psd:
+                continue
+            end = min(float(r["platen_displacement"].max()) for r in runs)
+            grid = np.linspace(0.0, end, 200)
+            ys = np.array([np.interp(grid, r["platen_displacement"], r["platen_force"])
+                           for r in runs])
+            style = SIM_STYLE.get(sim, {}).get("linestyle", "-")
+            ax.plot(1e3 * grid, ys.mean(axis=0), color=colour(law), linestyle=style)
+            if len(runs) > 1:
+                ax.fill_between(1e3 * grid, ys.min(axis=0), ys.max(axis=0),
+                                color=colour(law), alpha=0.15, linewidth=0)
+            laws.add(law)
+            sims.add(sim)
+        ax.set_xlabel("platen gap closure (mm)")
+        ax.set_ylabel("platen force (N)")
+        ax.set_title(f"{psd}: diametral test", fontsize=9)
+        ax.grid(alpha=0.3)
+    _legend(fig, law_order(laws), sorted(sims))
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
+def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
+    """The section's HTML (empty when no job has a σ_t); writes ``strength.csv``,
+    ``strength_equivalence.csv`` and the figure into ``folder``."""
+    if not has_strength(ok):
+        return ""
+    from comparison.io import write_text_atomic
+
+    tab = strength_table(ok)
+    eq = strength_equivalence(ok)
+    write_text_atomic(Path(folder) / "strength.csv", tab.to_csv(index=False))
+    write_text_atomic(Path(folder) / "strength_equivalence.csv", eq.to_csv(index=False))
+    fig = figure(FIGURE, CAPTION) if figure_strength_curve(ok, out, Path(folder) / FIGURE) else ""
+    fmt = {c: "{:.4g}" for c in tab.columns if c not in ("psd", "law", "simulator", "jobs")}
+    return ("<h2>Compact strength</h2>"
+            + paragraph("The diametral (Brazilian) test of each ejected compact: σ_t = "
+                        "2F/(πDt), F the peak platen force, D and t measured from the "
+                        "particles (docs/explanation/strength.md). Mean and standard "
+                        "deviation over seeds (strength.csv).", "note")
+            + table(tab, fmt)
+            + paragraph(f"σ_t compared by TOST, paired by setup, PSD and seed, margin "
+                        f"±{STRENGTH_MARGIN_PERCENT:g} % of the pair's mean (provisional: no "
+                        "measured spread of σ_t yet; strength_equivalence.csv).", "note")
+            + (table(eq, {"mean diff (kPa)": "{:+.3g}", "margin (kPa)": "{:.3g}"})
+               if len(eq) else "<p>No matched pairs.</p>")
+            + fig)
