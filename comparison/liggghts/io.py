@@ -337,7 +337,7 @@ def timeseries_frame(blocks: list[pd.DataFrame], pl: Plan) -> pd.DataFrame:
         extra = {
             "platen_gap": (t["platen_b_x"] - t["platen_a_x"]).to_numpy(float),
             "platen_force": platen_force(a_fx, b_fx),
-            "platen_force_a": -a_fx,
+            "platen_force_a": 0.0 - a_fx,  # no "-0"
             "platen_force_b": b_fx,
             "lower_punch_shear": np.hypot(t["lower_punch_fx"].to_numpy(float),
                                           t["lower_punch_fy"].to_numpy(float)),

@@ -122,7 +122,7 @@ class CompactionRun(Scene):
             row += [
                 self.platen_x("platen_b") - self.platen_x("platen_a"),
                 platen_force(fa, fb),
-                -fa,
+                0.0 - fa,  # no "-0"
                 fb,
                 math.hypot(self.wall_force("lower_punch", 0), self.wall_force("lower_punch", 1)),
             ]
