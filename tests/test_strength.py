@@ -365,3 +365,9 @@ def test_the_strength_campaign_config():
     assert study.process.creation == "shared" and len(study.seeds) == 3
     assert study.process.strength is not None
     assert len(expand(study)) == 36
+
+
+def test_broken_contacts_per_particle():
+    start = spheres([(1, 1.0, 0.0, 0, 0), (2, 1.0, 1.9, 0, 0), (3, 1.0, 3.8, 0, 0)])
+    later = spheres([(1, 1.0, 0.0, 0, 0), (2, 1.0, 1.9, 0, 0), (3, 1.0, 4.5, 0, 0)])
+    assert M.broken_per_particle(start, later) == {1: 0, 2: 1, 3: 1}

@@ -143,6 +143,59 @@ def figure_strength_curve(ok: pd.DataFrame, out: Path, path: Path) -> bool:
     return True
 
 
+PICTURE = "strength_compact.png"
+PICTURE_CAPTION = ("The compact seen from above at the peak and at the end of the test "
+                   "(the first job with one; platens along x): each sphere coloured by how "
+                   "many of its contacts at the start of the test are broken.")
+
+
+def figure_compact(ok: pd.DataFrame, out: Path, path: Path) -> bool:
+    """Top view (x, y) of the first tested compact at its peak row and its last, spheres
+    coloured by their broken contacts (:func:`comparison.measure.results.strength.
+    broken_per_particle`); False when no job has the test's particle states."""
+    import json
+
+    from comparison.layout import RAW_DIR, RESULTS_FILE, STRENGTH_STATES, snapshot_file
+    from comparison.measure.results import strength as metrics
+    from comparison.report.figures import _plt
+
+    for _, row in ok[ok["tensile_strength"].notna()].sort_values(
+            ["setup", "psd", "seed", "law", "simulator"]).iterrows():
+        d = Path(out) / row["job_id"]
+        try:
+            states = pd.read_csv(d / RAW_DIR / STRENGTH_STATES)
+            start = pd.read_csv(d / RAW_DIR / snapshot_file("final"))
+            res = json.loads((d / RESULTS_FILE).read_text())
+            dt = float(json.loads((d / "setup.json").read_text())["spec"]["timestep"])
+        except (OSError, ValueError):
+            continue
+        steps = sorted(int(s) for s in states["step"].unique())
+        if not steps:
+            continue
+        peak = min(steps, key=lambda s: abs(s * dt - float(res["strength_peak_time"])))
+        break
+    else:
+        return False
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 4.6), squeeze=False)
+    for ax, step, label in zip(axes[0], (peak, steps[-1]), ("peak", "end"), strict=True):
+        state = states[states["step"] == step]
+        broken = metrics.broken_per_particle(start, state)
+        c = [broken.get(int(i), 0) for i in state["id"]]
+        sc = ax.scatter(1e3 * state["x"], 1e3 * state["y"], c=c, cmap="viridis", s=18,
+                        vmin=0, vmax=max(1, max(c) if c else 1))
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm), the loading axis")
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"{row['law']}, {row['simulator']}, seed {row['seed']}: {label}",
+                     fontsize=9)
+        fig.colorbar(sc, ax=ax, label="broken contacts")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return True
+
+
 def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
     """The section's HTML (empty when no job has a σ_t); writes ``strength.csv``,
     ``strength_equivalence.csv`` and the figure into ``folder``."""
@@ -155,6 +208,8 @@ def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
     write_text_atomic(Path(folder) / "strength.csv", tab.to_csv(index=False))
     write_text_atomic(Path(folder) / "strength_equivalence.csv", eq.to_csv(index=False))
     fig = figure(FIGURE, CAPTION) if figure_strength_curve(ok, out, Path(folder) / FIGURE) else ""
+    if figure_compact(ok, out, Path(folder) / PICTURE):
+        fig += figure(PICTURE, PICTURE_CAPTION)
     fmt = {c: "{:.4g}" for c in tab.columns if c not in ("psd", "law", "simulator", "jobs")}
     return ("<h2>Compact strength</h2>"
             + paragraph("The diametral (Brazilian) test of each ejected compact: σ_t = "

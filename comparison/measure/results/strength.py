@@ -97,6 +97,16 @@ def broken_contacts(start: pd.DataFrame, later: pd.DataFrame) -> int:
     return len(contact_set(start) - contact_set(later))
 
 
+def broken_per_particle(start: pd.DataFrame, later: pd.DataFrame) -> dict[int, int]:
+    """For each particle id of ``start``: how many of its contacts there are broken in
+    ``later`` (:func:`broken_contacts`, counted at both particles of a pair)."""
+    out = dict.fromkeys((int(i) for i in start["id"]), 0)
+    for i, j in contact_set(start) - contact_set(later):
+        out[i] += 1
+        out[j] += 1
+    return out
+
+
 def fragments(state: pd.DataFrame) -> list[int]:
     """Sizes (particles) of the connected components of the contact network of
     ``state``, largest first; a particle touching none is a fragment of one."""
