@@ -234,7 +234,8 @@ def test_strength_results_on_a_known_test():
     rows = pd.DataFrame({"time": [0.0, 1e-4, 2e-4, 3e-4, 4e-4],
                          "platen_gap": [4.0, 3.9, 3.8, 3.7, 3.6],
                          "platen_force": [0.0, 2.0, 6.0, 4.0, 1.0],
-                         "lower_punch_shear": [0.0, 0.1, 0.2, 0.3, 0.1]})
+                         "lower_punch_shear": [0.0, 0.1, 0.2, 0.3, 0.1],
+                         "lower_punch_force": [0.02, 0.02, 0.05, 0.03, 0.02]})
     start = spheres([(1, 1.0, -1.0, 0.0, 1.0), (2, 1.0, 0.9, 0.0, 1.0),
                      (3, 1.0, 2.8, 0.0, 1.0)])
     states = pd.concat([
@@ -262,6 +263,7 @@ def test_strength_results_on_a_known_test():
     assert out["strength_weight"] == pytest.approx(0.02)
     assert out["strength_friction_limit"] == pytest.approx(0.01)
     assert out["strength_lower_punch_shear_at_peak"] == pytest.approx(0.2)
+    assert out["strength_lower_punch_load_at_peak"] == pytest.approx(0.05)
     assert out["strength_end_reason"] == "force_drop"
     assert out["strength_end_displacement"] == pytest.approx(0.4)
     assert set(out) == set(M.RESULT_KEYS)

@@ -25,9 +25,10 @@ fragments
     (:func:`fragments`).
 gravity and the lower punch
     the compact stands on the lower punch: its weight W = sum m g presses it there, and
-    the punch's friction can hold at most mu W horizontally against the platens'
-    squeeze; ``lower_punch_shear`` (|horizontal force| on the lower punch) is what it
-    does hold. Both are reported next to F (:func:`gravity_and_friction`).
+    the punch's friction can hold about mu W horizontally against the platens' squeeze
+    (mu N with N the punch's load, ``lower_punch_force``: W plus what the platens'
+    friction presses down); ``lower_punch_shear`` (|horizontal force| on the lower punch)
+    is what it does hold. All are reported next to F (:func:`gravity_and_friction`).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ RESULT_KEYS = (
     "strength_contacts_start", "strength_contacts_broken_peak", "strength_contacts_broken_end",
     "strength_fragments", "strength_largest_fragment", "strength_fragment_sizes",
     "strength_weight", "strength_friction_limit", "strength_lower_punch_shear_at_peak",
+    "strength_lower_punch_load_at_peak",
 )
 
 
@@ -170,5 +172,7 @@ def strength_results(rows: pd.DataFrame, start: pd.DataFrame, states: pd.DataFra
         "strength_fragment_sizes": sizes,
         **gravity_and_friction(mass, gravity, friction),
         "strength_lower_punch_shear_at_peak": float(row_peak["lower_punch_shear"]),
+        "strength_lower_punch_load_at_peak": float(row_peak["lower_punch_force"])
+        if "lower_punch_force" in row_peak else None,
     }
     return out, curve
