@@ -373,3 +373,15 @@ def test_broken_contacts_per_particle():
     start = spheres([(1, 1.0, 0.0, 0, 0), (2, 1.0, 1.9, 0, 0), (3, 1.0, 3.8, 0, 0)])
     later = spheres([(1, 1.0, 0.0, 0, 0), (2, 1.0, 1.9, 0, 0), (3, 1.0, 4.5, 0, 0)])
     assert M.broken_per_particle(start, later) == {1: 0, 2: 1, 3: 1}
+
+
+def test_a_test_job_leaves_the_cached_die_counts_alone(tmp_path):
+    """Preparing a job with the platens must not add them to another job's facet counts
+    (the die's counts are cached and shared between jobs of equal dies)."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    with_test = resolved_setup(job_of(tiny_with(tmp_path / "a")))
+    plain = resolved_setup(job_of(tiny_study(tmp_path / "b")))
+    assert {"platen_a", "platen_b"} <= set(with_test["derived"]["facets"])
+    assert set(plain["derived"]["facets"]) == {"matrix", "lower_punch", "upper_punch"}
+    assert "platen_a" not in plain["derived"]["files"]

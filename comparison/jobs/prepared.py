@@ -56,7 +56,7 @@ def resolved_setup(job: Job) -> dict[str, Any]:
             "schedule": [dataclasses.asdict(s) for s in sched.stages],
             "matrix_removal_time": sched.matrix_removal,
             "settling": settling_plan(job).as_dict(),
-            "facets": facet_counts(job.die),
+            "facets": dict(facet_counts(job.die)),  # a copy: the counts are cached
             "cross_section_area": geometry.cross_section_area(job.die),
             "factory_solid_fraction": solid_fraction(plist.radius, factory_cylinder(job.study)),
             "mass_fractions": plist.mass_fractions(),
@@ -67,8 +67,9 @@ def resolved_setup(job: Job) -> dict[str, Any]:
     test = strength_plan(job)
     if test is not None:  # the diametral test: its plan and its platens
         setup["derived"]["strength"] = test.as_dict()
-        setup["derived"]["files"].update(PLATEN_FILES)
-        setup["derived"]["facets"].update({name: 2 for name in PLATEN_FILES})
+        derived = setup["derived"]
+        derived["files"] = {**derived["files"], **PLATEN_FILES}
+        derived["facets"] = {**derived["facets"], **{name: 2 for name in PLATEN_FILES}}
     try:
         return with_step_plan(setup)
     except StepPlanError as err:
