@@ -1,7 +1,9 @@
 # The two commands (README.md):
 #   make demo   install what is missing (Debian yade + liggghts, a virtualenv with the
-#               package) and run the main job on configs/demo.yaml
-#   make test   install what is missing, lint, run the test suite (real simulators)
+#               package and its runtime dependencies) and run the main job on
+#               configs/demo.yaml
+#   make test   install what is missing (also the test and documentation tools in the
+#               virtualenv), lint, run the test suite (real simulators)
 #   make docs   build the documentation site from docs/ into build/docs/ (Sphinx + MyST,
 #               strictly: a warning, a broken link or a page outside the navigation fails)
 #
@@ -17,9 +19,10 @@ SUDO    = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # python3-numba, which compiles the contact kernels that run inside yade.
 APT_PACKAGES ?= yade liggghts python3-venv python3-numba
 
-.PHONY: install system-packages venv demo test lint docs clean
+.PHONY: install install-dev system-packages venv demo test lint docs clean
 
 install: system-packages venv
+install-dev: install $(VENV)/.installed-dev
 
 system-packages:
 	@missing="$$(for p in $(APT_PACKAGES); do \
@@ -38,7 +41,11 @@ $(VENV)/.installed: pyproject.toml
 	  echo "$(PYTHON) is Python < 3.11; run make PYTHON=/path/to/python3.11 (or newer)"; \
 	  exit 1; }
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e .
+	touch $@
+
+# the tests' and the documentation site's tools (pytest, ruff, numba, Sphinx + MyST)
+$(VENV)/.installed-dev: $(VENV)/.installed
 	$(PY) -m pip install -q -e '.[test,docs]'
 	touch $@
 
@@ -50,17 +57,17 @@ demo: install
 	$(VENV)/bin/cohesion-study validate configs/demo.yaml
 	$(VENV)/bin/cohesion-study run configs/demo.yaml --out $(OUT) --jobs $(JOBS) --report
 
-lint: venv
+lint: install-dev
 	$(VENV)/bin/ruff check .
 
 # The tests run on every core: each test file on one worker (its module fixtures, the real
 # simulator runs they share, stay in one process).
 TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 
-test: install lint
+test: install-dev lint
 	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile
 
-docs: venv
+docs: install-dev
 	$(VENV)/bin/sphinx-build -W --keep-going -n -q -b html docs build/docs
 
 clean:

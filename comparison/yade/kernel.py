@@ -33,7 +33,7 @@ COMPILED = NUMBA
 #: How to get numba, for the error and warning messages.
 INSTALL_HINT = (
     "install numba: inside yade `apt-get install python3-numba` (Debian), in the "
-    "virtualenv `pip install numba` (`make install` does both)"
+    "virtualenv `pip install numba` (`make install` does the first, `make test` both)"
 )
 
 #: Law codes of :func:`pair_forces`: no cohesion, SJKR's intersection disc, or an area
