@@ -116,8 +116,6 @@ class CohesionCallback:
         skin: float | None = None,
         mesh_walls: Sequence[tuple[walls_mod.MeshWall, int | None]] = (),
         sphere_ids: Sequence[int] | None = None,
-        integrate: Sequence[bool] | None = None,
-        gravity: Sequence[float] = (0.0, 0.0, 0.0),
     ) -> None:
         from yade import O, utils
 
@@ -129,9 +127,8 @@ class CohesionCallback:
             from yade.wrapper import Subdomain
 
             self._bulk: Any = Subdomain().getStateValuesFromIds
-            self._bulk_set: Any = Subdomain().setStateValuesFromIds
         except (ImportError, AttributeError):
-            self._bulk = self._bulk_set = None
+            self._bulk = None
         #: seconds of ``seconds`` spent reading YADE (positions, spins: ``read``),
         #: adding forces (``apply``), in the compiled pair pass (``kernel``) and in the
         #: sphere–facet pass (``facets``); the rest is numpy (``compute`` in :meth:`stats`)
@@ -148,20 +145,6 @@ class CohesionCallback:
         self._sphere_id_list = [int(i) for i in self.sphere_ids]
         self._contiguous = bool(self.n == 0 or self.sphere_ids[-1] == self.n - 1)
         self.radius = bodies.radius
-        #: the spheres this callback integrates itself (``integrate``; see :meth:`apply`)
-        self.moving: np.ndarray | None = None
-        if integrate is not None:
-            if self._bulk_set is None:
-                raise RuntimeError("integrate needs YADE's Subdomain.setStateValuesFromIds")
-            self.moving = np.asarray(integrate, dtype=bool).copy()
-            if self.moving.size != self.n:
-                raise ValueError(f"integrate: {self.moving.size} flags for {self.n} spheres")
-            self._inertia = np.array([O.bodies[i].state.inertia[0] for i in self._sphere_id_list])
-        self.gravity = np.asarray(gravity, dtype=float)
-        #: the force and torque on every sphere at the last call (n, 3)
-        self.last_force = np.zeros((self.n, 3))
-        self.last_torque = np.zeros((self.n, 3))
-        self._raw = np.zeros((0, 13))
         self.history = PairHistory(bodies, model, self.sphere_ids)
         self.pairs = VerletPairs(
             bodies,
@@ -309,10 +292,6 @@ class CohesionCallback:
             self.split["facets"] += time.perf_counter() - tk
         if self.mesh_walls:
             self._mesh_wall_forces(x, v, w, fx, tq)
-        self.last_force, self.last_torque = fx, tq
-        if self.moving is not None:
-            self.integrate(fx, tq)
-            fx = tq = np.zeros((0, 3))
         self.apply(fx, tq, ff, ft)
         self.calls += 1
         self.seconds += time.perf_counter() - t0
@@ -407,7 +386,6 @@ class CohesionCallback:
         if self._bulk is not None or not self._contiguous:
             flat = self._bulk(self._ids) if self._bulk is not None else self._one_by_one()
             a = np.fromiter(flat, float, 13 * (n + nf)).reshape(n + nf, 13)
-            self._raw = a
             x = np.ascontiguousarray(a[:n, 0:3])
             v = np.ascontiguousarray(a[:n, 3:6])
             w = np.ascontiguousarray(a[:n, 6:9])
@@ -441,35 +419,6 @@ class CohesionCallback:
         self.split["read"] += time.perf_counter() - t0
         return x, v, w
 
-    def integrate(self, fx: np.ndarray, tq: np.ndarray) -> None:
-        """The spheres' leapfrog velocity step, written back in one YADE call.
-
-        With ``integrate`` the spheres are kinematic for YADE (every DOF blocked, see
-        :func:`comparison.yade.engines.install`): its NewtonIntegrator moves them with the
-        velocity they have, x(n+1) = x(n) + v(n+1/2) dt, and turns their orientation by
-        their spin, but computes no acceleration. Here, for the :attr:`moving` spheres,
-        v(n+1/2) = v(n-1/2) + dt (F/m + g) and ω(n+1/2) = ω(n-1/2) + dt T/I (spheres:
-        one inertia), YADE's NewtonIntegrator without damping; position and orientation
-        are written back as read. One ``setStateValuesFromIds`` replaces an ``addF`` and
-        an ``addT`` per sphere (about a third of their cost). ``O.forces`` then holds no
-        sphere force: :attr:`last_force` and :attr:`last_torque` have them.
-        """
-        t0 = time.perf_counter()
-        assert self.moving is not None
-        a = self._raw[: self.n]
-        dt = self.omega.dt
-        mv = self.moving[:, None]
-        mass = self.bodies.mass[:, None]
-        a[:, 3:6] = np.where(mv, a[:, 3:6] + dt * (fx / mass + self.gravity), a[:, 3:6])
-        a[:, 6:9] = np.where(mv, a[:, 6:9] + dt * (tq / self._inertia[:, None]), a[:, 6:9])
-        self._bulk_set(self._sphere_id_list, a.ravel().tolist())
-        self.split["apply"] += time.perf_counter() - t0
-
-    def park(self, slot: int) -> None:
-        """Stop integrating sphere ``slot`` (taken out of the simulation, at rest)."""
-        if self.moving is not None:
-            self.moving[slot] = False
-
     def _one_by_one(self) -> list[float]:
         """13 floats per body of :attr:`_ids`, as the bulk read gives them (x, v, ω, q)."""
         out: list[float] = []
@@ -490,7 +439,7 @@ class CohesionCallback:
         (``ff``, ``ft``: (F, 3) in the order of ``facets.ids``)."""
         t0 = time.perf_counter()
         forces = self.omega.forces
-        n = self.n if fx.shape[0] else 0
+        n = self.n
         fs = fx[:n]
         nz = np.flatnonzero(fs.any(axis=1))
         every = self._sphere_id_list if not self._contiguous else range(n)

@@ -111,7 +111,6 @@ def install(
     verlet_dist: float = -0.5,
     mesh_walls: Sequence[tuple[walls_mod.MeshWall, int | None]] = (),
     avoid_mask: int = 0,
-    integrate: Sequence[bool] | None = None,
 ) -> tuple[list[Any], CohesionCallback | None]:
     """The engine list of a run, and its callback (None for plain Hertz–Mindlin).
 
@@ -135,12 +134,6 @@ def install(
     ``avoidSelfInteractionMask``): every sphere–sphere contact is the callback's. The
     sphere–sphere and sphere–facet interactions YADE holds from before (a bed packed
     with plain Hertz–Mindlin) are handed over with their shear history and erased.
-
-    ``integrate`` (one flag per sphere: whether it moves): with a callback, the callback
-    integrates the spheres' velocities itself (:meth:`CohesionCallback.integrate`: one
-    bulk write per step instead of an ``addF`` and an ``addT`` per sphere) and YADE only
-    moves them, every DOF blocked; without one (plain Hertz–Mindlin) the moving spheres
-    get their DOFs back. None: YADE integrates, the callback adds forces.
     """
     from yade import (
         Bo1_Facet_Aabb,
@@ -163,10 +156,6 @@ def install(
         b = O.bodies[i]
         b.mask = (b.mask | CALLBACK_PAIRS_BIT) if owned else (b.mask & ~CALLBACK_PAIRS_BIT)
         b.mask &= ~CALLBACK_FACET_MASK
-    if integrate is not None:
-        for i, moving in enumerate(integrate):
-            if moving:
-                O.bodies[i].state.blockedDOFs = "xyzXYZ" if owned else ""
     facet_bit = CALLBACK_FACET_MASK if owned and facet_ids else 0
     if facet_bit:  # the callback computes the sphere–facet contacts too
         for f in facet_ids:
@@ -182,8 +171,6 @@ def install(
             rigid_groups=rigid_groups,
             skin=skin,
             mesh_walls=mesh_walls,
-            integrate=integrate,
-            gravity=gravity,
         )
         callback.adopt_interactions()
         setattr(__main__, name, callback)

@@ -103,9 +103,7 @@ def _scene_at_gap(args: argparse.Namespace) -> Scene:
     """The job's scene from the state, the upper punch face at the gap, at rest."""
     from yade import O, Vector3
 
-    # YADE's NewtonIntegrator: the frozen steps read the forces from O.forces
-    opts = parse_options([args.jobdir, "--mode", "from_settled", "--initial-state", args.state,
-                          "--yade-newton"])  # fmt: skip
+    opts = parse_options([args.jobdir, "--mode", "from_settled", "--initial-state", args.state])
     job = Scene(opts)
     job.build()
     # the face the particles touch goes to the gap exactly (see face_z)

@@ -3,7 +3,7 @@
 Command line (``yade_scripts/compaction.py``)::
 
     JOBDIR [--mode full|settle|from_settled] [--initial-state FILE] [--vtk]
-           [--surfaces mesh|stl] [--verlet-radii X] [--yade-newton]
+           [--surfaces mesh|stl] [--verlet-radii X]
 
 When ``YADE_BATCH`` is set the options are one line of a ``yade-batch`` table
 (:mod:`comparison.campaigns.batch`), read with YADE's ``readParamsFromTable``:
@@ -77,14 +77,6 @@ def parser() -> argparse.ArgumentParser:
         default=VERLET_RADII,
         help="collider verletDist in smallest radii (performance only)",
     )
-    p.add_argument(
-        "--yade-newton",
-        dest="integrate",
-        action="store_false",
-        help="YADE's NewtonIntegrator integrates the spheres and the cohesion callback adds "
-        "a force and a torque per sphere (default: the callback integrates their velocities "
-        "itself and writes them in one call; the frozen-state tool uses this)",
-    )
     return p
 
 
@@ -109,5 +101,4 @@ def _batch_options() -> argparse.Namespace:
         vtk=bool(table.vtk),
         verlet_radii=VERLET_RADII,
         surfaces=table.surfaces,
-        integrate=True,
     )

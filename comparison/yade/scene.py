@@ -280,7 +280,6 @@ class Scene:
             # facets never interact with each other: without this the collider keeps every
             # pair of facets with overlapping bounds (all pairs of a punch's fan triangles)
             avoid_mask=SELF_AVOID_MASK,
-            integrate=self.active.tolist() if self.opts.integrate else None,
         )
         collider = [e for e in engines if type(e).__name__ == "InsertionSortCollider"]
         if len(collider) != 1:
@@ -378,8 +377,6 @@ class Scene:
                 }
             )
             b.dynamic = False
-            if self.callback is not None:
-                self.callback.park(i)
             b.state.vel = (0.0, 0.0, 0.0)
             b.state.angVel = (0.0, 0.0, 0.0)
             spacing = 4.0 * float(self.radius.max()) + 1e-3
@@ -394,14 +391,10 @@ class Scene:
 
         ids = np.flatnonzero(self.active).tolist()
         bodies, forces = O.bodies, O.forces
-        own = self.callback is not None and self.callback.moving is not None
         rows = []
         for i in ids:
             st = bodies[i].state
-            v, w = st.vel, st.angVel
-            # the callback integrates the spheres: their forces are its, not O.forces's
-            f, t = (self.callback.last_force[i], self.callback.last_torque[i]) if own else (
-                forces.f(i), forces.t(i))  # fmt: skip
+            v, w, f, t = st.vel, st.angVel, forces.f(i), forces.t(i)
             rows.append((v[0], v[1], v[2], w[0], w[1], w[2], f[0], f[1], f[2], t[0], t[1], t[2]))
         a = np.array(rows, dtype=float).reshape(-1, 12)
         return full_step_energies(self.mass[ids], self.inertia[ids], a[:, 0:3], a[:, 3:6],
