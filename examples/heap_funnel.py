@@ -10,7 +10,7 @@ have fallen 10 mm below it. The law acts between the spheres
 (``comparison.yade.script.add_cohesion``), inserted and erased while it runs; the funnel
 and the plate have YADE's own Hertz-Mindlin. It prints the heap's angle of repose
 (``comparison.scenes.heap.repose_angle``) and the counts; ``--tiny`` is the test's
-version (60 spheres on a plate 16 mm across).
+version (48 spheres on a plate 12 mm across).
 """
 
 import argparse

@@ -8,7 +8,7 @@ axis (y) at 7 rad/s after the spheres (1 mm ± 10 %) have settled for 0.1 s. The
 between the spheres (``comparison.yade.script.add_cohesion``); the drum's facets have
 YADE's own Hertz-Mindlin and are turned by a ``RotationEngine``. After a third of a turn
 it prints the free surface's angle (``comparison.scenes.heap.surface_angle``).
-``--tiny`` is the test's version (12 mm across, about 60 spheres).
+``--tiny`` is the test's version (24 mm across, about 100 spheres).
 """
 
 import argparse

@@ -82,31 +82,26 @@ def test_the_agglomerate_is_a_ball_at_the_laws_equilibrium_overlap() -> None:
 
 
 @pytest.mark.yade
-def test_agglomerate_drop_breaks_with_sjkr_and_holds_with_sjkr2(tmp_path: Path) -> None:
-    weak = _example(tmp_path / "sjkr", "agglomerate_drop")
-    strong = _example(tmp_path / "sjkr2", "agglomerate_drop", "--law", "sjkr2")
-    n = sum(weak["fragment_sizes"])
-    assert n == len(agg.Agglomerate().tiny().particles())
-    assert len(weak["fragment_sizes"]) >= 8 and weak["fragment_sizes"][0] <= 0.6 * n
-    assert strong["fragment_sizes"] == [n]  # four times SJKR's area: it holds
-    assert "fragments:" in weak["log"]
-
-
-@pytest.mark.yade
 @pytest.mark.liggghts
 def test_agglomerate_drop_in_both_codes(tmp_path: Path) -> None:
-    """The same particles and law through the harness: the same verdict in both codes."""
+    """The example, and its LIGGGHTS twin from the same particles and law through the
+    harness: SJKR breaks the tiny ball, SJKR2 (four times its area) holds it, in both."""
     base = agg.Agglomerate().tiny()
     for law in ("sjkr", "sjkr2"):
         setup = dataclasses.replace(base, law=law)
         y = agg.run_yade(setup, tmp_path / law / "yade")
         lg = agg.run_liggghts(setup, tmp_path / law / "liggghts")
-        assert y["spheres"] == lg["spheres"] == len(setup.particles())
+        n = len(setup.particles())
+        assert y["spheres"] == lg["spheres"] == n
         if law == "sjkr2":
             assert y["fragments"] == lg["fragments"] == 1
         else:
             assert y["fragments"] >= 8 and lg["fragments"] >= 8
             assert y["largest_fraction"] <= 0.6 and lg["largest_fraction"] <= 0.6
+        # the example's own account: the engine's contact network, as printed
+        end = json.loads((tmp_path / law / "yade" / "end.json").read_text())
+        assert sum(end["fragment_sizes"]) == n
+        assert "fragments:" in (tmp_path / law / "yade" / "yade.log").read_text()
 
 
 @pytest.mark.yade

@@ -80,12 +80,15 @@ if doc.get("scene") == "periodic":
 if doc.get("scene") == "clump":
     O.bodies.clump([i for i in tag][:2])
 if doc.get("bad"):
-    try:
-        add_cohesion(**doc["bad"])
-    except CohesionError as err:
-        print("REFUSED " + str(err))
-        sys.exit(0)
-    print("ACCEPTED")
+    verdicts = []
+    for kwargs in doc["bad"]:
+        try:
+            add_cohesion(**kwargs)
+        except CohesionError as err:
+            verdicts.append("REFUSED " + str(err))
+        else:
+            verdicts.append("ACCEPTED")
+    print("PROBE_JSON " + json.dumps({"verdicts": verdicts}))
     sys.exit(0)
 law = add_cohesion(doc["law"], cohesion_energy_density=2e5, friction=0.5, restitution=0.3,
                    kinematics=doc["kinematics"])
@@ -140,7 +143,7 @@ def _spheres() -> tuple[list[list[float]], list[int]]:
 
 
 def _probe(tmp_path: Path, mode: str, *, threads: int = 1, law: str = "sjkr",
-           kinematics: str = "liggghts", bad: dict | None = None,
+           kinematics: str = "liggghts", bad: list[dict] | None = None,
            scene: str = "") -> dict:  # fmt: skip
     work = tmp_path / f"{mode}-{threads}-{law}-{kinematics}-{scene}"
     work.mkdir(exist_ok=True)
@@ -157,18 +160,33 @@ def _probe(tmp_path: Path, mode: str, *, threads: int = 1, law: str = "sjkr",
     text = log.read_text(errors="replace")
     assert outcome.returncode == 0, text[-3000:]
     for line in text.splitlines():
-        if line.startswith(("PROBE_JSON ", "REFUSED ", "ACCEPTED")):
-            kind, _, rest = line.partition(" ")
-            return json.loads(rest) if kind == "PROBE_JSON" else {"kind": kind, "text": rest}
+        if line.startswith("PROBE_JSON "):
+            return json.loads(line.split(" ", 1)[1])
     raise AssertionError(text[-3000:])
+
+
+_RUNS: dict[tuple, dict] = {}
+
+
+@pytest.fixture(scope="module")
+def probe(tmp_path_factory: pytest.TempPathFactory):
+    """_probe, each distinct run once per module (the -j 2 test reuses the scene runs)."""
+
+    def run(mode: str, **kw: object) -> dict:
+        key = (mode, *sorted(kw.items()))
+        if key not in _RUNS:
+            _RUNS[key] = _probe(tmp_path_factory.mktemp("probe"), mode, **kw)  # type: ignore[arg-type]
+        return _RUNS[key]
+
+    return run
 
 
 @pytest.mark.parametrize("kinematics", ["liggghts", "yade"])
 def test_inserted_and_erased_spheres_get_the_forces_of_a_scene_built_in_order(
-    tmp_path: Path, kinematics: str
+    probe, kinematics: str
 ) -> None:
-    ordered = _probe(tmp_path, "ordered", kinematics=kinematics)
-    shuffled = _probe(tmp_path, "shuffled", kinematics=kinematics)
+    ordered = probe("ordered", kinematics=kinematics)
+    shuffled = probe("shuffled", kinematics=kinematics)
     assert ordered["sphere_pairs"] == shuffled["sphere_pairs"] == 0  # YADE pairs no spheres
     assert shuffled["stats"]["refreshes"] >= 3  # install, insertion, erasure
     fa, fb = ordered["forces"], shuffled["forces"]
@@ -185,44 +203,41 @@ def test_inserted_and_erased_spheres_get_the_forces_of_a_scene_built_in_order(
         assert np.allclose(x, shuffled["pos"][k], rtol=0, atol=1e-12), k
 
 
-def test_two_threads_give_one_threads_forces(tmp_path: Path) -> None:
-    one = _probe(tmp_path, "shuffled")
-    two = _probe(tmp_path, "shuffled", threads=2)
+def test_two_threads_give_one_threads_forces(probe) -> None:
+    one = probe("shuffled", kinematics="liggghts")
+    two = probe("shuffled", kinematics="liggghts", threads=2)
     scale = max(abs(v[0]) for v in one["forces"].values())
     assert set(one["forces"]) == set(two["forces"])
     for key, fv in one["forces"].items():
         assert fv == pytest.approx(two["forces"][key], abs=1e-12 * scale), key
 
 
-@pytest.mark.parametrize(
-    ("bad", "named"),
-    [
-        ({"law": "jkr", "cohesion_energy_density": 1e5, "friction": 0.5, "restitution": 0.5},
-         "law = 'jkr'"),
-        ({"law": "sjkr", "cohesion_energy_density": -1.0, "friction": 0.5, "restitution": 0.5},
-         "cohesion_energy_density = -1.0"),
-        ({"law": "sjkr", "cohesion_energy_density": 1e5, "friction": 0.5, "restitution": 1.5},
-         "restitution = 1.5"),
-        ({"law": "sjkr", "cohesion_energy_density": 1e5, "friction": 0.5, "restitution": 0.5,
-          "kinematics": "edem"}, "kinematics = 'edem'"),
-        ({"law": "sjkr", "cohesion_energy_density": 1e5, "friction": 0.5, "restitution": 0.5,
-          "friction_cap": "mu"}, "friction_cap = 'mu'"),
-    ],
-)
-def test_bad_parameters_are_refused_by_name(tmp_path: Path, bad: dict, named: str) -> None:
-    out = _probe(tmp_path, "ordered", bad=bad)
-    assert out["kind"] == "REFUSED"
-    assert named in out["text"]
-    assert "use " in out["text"] or "give " in out["text"]  # the fix
+GOOD = {"law": "sjkr", "cohesion_energy_density": 1e5, "friction": 0.5, "restitution": 0.5}
+#: (keyword arguments, what the refusal must name)
+BAD = [
+    ({**GOOD, "law": "jkr"}, "law = 'jkr'"),
+    ({**GOOD, "cohesion_energy_density": -1.0}, "cohesion_energy_density = -1.0"),
+    ({**GOOD, "restitution": 1.5}, "restitution = 1.5"),
+    ({**GOOD, "kinematics": "edem"}, "kinematics = 'edem'"),
+    ({**GOOD, "friction_cap": "mu"}, "friction_cap = 'mu'"),
+    ({**GOOD, "skin": 0.0}, "skin = 0.0"),
+]
+
+
+def test_bad_parameters_are_refused_by_name(tmp_path: Path) -> None:
+    out = _probe(tmp_path, "ordered", bad=[kw for kw, _ in BAD] + [GOOD])
+    *refused, accepted = out["verdicts"]
+    assert accepted == "ACCEPTED"  # the same scene takes good parameters
+    for verdict, (_, named) in zip(refused, BAD, strict=True):
+        assert verdict.startswith("REFUSED ") and named in verdict, verdict
+        assert "use " in verdict or "give " in verdict, verdict  # the fix
 
 
 @pytest.mark.parametrize(("scene", "named"), [("periodic", "periodic cells are not supported"),
                                                ("clump", "clumps are not supported")])
 def test_unsupported_scenes_are_refused_at_install(tmp_path: Path, scene: str, named: str) -> None:
-    good = {"law": "sjkr", "cohesion_energy_density": 1e5, "friction": 0.5, "restitution": 0.5}
-    out = _probe(tmp_path, "ordered", bad=good, scene=scene)
-    assert out["kind"] == "REFUSED" and named in out["text"]
-    assert _probe(tmp_path, "shuffled", bad=good)["kind"] == "ACCEPTED"
+    (verdict,) = _probe(tmp_path, "ordered", bad=[GOOD], scene=scene)["verdicts"]
+    assert verdict.startswith("REFUSED ") and named in verdict, verdict
 
 
 WALL_PROBE = r'''
@@ -234,56 +249,58 @@ from yade import (ForceResetter, InsertionSortCollider, Bo1_Sphere_Aabb, Bo1_Wal
                   NewtonIntegrator, FrictMat)
 from comparison.yade.script import add_cohesion
 
-doc = json.load(open(sys.argv[1]))
-O.materials.append(FrictMat(young=1e7, poisson=0.3, density=2500, frictionAngle=0.4))
+out = {}
 r = 1e-3
-kind = doc["kind"]
-if kind == "Wall":
-    O.bodies.append(utils.wall((0, 0, 0), axis=2))
-elif kind == "Facet":
-    O.bodies.append(utils.facet(((-0.01, -0.01, 0), (0.01, -0.01, 0), (0, 0.01, 0)), fixed=True))
-else:
-    O.bodies.append(utils.box((0, 0, -0.001), (0.01, 0.01, 0.001), fixed=True))
-s = O.bodies.append(utils.sphere((0, 0, r), r))
-O.engines = [ForceResetter(),
-             InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb(),
-                                    Bo1_Box_Aabb()], verletDist=-0.3),
-             InteractionLoop([Ig2_Sphere_Sphere_ScGeom()], [Ip2_FrictMat_FrictMat_MindlinPhys()],
-                             [Law2_ScGeom_MindlinPhys_Mindlin()]),
-             NewtonIntegrator(damping=0.3, gravity=(0, 0, -9.81))]
-O.dt = 2e-6
-law = add_cohesion(doc["law"], cohesion_energy_density=doc["k"], friction=0.5, restitution=0.3,
-                   wall_cohesion=doc["wall_cohesion"])
-O.run(20000, True)
-i = O.interactions.withBody(s)[0]
-print("PROBE_JSON " + json.dumps({"delta": i.geom.penetrationDepth,
-                                  "fn": i.phys.normalForce.norm(),
-                                  "weight": O.bodies[s].state.mass * 9.81,
-                                  "vz": O.bodies[s].state.vel[2],
-                                  "contacts": law.wall_contacts}))
+for kind in ("Wall", "Facet", "Box"):
+    for wall_cohesion in (False, True):
+        O.reset()
+        O.materials.append(FrictMat(young=1e7, poisson=0.3, density=2500, frictionAngle=0.4))
+        if kind == "Wall":
+            O.bodies.append(utils.wall((0, 0, 0), axis=2))
+        elif kind == "Facet":
+            O.bodies.append(utils.facet(((-0.01, -0.01, 0), (0.01, -0.01, 0), (0, 0.01, 0)),
+                                        fixed=True))
+        else:
+            O.bodies.append(utils.box((0, 0, -0.001), (0.01, 0.01, 0.001), fixed=True))
+        s = O.bodies.append(utils.sphere((0, 0, r), r))
+        O.engines = [ForceResetter(),
+                     InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb(),
+                                            Bo1_Box_Aabb()], verletDist=-0.3),
+                     InteractionLoop([Ig2_Sphere_Sphere_ScGeom()],
+                                     [Ip2_FrictMat_FrictMat_MindlinPhys()],
+                                     [Law2_ScGeom_MindlinPhys_Mindlin()]),
+                     NewtonIntegrator(damping=0.3, gravity=(0, 0, -9.81))]
+        O.dt = 2e-6
+        law = add_cohesion("sjkr2", cohesion_energy_density=3e5, friction=0.5,
+                           restitution=0.3, wall_cohesion=wall_cohesion)
+        O.run(20000, True)
+        i = O.interactions.withBody(s)[0]
+        out[f"{kind}-{wall_cohesion}"] = {
+            "delta": i.geom.penetrationDepth, "fn": i.phys.normalForce.norm(),
+            "weight": O.bodies[s].state.mass * 9.81, "contacts": law.wall_contacts}
+print("PROBE_JSON " + json.dumps(out))
 '''
 
 
+@pytest.fixture(scope="module")
+def at_rest(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """A sphere at rest on a Wall, a Facet and a Box, without and with wall cohesion."""
+    work = tmp_path_factory.mktemp("walls")
+    (work / "probe.py").write_text(WALL_PROBE)
+    log = work / "yade.log"
+    outcome = run_yade(work / "probe.py", [], work, log=log, timeout=900)
+    text = log.read_text(errors="replace")
+    assert outcome.returncode == 0, text[-3000:]
+    line = next(ln for ln in text.splitlines() if ln.startswith("PROBE_JSON "))
+    return json.loads(line.split(" ", 1)[1])
+
+
 @pytest.mark.parametrize("kind", ["Wall", "Facet", "Box"])
-def test_wall_cohesion_on_yades_own_walls(tmp_path: Path, kind: str) -> None:
+def test_wall_cohesion_on_yades_own_walls(at_rest: dict, kind: str) -> None:
     """At rest on a Wall, Facet or Box, YADE's Hertz force carries the weight plus k A(δ)."""
     from comparison import laws
 
-    out = {}
-    for wall_cohesion in (False, True):
-        work = tmp_path / f"{kind}-{wall_cohesion}"
-        work.mkdir()
-        (work / "doc.json").write_text(json.dumps({"kind": kind, "law": "sjkr2", "k": 3e5,
-                                                   "wall_cohesion": wall_cohesion}))
-        (work / "probe.py").write_text(WALL_PROBE)
-        log = work / "yade.log"
-        outcome = run_yade(work / "probe.py", [str(work / "doc.json")], work, log=log,
-                           timeout=600)  # fmt: skip
-        text = log.read_text(errors="replace")
-        assert outcome.returncode == 0, text[-3000:]
-        line = next(ln for ln in text.splitlines() if ln.startswith("PROBE_JSON "))
-        out[wall_cohesion] = json.loads(line.split(" ", 1)[1])
-    plain, coh = out[False], out[True]
+    plain, coh = at_rest[f"{kind}-False"], at_rest[f"{kind}-True"]
     assert plain["fn"] == pytest.approx(plain["weight"], rel=1e-3)
     assert plain["contacts"] == 0 and coh["contacts"] == 1
     f_coh = float(laws.cohesion_force("sjkr2", 3e5, coh["delta"], 1e-3))

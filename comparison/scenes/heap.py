@@ -40,8 +40,8 @@ class Heap:
     seed: int = 1
 
     def tiny(self) -> Heap:
-        """The CI version: 60 spheres on a small plate, 19 500 steps."""
-        return replace(self, plate_radius=0.008, batches=15, settle_steps=12000)
+        """The CI version: 48 spheres on a small plate, 14 000 steps."""
+        return replace(self, plate_radius=0.006, batches=12, settle_steps=8000)
 
     @property
     def steps(self) -> int:
@@ -126,9 +126,9 @@ class Drum:
     seed: int = 1
 
     def tiny(self) -> Drum:
-        """The CI version: a drum 12 mm across, about 60 spheres, 12 000 steps."""
-        return replace(self, drum_radius=0.012, angular_velocity=9.0, settle_steps=4000,
-                       turn_steps=8000)  # fmt: skip
+        """The CI version: a drum 24 mm across, about 100 spheres, 9 000 steps."""
+        return replace(self, drum_radius=0.012, angular_velocity=9.0, settle_steps=3000,
+                       turn_steps=6000)  # fmt: skip
 
     @property
     def steps(self) -> int:
