@@ -10,7 +10,7 @@ have fallen 10 mm below it. The law acts between the spheres
 (``comparison.yade.script.add_cohesion``), inserted and erased while it runs; the funnel
 and the plate have YADE's own Hertz-Mindlin. It prints the heap's angle of repose
 (``comparison.scenes.heap.repose_angle``) and the counts; ``--tiny`` is the test's
-version (48 spheres on a plate 12 mm across).
+version (60 spheres on a plate 16 mm across).
 """
 
 import argparse
@@ -105,7 +105,8 @@ O.run(setup.steps, True)
 wall = time.time() - t0
 pos = [list(O.bodies[i].state.pos) for i in live]
 radii = [O.bodies[i].shape.radius for i in live]
-angle = repose_angle(pos, radii, plate_radius=setup.plate_radius, floor=2 * setup.radius)
+angle = repose_angle(pos, radii, plate_radius=setup.plate_radius, floor=2 * setup.radius,
+                     below=setup.outlet_height)
 on_plate = sum(1 for p in pos if p[2] > 0)  # on the floor spheres or the plate
 print(f"heap: law {setup.law}, k = {setup.cohesion_energy_density:g} J/m^3, "
       f"{setup.steps} steps in {wall:.1f} s")

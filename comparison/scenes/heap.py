@@ -40,8 +40,8 @@ class Heap:
     seed: int = 1
 
     def tiny(self) -> Heap:
-        """The CI version: 48 spheres on a small plate, 14 000 steps."""
-        return replace(self, plate_radius=0.006, batches=12, settle_steps=8000)
+        """The CI version: 60 spheres on a small plate, 17 500 steps."""
+        return replace(self, plate_radius=0.008, batches=15, settle_steps=10000)
 
     @property
     def steps(self) -> int:
@@ -73,19 +73,21 @@ class Heap:
 
 
 def repose_angle(pos: np.ndarray, radius: np.ndarray, *, plate_radius: float,
-                 floor: float = 0.0, bin_width: float | None = None) -> float:  # fmt: skip
+                 floor: float = 0.0, below: float = math.inf,
+                 bin_width: float | None = None) -> float:  # fmt: skip
     """The heap's angle of repose [degrees] from its spheres' positions.
 
     The surface height in rings about the vertical axis through the plate centre is the
-    highest sphere top in each ring (spheres whose centre is below ``floor`` are left
-    out); the angle is
+    highest sphere top in each ring (spheres whose centre is below ``floor`` or above
+    ``below``, e.g. still in the funnel, are left out); the angle is
     that of the least-squares line through the rings between 15 % and 85 % of the heap's
     radius (the last ring with a sphere, at most the plate's), where the flanks are.
     Returns nan when fewer than three rings are there.
     """
     pos = np.asarray(pos, dtype=float).reshape(-1, 3)
     r = np.asarray(radius, dtype=float)
-    on = (pos[:, 2] > floor) & (np.hypot(pos[:, 0], pos[:, 1]) <= plate_radius)
+    on = (pos[:, 2] > floor) & (pos[:, 2] < below)
+    on &= np.hypot(pos[:, 0], pos[:, 1]) <= plate_radius
     if not on.any():
         return math.nan
     pos, r = pos[on], r[on]
