@@ -493,3 +493,15 @@ def test_the_page_judges_a_pair_against_its_spread(campaign):
         (folder / "spread.json").unlink()
         folder.rmdir()
         (out / "_spread").rmdir()
+
+
+def test_a_moved_campaign_is_named_where_it_is_now() -> None:
+    from pathlib import Path
+
+    from comparison.report.gallery import relocated
+
+    run = "cohesion-study run configs/figures.yaml --out /scratch/me/figures --jobs 2"
+    assert relocated(run, Path("out/figures")) == (
+        "cohesion-study run configs/figures.yaml --out out/figures --jobs 2", True)
+    assert relocated(run, Path("/scratch/me/figures")) == (run, False)
+    assert relocated("cohesion-study run s.yaml", Path("x")) == ("cohesion-study run s.yaml", False)

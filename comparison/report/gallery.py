@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+import re
 import shutil
 from pathlib import Path
 
@@ -90,19 +91,31 @@ def code_line(commits: dict[str, int]) -> str:
     return text
 
 
+def relocated(run: str, out: Path) -> tuple[str, bool]:
+    """The recorded campaign command with ``--out`` the directory the report read, and
+    whether that differs from where it ran (the campaign was moved since: the gallery names
+    no directory of the machine it ran on)."""
+    match = re.search(r"--out\s+(\S+)", run)
+    if match is None or Path(match.group(1)) == out:
+        return run, False
+    return f"{run[: match.start(1)]}{out}{run[match.end(1):]}", True
+
+
 def gallery_markdown(rep: Report, command: str) -> str:
     """The gallery's README.md."""
     record = campaign_record(rep.out) or {}
     run = record.get("command") or (f"cohesion-study run {record.get('study_file', '?')} "
                                     "--out DIR (its campaign.json predates the recorded "
                                     "command line)")
+    run, moved = relocated(run, rep.out)
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     lines = [f"# {rep.title}: YADE against LIGGGHTS, law against law", ""]
     if rep.description:
         lines += [rep.description, ""]
     lines += ["Produced by", "",
               f"- the code: {code_line(rep.commits)}",
-              f"- the campaign: `{run}` (resumable; `plan --cost` models its cost)",
+              f"- the campaign: `{run}` (resumable; `plan --cost` models its cost"
+              + ("; the directory was moved here after it ran)" if moved else ")"),
               f"- this gallery: `{command}` on {now}",
               f"- machine: {machine()}", "",
               "The full report is [index.html](index.html) (open it from disk); every table "
