@@ -505,3 +505,5 @@ def test_a_moved_campaign_is_named_where_it_is_now() -> None:
         "cohesion-study run configs/figures.yaml --out out/figures --jobs 2", True)
     assert relocated(run, Path("/scratch/me/figures")) == (run, False)
     assert relocated("cohesion-study run s.yaml", Path("x")) == ("cohesion-study run s.yaml", False)
+    here = f"cohesion-study run s.yaml --out {Path('out/x').resolve()}"  # the same directory
+    assert relocated(here, Path("out/x")) == ("cohesion-study run s.yaml --out out/x", False)

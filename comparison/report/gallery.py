@@ -98,7 +98,9 @@ def relocated(run: str, out: Path) -> tuple[str, bool]:
     match = re.search(r"--out\s+(\S+)", run)
     if match is None or Path(match.group(1)) == out:
         return run, False
-    return f"{run[: match.start(1)]}{out}{run[match.end(1):]}", True
+    recorded = Path(match.group(1))
+    moved = recorded.resolve() != out.resolve()
+    return f"{run[: match.start(1)]}{out}{run[match.end(1):]}", moved
 
 
 def gallery_markdown(rep: Report, command: str) -> str:
