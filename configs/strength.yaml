@@ -46,7 +46,9 @@ process:
   contact_times: [0.01, 0.05]   # contacts counted 0.01 s and 0.05 s after matrix removal
   strength:                     # the diametral test after the rest (defaults:
     platen_speed: 0.01          # each platen at 0.01 m/s towards the axis,
-    force_fraction: 0.5         # until the force has fallen to half its peak,
+    force_fraction: 0.2         # until the force has fallen to a fifth of its peak
+                                # (not the default half: this weak compact yields in a
+                                # sawtooth whose dips reach half, docs/explanation/strength.md),
     max_strain: 0.2             # or the gap has closed by 20 % of the die diameter
   creation: shared              # settled once (in settle_simulator), compacted in both;
                                 # `per-simulator` settles in each code, as the paper
