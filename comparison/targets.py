@@ -25,6 +25,12 @@ BULK: dict[str, tuple[str, float]] = {
 #: standard deviations, or within the :data:`BULK` target (whichever is wider).
 SPREAD_SDS = 3.0
 
+#: The report's TOST margin on the diametral test's sigma_t, YADE against LIGGGHTS and law
+#: against law: this fraction of the pair's mean (provisional: the max punch force's
+#: default margin is 5 %; sigma_t's chaos is measured by ``cohesion-study spread``, and
+#: the strength section judges the pairs against it where a campaign has one).
+STRENGTH_MARGIN = 0.10
+
 #: Frozen-state force parity: per-particle |ΔF| / mean contact force at rest and with
 #: velocities; punch, lower-punch and die forces relative.
 FROZEN: dict[str, float] = {"particles_at_rest": 1e-5, "particles_moving": 1e-4, "walls": 1e-4}

@@ -44,3 +44,42 @@ def test_strength_section(tmp_path):
     assert "<h2>Compact strength</h2>" in html and S.FIGURE in html
     assert (tmp_path / S.FIGURE).is_file() and (tmp_path / "strength.csv").is_file()
     assert S.strength_section(ok.assign(tensile_strength=np.nan), tmp_path, tmp_path) == ""
+
+
+def test_strength_against_a_nudged_spread(tmp_path):
+    """A pair is judged against a code's nudged ensemble of σ_t: within at most
+    SPREAD_SDS standard deviations of its mean, outside beyond; without an ensemble the
+    section says how to measure one."""
+    import json
+
+    from comparison.diagnostics.spread import SPREAD_DIR, SPREAD_JSON
+    from comparison.targets import SPREAD_SDS
+
+    ok = _campaign(tmp_path)
+    assert S.strength_spreads(ok, {}).empty
+    assert "No nudged spread" in S.strength_section(ok, tmp_path, tmp_path)
+    sigma = ok.set_index("job_id")["tensile_strength"]
+    sd = 0.01 * sigma["liggghts_sjkr2_1"]
+    ensembles = {
+        # YADE's sjkr2 seed 1 is exactly LIGGGHTS's: 0 sd from a mean at its value
+        "liggghts_sjkr2_1": {"tensile_strength": {"mean": sigma["liggghts_sjkr2_1"],
+                                                  "sd": sd, "n": 5}},
+        # an ensemble whose mean lies SPREAD_SDS + 1 sd below YADE's linear seed 2
+        "liggghts_linear_2": {"tensile_strength": {
+            "mean": sigma["yade_linear_2"] - (SPREAD_SDS + 1.0) * sd, "sd": sd, "n": 4}},
+        # an ensemble without σ_t (a job without the test) judges nothing
+        "yade_linear_3": {"max_punch_force": {"mean": 1.0, "sd": 0.1, "n": 3}},
+    }
+    got = S.strength_spreads(ok, ensembles).set_index(["law", "seed"])
+    assert len(got) == 2
+    assert got.loc[("sjkr2", 1), "verdict"] == "within"
+    assert got.loc[("sjkr2", 1), "distance (sd)"] == pytest.approx(0.0)
+    assert got.loc[("linear", 2), "verdict"] == "outside"
+    assert got.loc[("linear", 2), "distance (sd)"] == pytest.approx(SPREAD_SDS + 1.0)
+    assert got.loc[("linear", 2), "runs"] == 4 and got.loc[("linear", 2), "other code"] == "yade"
+    for job, ens in ensembles.items():
+        folder = tmp_path / SPREAD_DIR / job
+        folder.mkdir(parents=True)
+        (folder / SPREAD_JSON).write_text(json.dumps({"job_id": job, "metrics": ens}))
+    html = S.strength_section(ok, tmp_path, tmp_path)
+    assert "nudged ensemble" in html and (tmp_path / "strength_spread.csv").is_file()

@@ -53,9 +53,11 @@ SPREAD_JSON = "spread.json"
 SPREAD_CSV = "spread.csv"
 #: How far the one particle moves [m]: round-off of a position, far below any physics.
 DISPLACEMENT = 1e-12
-#: The metrics of the ensemble.
+#: The metrics of the ensemble (the diametral test's where the job runs one, None
+#: otherwise: the report's strength section judges YADE against LIGGGHTS by them).
 METRICS = ("max_punch_force", "eliminated_contacts_percent", "porosity_initial",
-           "porosity_final", "contacts_t1", "contacts_t2")
+           "porosity_final", "contacts_t1", "contacts_t2", "strength_peak_force",
+           "tensile_strength")
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,11 @@ For a campaign whose jobs ran the diametral test (``process.strength``,
 ``docs/explanation/strength.md``): σ_t = 2F/(πDt) per PSD, law and simulator (mean and
 standard deviation over seeds), YADE against LIGGGHTS per law and law against law within
 each code through the report's TOST (:func:`comparison.report.stats.tost`, paired by
-setup, PSD and seed, margin :data:`STRENGTH_MARGIN_PERCENT` of the pair's mean σ_t), and
-the platen force against displacement (colour: law; line style: simulator; line: mean over
-seeds, band: their range). Nothing here when no job has a σ_t.
+setup, PSD and seed, margin :data:`comparison.targets.STRENGTH_MARGIN` of the pair's mean
+σ_t), YADE against each code's nudged spread of σ_t where the campaign measured one
+(``cohesion-study spread``: :func:`strength_spreads`), and the platen force against
+displacement (colour: law; line style: simulator; line: mean over seeds, band: their
+range). Nothing here when no job has a σ_t.
 """
 
 from __future__ import annotations
@@ -20,11 +22,12 @@ import pandas as pd
 from comparison.layout import TIMESERIES_FILE
 from comparison.report.data import law_order
 from comparison.report.html import figure, paragraph, table
+from comparison.report.spread import spread_ensembles
 from comparison.report.stats import MATCH_KEY, tost
+from comparison.targets import SPREAD_SDS, STRENGTH_MARGIN
 
-#: The TOST margin of σ_t, percent of the pair's mean: provisional (no measured spread of
-#: σ_t yet; the max punch force's default margin is 5 %).
-STRENGTH_MARGIN_PERCENT = 10.0
+#: The TOST margin of σ_t, percent of the pair's mean.
+STRENGTH_MARGIN_PERCENT = 100.0 * STRENGTH_MARGIN
 FIGURE = "strength_curve.png"
 CAPTION = ("Diametral test: platen force against the platen gap's closure. Colour: law; "
            "solid line LIGGGHTS, dashed YADE; line: mean over seeds, band: range over seeds "
@@ -86,6 +89,37 @@ def strength_equivalence(ok: pd.DataFrame,
                      "90 % CI (kPa)": "" if np.isnan(res["ci_low"]) else
                      f"[{res['ci_low'] / 1e3:+.3g}, {res['ci_high'] / 1e3:+.3g}]",
                      "margin (kPa)": res["margin"] / 1e3, "verdict": res["verdict"]})
+    return pd.DataFrame(rows)
+
+
+def strength_spreads(ok: pd.DataFrame, ensembles: dict[str, dict]) -> pd.DataFrame:
+    """Each YADE–LIGGGHTS pair of jobs (same PSD, law, seed, setup) one of whose jobs has
+    a nudged ensemble with σ_t (``ensembles``: job id -> its spread's metrics,
+    :func:`comparison.report.spread.spread_ensembles`), once per such ensemble: the
+    ensemble's code, runs, mean and standard deviation of σ_t (kPa), the other code's
+    σ_t, its distance from the ensemble mean in standard deviations, and ``within`` when
+    that is at most :data:`comparison.targets.SPREAD_SDS` (as the job-by-job parity
+    judges the compaction's metrics), else ``outside``."""
+    sel = ok[ok["tensile_strength"].notna() & ok["simulator"].isin(["yade", "liggghts"])]
+    key = ["setup", "psd", "law", "seed"]
+    rows = []
+    for k, g in sel.groupby(key):
+        by_sim = {str(r["simulator"]): r for _, r in g.iterrows()}
+        if set(by_sim) != {"yade", "liggghts"}:
+            continue
+        for own, other in (("liggghts", "yade"), ("yade", "liggghts")):
+            s = (ensembles.get(str(by_sim[own].get("job_id"))) or {}).get("tensile_strength")
+            if not s or s.get("mean") is None or not s.get("sd"):
+                continue
+            value = float(by_sim[other]["tensile_strength"])
+            z = (value - float(s["mean"])) / float(s["sd"])
+            rows.append({**dict(zip(key, k, strict=True)), "spread of": own,
+                         "runs": int(s.get("n") or 0),
+                         "ensemble σ_t mean (kPa)": float(s["mean"]) / 1e3,
+                         "ensemble σ_t sd (kPa)": float(s["sd"]) / 1e3,
+                         "other code": other, "other σ_t (kPa)": value / 1e3,
+                         "distance (sd)": z,
+                         "verdict": "within" if abs(z) <= SPREAD_SDS else "outside"})
     return pd.DataFrame(rows)
 
 
@@ -205,8 +239,11 @@ def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
 
     tab = strength_table(ok)
     eq = strength_equivalence(ok)
+    nudged = strength_spreads(ok, spread_ensembles(out))
     write_text_atomic(Path(folder) / "strength.csv", tab.to_csv(index=False))
     write_text_atomic(Path(folder) / "strength_equivalence.csv", eq.to_csv(index=False))
+    if len(nudged):
+        write_text_atomic(Path(folder) / "strength_spread.csv", nudged.to_csv(index=False))
     fig = figure(FIGURE, CAPTION) if figure_strength_curve(ok, out, Path(folder) / FIGURE) else ""
     if figure_compact(ok, out, Path(folder) / PICTURE):
         fig += figure(PICTURE, PICTURE_CAPTION)
@@ -222,4 +259,20 @@ def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
                         "measured spread of σ_t yet; strength_equivalence.csv).", "note")
             + (table(eq, {"mean diff (kPa)": "{:+.3g}", "margin (kPa)": "{:.3g}"})
                if len(eq) else "<p>No matched pairs.</p>")
+            + _spread_part(nudged)
             + fig)
+
+
+def _spread_part(nudged: pd.DataFrame) -> str:
+    """The section's part on each code's nudged spread of σ_t (or how to measure one)."""
+    if nudged.empty:
+        return paragraph("No nudged spread of σ_t: <code>cohesion-study spread "
+                         "DIR/&lt;job_id&gt; --runs N</code> reruns a job with one particle "
+                         "moved by 1e-12 m; the pair is then judged against it here.", "note")
+    fmt = {c: "{:.4g}" for c in nudged.columns if "(kPa)" in c}
+    fmt["distance (sd)"] = "{:+.2f}"
+    return (paragraph(f"YADE against LIGGGHTS by each code's own chaos: the other code's σ_t "
+                      f"against a nudged ensemble of one job (cohesion-study spread), within "
+                      f"when at most {SPREAD_SDS:g} standard deviations from its mean "
+                      "(strength_spread.csv).", "note")
+            + table(nudged, fmt))
