@@ -385,3 +385,21 @@ def test_a_test_job_leaves_the_cached_die_counts_alone(tmp_path):
     assert {"platen_a", "platen_b"} <= set(with_test["derived"]["facets"])
     assert set(plain["derived"]["facets"]) == {"matrix", "lower_punch", "upper_punch"}
     assert "platen_a" not in plain["derived"]["files"]
+
+
+def test_the_peak_is_that_of_the_force_averaged_over_the_window():
+    """A plateau of 1 N with one row of 3 N: the raw peak is the spike, the averaged
+    curve's peak is the plateau plus the spike's share of a window; a window narrower
+    than a row gives the rows back; the ends average over fewer rows."""
+    x = np.arange(101) * 1e-5  # 0.01 mm of closure per row
+    force = np.ones_like(x)
+    force[50] = 3.0
+    curve = pd.DataFrame({"time": x, "platen_displacement": x, "platen_force": force})
+    top = M.peak(curve, window=1.05e-4)  # rows 45..55: 11 rows
+    assert top["strength_peak_force_raw"] == 3.0
+    assert top["strength_peak_force"] == pytest.approx(1.0 + 2.0 / 11)
+    assert M.peak(curve, window=1e-6)["strength_peak_force"] == 3.0
+    ramp = curve.assign(platen_force=x / x[-1])
+    smooth = M.smoothed_force(ramp, window=1.05e-4)
+    assert smooth[50] == pytest.approx(0.5)
+    assert smooth[-1] == pytest.approx(np.mean(ramp["platen_force"].iloc[-6:]))

@@ -75,8 +75,10 @@ def check_test(jobdir: Path, res: dict) -> None:
     assert strength_end(test, record["start_step"], every, force)[:2] == (
         record["end_step"], record["reason"])
     # the metrics
-    assert res["strength_peak_force"] == pytest.approx(rows["platen_force"].max())
-    assert res["strength_peak_force"] > 0
+    assert res["strength_peak_force_raw"] == pytest.approx(rows["platen_force"].max())
+    curve = M.force_curve(rows)
+    assert res["strength_peak_force"] == pytest.approx(M.smoothed_force(curve).max())
+    assert 0 < res["strength_peak_force"] <= res["strength_peak_force_raw"]
     final = read_snapshot(jobdir / "raw" / "snapshot_final.csv")
     d, t = M.compact_size(final)
     assert (res["strength_diameter"], res["strength_thickness"]) == pytest.approx((d, t))

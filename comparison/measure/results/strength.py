@@ -6,7 +6,13 @@ force against displacement
     x forces, positive squeezing) against ``platen_displacement``, how much the platen
     gap has closed since the stage started [m].
 peak
-    the largest platen force F of the saved rows, its displacement and time.
+    the largest platen force F of the curve averaged over :data:`FORCE_WINDOW` of closure
+    (:func:`smoothed_force`), its displacement and time; the largest single row's force
+    too (``strength_peak_force_raw``). A row is one step's force: the platens' few dozen
+    contacts rattle, and on a compact that yields rather than breaks a row's force
+    fluctuates by about 15 % about the curve, so the largest row is the largest of many
+    draws and grows with the number of rows a test saves (four times as many at a
+    quarter of the speed). The averaged curve's peak does not.
 the compact's size
     D and t measured from the particles at the start of the test (snapshot ``final``,
     the end of the rest): the largest cluster of touching spheres
@@ -44,6 +50,7 @@ from comparison.measure.results.spheres import compact_envelope, contact_pairs
 #: results.json keys of the test (None without one).
 RESULT_KEYS = (
     "strength_peak_force", "strength_peak_displacement", "strength_peak_time",
+    "strength_peak_force_raw",
     "strength_diameter", "strength_thickness", "tensile_strength",
     "strength_end_reason", "strength_end_time", "strength_end_displacement",
     "strength_contacts_start", "strength_contacts_broken_peak", "strength_contacts_broken_end",
@@ -51,6 +58,12 @@ RESULT_KEYS = (
     "strength_weight", "strength_friction_limit", "strength_lower_punch_shear_at_peak",
     "strength_lower_punch_load_at_peak",
 )
+
+
+#: The closure over which the platen force is averaged for the peak [m] (a centred window
+#: over the saved rows): about a quarter of the study's particle diameter, 25 rows at the
+#: default platen speed and save interval (docs/explanation/strength.md measures why).
+FORCE_WINDOW = 5.0e-4
 
 
 def force_curve(rows: pd.DataFrame) -> pd.DataFrame:
@@ -61,13 +74,30 @@ def force_curve(rows: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def peak(curve: pd.DataFrame) -> dict[str, float]:
-    """The largest platen force of :func:`force_curve`'s rows, and where and when it is."""
-    i = curve["platen_force"].to_numpy(float).argmax()
-    row = curve.iloc[int(i)]
-    return {"strength_peak_force": float(row["platen_force"]),
+def smoothed_force(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> np.ndarray:
+    """The platen force of :func:`force_curve`'s rows averaged over the rows whose
+    closure lies within ``window`` / 2 of each row's (fewer rows near the ends)."""
+    x = curve["platen_displacement"].to_numpy(float)
+    f = curve["platen_force"].to_numpy(float)
+    if len(x) == 0:
+        return f
+    order = np.argsort(x, kind="stable")
+    xs, fs = x[order], f[order]
+    lo = np.searchsorted(xs, x - 0.5 * window, side="left")
+    hi = np.searchsorted(xs, x + 0.5 * window, side="right")
+    total = np.concatenate([[0.0], np.cumsum(fs)])
+    return (total[hi] - total[lo]) / (hi - lo)
+
+
+def peak(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> dict[str, float]:
+    """The peak of :func:`smoothed_force` (the force F), where and when it is, and the
+    largest single row's force."""
+    smooth = smoothed_force(curve, window)
+    row = curve.iloc[int(smooth.argmax())]
+    return {"strength_peak_force": float(smooth.max()),
             "strength_peak_displacement": float(row["platen_displacement"]),
-            "strength_peak_time": float(row["time"])}
+            "strength_peak_time": float(row["time"]),
+            "strength_peak_force_raw": float(curve["platen_force"].max())}
 
 
 def tensile_strength(force: float, diameter: float, thickness: float) -> float:
@@ -154,7 +184,7 @@ def strength_results(rows: pd.DataFrame, start: pd.DataFrame, states: pd.DataFra
     by_step = {s: f.drop(columns="step") for s, f in states.groupby("step")}
     at_peak, at_end = by_step[peak_step], by_step[steps[-1]]
     sizes = fragments(at_end)
-    row_peak = curve.iloc[int(curve["platen_force"].to_numpy(float).argmax())]
+    row_peak = curve.iloc[int(smoothed_force(curve).argmax())]
     out = {
         **top,
         "strength_diameter": d,
