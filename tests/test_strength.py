@@ -403,3 +403,16 @@ def test_the_peak_is_that_of_the_force_averaged_over_the_window():
     smooth = M.smoothed_force(ramp, window=1.05e-4)
     assert smooth[50] == pytest.approx(0.5)
     assert smooth[-1] == pytest.approx(np.mean(ramp["platen_force"].iloc[-6:]))
+
+
+def test_the_plateau_force():
+    """A ramp to a plateau: the plateau is the mean force from the first row at which the
+    averaged force reaches half its peak; a test whose force never rises has none."""
+    x = np.arange(11) * 1e-3
+    force = np.array([0.0, 0.5, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+    curve = pd.DataFrame({"time": x, "platen_displacement": x, "platen_force": force})
+    got = M.plateau(curve, window=1e-5)  # narrower than a row: the rows themselves
+    assert got["strength_plateau_from"] == pytest.approx(2e-3)  # 1.0 N = half of 2 N
+    assert got["strength_plateau_force"] == pytest.approx(np.mean(force[2:]))
+    flat = M.plateau(curve.assign(platen_force=0.0))
+    assert flat == {"strength_plateau_force": None, "strength_plateau_from": None}

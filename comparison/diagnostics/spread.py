@@ -57,7 +57,7 @@ DISPLACEMENT = 1e-12
 #: otherwise: the report's strength section judges YADE against LIGGGHTS by them).
 METRICS = ("max_punch_force", "eliminated_contacts_percent", "porosity_initial",
            "porosity_final", "contacts_t1", "contacts_t2", "strength_peak_force",
-           "tensile_strength")
+           "tensile_strength", "strength_plateau_force")
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ def has_strength(ok: pd.DataFrame) -> bool:
 
 
 def strength_table(ok: pd.DataFrame) -> pd.DataFrame:
-    """Per PSD, law and simulator: jobs, σ_t (kPa) mean and sd, peak force (N), D and t
+    """Per PSD, law and simulator: jobs, σ_t (kPa) mean and sd, peak and plateau force (N), D and t
     (mm), contacts broken by the peak, fragments at the end (means over seeds)."""
     rows = []
     sel = ok[ok["tensile_strength"].notna()]
@@ -50,6 +50,9 @@ def strength_table(ok: pd.DataFrame) -> pd.DataFrame:
                      "σ_t mean (kPa)": float(g["tensile_strength"].mean()) / 1e3,
                      "σ_t sd (kPa)": sd,
                      "peak force (N)": float(g["strength_peak_force"].mean()),
+                     "plateau force (N)": float(pd.to_numeric(
+                         g.get("strength_plateau_force"), errors="coerce").mean())
+                     if "strength_plateau_force" in g else np.nan,
                      "D (mm)": 1e3 * float(g["strength_diameter"].mean()),
                      "t (mm)": 1e3 * float(g["strength_thickness"].mean()),
                      "broken by peak": float(g["strength_contacts_broken_peak"].mean()),

@@ -13,6 +13,10 @@ peak
     fluctuates by about 15 % about the curve, so the largest row is the largest of many
     draws and grows with the number of rows a test saves (four times as many at a
     quarter of the speed). The averaged curve's peak does not.
+plateau
+    a compact that yields rather than breaks carries a plateau, not a peak: the plateau
+    force is the mean platen force of the rows from the first at which the averaged
+    force reaches half its peak to the end (:func:`plateau`; its closure there too).
 the compact's size
     D and t measured from the particles at the start of the test (snapshot ``final``,
     the end of the rest): the largest cluster of touching spheres
@@ -50,7 +54,7 @@ from comparison.measure.results.spheres import compact_envelope, contact_pairs
 #: results.json keys of the test (None without one).
 RESULT_KEYS = (
     "strength_peak_force", "strength_peak_displacement", "strength_peak_time",
-    "strength_peak_force_raw",
+    "strength_peak_force_raw", "strength_plateau_force", "strength_plateau_from",
     "strength_diameter", "strength_thickness", "tensile_strength",
     "strength_end_reason", "strength_end_time", "strength_end_displacement",
     "strength_contacts_start", "strength_contacts_broken_peak", "strength_contacts_broken_end",
@@ -98,6 +102,19 @@ def peak(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> dict[str, float]:
             "strength_peak_displacement": float(row["platen_displacement"]),
             "strength_peak_time": float(row["time"]),
             "strength_peak_force_raw": float(curve["platen_force"].max())}
+
+
+def plateau(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> dict[str, float | None]:
+    """The plateau force (the mean platen force of the rows from the first whose
+    :func:`smoothed_force` reaches half its peak, to the last) and that first row's
+    closure; None when the force never rises above zero."""
+    smooth = smoothed_force(curve, window)
+    if len(smooth) == 0 or not smooth.max() > 0.0:
+        return {"strength_plateau_force": None, "strength_plateau_from": None}
+    first = int(np.argmax(smooth >= 0.5 * smooth.max()))
+    rows = curve.iloc[first:]
+    return {"strength_plateau_force": float(rows["platen_force"].mean()),
+            "strength_plateau_from": float(rows["platen_displacement"].iloc[0])}
 
 
 def tensile_strength(force: float, diameter: float, thickness: float) -> float:
@@ -187,6 +204,7 @@ def strength_results(rows: pd.DataFrame, start: pd.DataFrame, states: pd.DataFra
     row_peak = curve.iloc[int(smoothed_force(curve).argmax())]
     out = {
         **top,
+        **plateau(curve),
         "strength_diameter": d,
         "strength_thickness": t,
         "tensile_strength": None if d is None or t is None
