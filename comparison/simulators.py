@@ -187,3 +187,21 @@ def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -
     cmd = [*([stdbuf, "-oL"] if stdbuf else []), executable("liggghts"), "-in", str(deck),
            "-log", "none"]
     return _run(cmd, cwd, log, timeout, env)
+
+
+@functools.cache
+def git_commit() -> str | None:
+    """Commit of the package's checkout (``+dirty`` when modified), None outside git."""
+    try:
+        head = subprocess.run(["git", "-C", str(PACKAGE_PARENT), "rev-parse", "HEAD"],
+                              capture_output=True, text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        # --no-optional-locks: concurrent writers (and a status killed by the timeout)
+        # must not take, or leave behind, the checkout's index.lock
+        dirty = subprocess.run(["git", "--no-optional-locks", "-C", str(PACKAGE_PARENT),
+                                "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
+        return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None

@@ -15,6 +15,7 @@ from comparison import jobs as J
 from comparison.config.study import load_study
 from comparison.formats import SNAPSHOTS, TIMESERIES_COLUMNS
 from comparison.measure import remeasure, results
+from comparison.simulators import git_commit
 
 
 @pytest.fixture
@@ -58,6 +59,7 @@ def test_remeasure_keeps_the_run_and_recomputes_the_metrics(finished):
     assert again["porosity_final"] != first["porosity_final"]  # the lattice moved
     assert again["contacts_t1"] == first["contacts_t1"] == 144
     assert integrity.verify_results(d)["record_sha256"] == again["record_sha256"]
+    assert again["remeasured_by"] == git_commit() and "remeasured_by" not in first
     # unchanged raw output: the same record
     assert remeasure.remeasure(d) == again
 

@@ -242,6 +242,9 @@ def test_the_gallery_names_the_commit_of_the_code():
     assert f"commit `{b}` with uncommitted changes (2 of 3 jobs)" in line
     assert f"commit `{a}` (1 of 3 jobs)" in line and "does not reproduce" in line
     assert code_line({}).startswith("not recorded")
+    assert code_commits(df, "remeasured_by") == {}  # never re-measured
+    again = df.assign(remeasured_by=[b, b, None, None])
+    assert code_commits(again, "remeasured_by") == {b: 2}
     assert short_commit(b + "+dirty") == "b" * 12 + "+dirty"
     value = provenance(mixed, None).set_index("item").loc["git commit", "value"]
     assert value == f"{'a' * 12}, {'b' * 12}+dirty"  # the +dirty no longer cut off
@@ -269,3 +272,12 @@ def test_the_gallery_readme_names_the_commit_and_the_commands(tmp_path):
     assert f"| git commit | {commit[:12]} |" in text
     # the Figure 8 analogue's caption says what its marks mean
     assert "![Figure 8 analogue" in text and "Hollow marker: a job flagged unstable" in text
+    assert "re-measured" not in text
+    # jobs re-measured by later code: the gallery names that code too
+    later = "fedcba9876543210fedcba9876543210fedcba98"
+    for path in tmp_path.glob("*/results.json"):
+        res = json.loads(path.read_text())
+        path.write_text(json.dumps({**res, "remeasured_by": later}))
+    text = write_gallery(tmp_path, tmp_path / "gallery", "report").read_text()
+    assert (f"- re-measured from the jobs' raw output (`python -m comparison.measure.remeasure`)"
+            f" by commit `{later}` (all {len(sel)} finished and failed jobs)") in text

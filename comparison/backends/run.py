@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import functools
 import shutil
 import socket
-import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +23,7 @@ from comparison.config.errors import SimulationFailed
 from comparison.config.sections import spec_process
 from comparison.io import content_id
 from comparison.measure import results
+from comparison.simulators import git_commit
 
 
 def check_escapes(jobdir: Path, setup: dict[str, Any]) -> None:
@@ -111,26 +110,6 @@ def provenance(setup: dict[str, Any], options: RunOptions, started: float,
         "started": _iso(started),
         "finished": _iso(finished),
     }
-
-
-@functools.cache
-def git_commit() -> str | None:
-    """Commit of the package's checkout (``+dirty`` when modified), None outside git."""
-    from comparison.simulators import PACKAGE_PARENT
-
-    try:
-        head = subprocess.run(["git", "-C", str(PACKAGE_PARENT), "rev-parse", "HEAD"],
-                              capture_output=True, text=True, timeout=10)
-        if head.returncode != 0:
-            return None
-        # --no-optional-locks: concurrent writers (and a status killed by the timeout)
-        # must not take, or leave behind, the checkout's index.lock
-        dirty = subprocess.run(["git", "--no-optional-locks", "-C", str(PACKAGE_PARENT),
-                                "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10)
-        return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
 
 
 def _iso(t: float) -> str:

@@ -4,8 +4,11 @@
 ``DIR`` against its record (:mod:`comparison.integrity`), then recomputes its
 ``results.json`` and ``timeseries.csv`` from ``raw/`` with
 :func:`comparison.measure.results.measure` — nothing is simulated — keeping what only the run
-knew (simulator version, wall time, steps, provenance, the backend's extras). It
-rewrites the records: run it on a copy of a campaign you want to keep as it was.
+knew (simulator version, wall time, steps, provenance, the backend's extras), and records
+what re-measured it (``remeasured_by``: this checkout's commit; the same code gives the
+same record again), which the report's gallery names next to the commit that ran the
+jobs. It rewrites the
+records: run it on a copy of a campaign you want to keep as it was.
 Failed and unfinished jobs are left alone. Then ``cohesion-study collect DIR`` and
 ``cohesion-study report DIR``.
 """
@@ -18,12 +21,12 @@ from pathlib import Path
 from typing import Any
 
 from comparison import integrity
+from comparison.measure import results
+from comparison.simulators import git_commit
 
 #: Keys of a results.json that measure computes (everything else came from the run).
-from comparison.measure import results
-
 MEASURED_HERE = {*results.RESULT_KEYS, "max_punch_force_time", integrity.RECORD_KEY,
-                 integrity.OUTPUTS_KEY}
+                 integrity.OUTPUTS_KEY, "remeasured_by"}
 #: What the run knew that measure needs back.
 RUN_KEYS = ("simulator_version", "wall_time", "n_steps")
 
@@ -46,7 +49,9 @@ def remeasure(jobdir: Path) -> dict[str, Any] | None:
         return None
     setup = integrity.verify_inputs(jobdir)
     integrity.verify_results(jobdir)
-    return results.measure(jobdir, setup, run_info(stored))
+    info = run_info(stored)
+    info["remeasured_by"] = git_commit()
+    return results.measure(jobdir, setup, info)
 
 
 def main(argv: list[str] | None = None) -> int:

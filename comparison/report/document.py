@@ -105,6 +105,7 @@ class Report:
     details: list[str] = field(default_factory=list)  # HTML sections after the findings
     files: list[str] = field(default_factory=list)  # tables beside the page
     commits: dict[str, int] = field(default_factory=dict)  # page.code_commits of the jobs
+    remeasured: dict[str, int] = field(default_factory=dict)  # page.code_commits, re-measured
 
     @property
     def folder(self) -> Path:
@@ -132,6 +133,7 @@ def build(out: Path, margins: Margins | None = None) -> Report:
         setups=page.setups_table(df, study) if len(df) else pd.DataFrame(),
         materials=page.materials_sentence(df, study) if len(df) else "",
         commits=page.code_commits(df),
+        remeasured=page.code_commits(df, "remeasured_by"),
     )
     if len(ok):
         _analyse(rep, ok, df, study, margins)

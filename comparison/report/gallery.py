@@ -116,6 +116,9 @@ def gallery_markdown(rep: Report, command: str) -> str:
         lines += [rep.description, ""]
     lines += ["Produced by", "",
               f"- the code: {code_line(rep.commits)}",
+              *([f"- re-measured from the jobs' raw output (`python -m "
+                 f"comparison.measure.remeasure`) by {code_line(rep.remeasured)}"]
+                if rep.remeasured else []),
               f"- the campaign: `{run}` (resumable; `plan --cost` models its cost"
               + ("; the directory was moved here after it ran)" if moved else ")"),
               f"- this gallery: `{command}` on {now}",

@@ -50,12 +50,14 @@ def _unique(df: pd.DataFrame, col: str) -> str:
     return ", ".join(vals) if vals else "–"
 
 
-def code_commits(df: pd.DataFrame) -> dict[str, int]:
+def code_commits(df: pd.DataFrame, column: str = "git_commit") -> dict[str, int]:
     """The git commits the finished and failed jobs ran on (their records' ``git_commit``;
-    ``+dirty``: a checkout with uncommitted changes), with how many jobs each, most first."""
-    if "git_commit" not in df or "status" not in df:
+    ``+dirty``: a checkout with uncommitted changes), with how many jobs each, most first;
+    ``column="remeasured_by"``: the commits that re-measured them
+    (``python -m comparison.measure.remeasure``)."""
+    if column not in df or "status" not in df:
         return {}
-    done = df.loc[df["status"].isin(["ok", "failed"]), "git_commit"].dropna().astype(str)
+    done = df.loc[df["status"].isin(["ok", "failed"]), column].dropna().astype(str)
     counts = done.value_counts()
     return {str(c): int(n) for c, n in sorted(counts.items(), key=lambda cn: (-cn[1], cn[0]))}
 
