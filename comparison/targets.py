@@ -56,11 +56,12 @@ CONVERGE: dict[str, tuple[str, float]] = {
 }
 
 #: Timestep convergence of the diametral test (jobs with ``process.strength`` only), as
-#: :data:`CONVERGE`: the peak platen force and sigma_t as the max punch force (3 %), the
-#: displacement at the peak within 10 % (provisional: not yet calibrated on a campaign),
-#: the energy flag the same.
+#: :data:`CONVERGE`: the peak and plateau platen forces and sigma_t as the max punch force
+#: (3 %), the displacement at the peak within 10 % (provisional: not yet calibrated on a
+#: campaign), the energy flag the same.
 CONVERGE_STRENGTH: dict[str, tuple[str, float]] = {
     "strength_peak_force": ("relative", 0.03),
+    "strength_plateau_force": ("relative", 0.03),
     "tensile_strength": ("relative", 0.03),
     "strength_peak_displacement": ("relative", 0.1),
     "strength_stable": ("equal", 0.0),
