@@ -36,10 +36,17 @@ def test_strength_section(tmp_path):
     sj = tab[(tab["law"] == "sjkr2") & (tab["simulator"] == "yade")].iloc[0]
     expected = np.mean([2 * 100.0 * (1 + 0.01 * k) / (np.pi * 2e-4) for k in (1, 2, 3)])
     assert sj["σ_t mean (kPa)"] == pytest.approx(expected / 1e3)
-    eq = S.strength_equivalence(ok).set_index("comparison")
+    eq = S.strength_equivalence(ok)
+    assert set(eq["metric"]) == {"σ_t"}  # no plateau force in this table
+    eq = eq.set_index("comparison")
     # the same numbers in both codes: equivalent; linear is 20 % above sjkr2: different
     assert eq.loc["YADE − LIGGGHTS"]["verdict"].tolist() == ["equivalent", "equivalent"]
     assert eq.loc["sjkr2 − linear in yade", "verdict"] == "different"
+    both = S.strength_equivalence(ok.assign(strength_plateau_force=0.8 * ok["strength_peak_force"]))
+    plateau = both[both["metric"] == "plateau force"].set_index("comparison")
+    assert set(plateau["unit"]) == {"N"} and len(plateau) == len(eq)
+    assert plateau.loc["sjkr2 − linear in yade", "mean diff"] == pytest.approx(
+        0.8 * -20.0 * np.mean([1.01, 1.02, 1.03]))
     html = S.strength_section(ok, tmp_path, tmp_path)
     assert "<h2>Compact strength</h2>" in html and S.FIGURE in html
     assert (tmp_path / S.FIGURE).is_file() and (tmp_path / "strength.csv").is_file()

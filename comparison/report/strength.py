@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from comparison.layout import TIMESERIES_FILE
+from comparison.measure.results.strength import FORCE_WINDOW
 from comparison.report.data import law_order
 from comparison.report.html import figure, paragraph, table
 from comparison.report.spread import spread_ensembles
@@ -65,11 +66,25 @@ def strength_table(ok: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index(drop=True)
 
 
+#: The metrics the section compares by TOST: column -> (name, unit, scale to the unit).
+#: σ_t from the peak force, and the plateau force (the level a compact that yields
+#: carries, and the quasi-static one: docs/explanation/strength.md).
+COMPARED = {"tensile_strength": ("σ_t", "kPa", 1e-3),
+            "strength_plateau_force": ("plateau force", "N", 1.0)}
+
+
 def strength_equivalence(ok: pd.DataFrame,
                          margin_percent: float = STRENGTH_MARGIN_PERCENT) -> pd.DataFrame:
-    """TOST on σ_t: every law YADE − LIGGGHTS, and every pair of laws within each code
-    (paired by setup, PSD and seed; margin ``margin_percent`` of the pair's mean)."""
-    sel = ok[ok["tensile_strength"].notna()]
+    """TOST on each metric of :data:`COMPARED`: every law YADE − LIGGGHTS, and every pair
+    of laws within each code (paired by setup, PSD and seed; margin ``margin_percent`` of
+    the pair's mean)."""
+    return pd.DataFrame([row for metric in COMPARED if metric in ok
+                         for row in _equivalence(ok, metric, margin_percent)])
+
+
+def _equivalence(ok: pd.DataFrame, metric: str, margin_percent: float) -> list[dict]:
+    name, unit, scale_to = COMPARED[metric]
+    sel = ok[pd.to_numeric(ok[metric], errors="coerce").notna()]
     rows = []
     laws = law_order(sel["law"].unique())
     sims = sorted(sel["simulator"].unique())
@@ -80,19 +95,20 @@ def strength_equivalence(ok: pd.DataFrame,
     for (la, sa), (lb, sb), label in pairs:
         left = sel[(sel["law"] == la) & (sel["simulator"] == sa)].set_index(MATCH_KEY)
         right = sel[(sel["law"] == lb) & (sel["simulator"] == sb)].set_index(MATCH_KEY)
-        both = left["tensile_strength"].to_frame("tensile_strength_a").join(
-            right["tensile_strength"].to_frame("tensile_strength_b"), how="inner")
+        both = left[metric].astype(float).to_frame("a").join(
+            right[metric].astype(float).to_frame("b"), how="inner")
         if both.empty:
             continue
-        a, b = both["tensile_strength_a"].to_numpy(), both["tensile_strength_b"].to_numpy()
+        a, b = both["a"].to_numpy(), both["b"].to_numpy()
         scale = float(np.mean(np.abs(np.concatenate([a, b]))))
         res = tost(a - b, margin_percent / 100.0 * scale)
-        rows.append({"comparison": label, "law": la if la == lb else f"{la} / {lb}",
-                     "n": res["n"], "mean diff (kPa)": res["mean_diff"] / 1e3,
-                     "90 % CI (kPa)": "" if np.isnan(res["ci_low"]) else
-                     f"[{res['ci_low'] / 1e3:+.3g}, {res['ci_high'] / 1e3:+.3g}]",
-                     "margin (kPa)": res["margin"] / 1e3, "verdict": res["verdict"]})
-    return pd.DataFrame(rows)
+        rows.append({"metric": name, "unit": unit, "comparison": label,
+                     "law": la if la == lb else f"{la} / {lb}", "n": res["n"],
+                     "mean diff": res["mean_diff"] * scale_to,
+                     "90 % CI": "" if np.isnan(res["ci_low"]) else
+                     f"[{res['ci_low'] * scale_to:+.3g}, {res['ci_high'] * scale_to:+.3g}]",
+                     "margin": res["margin"] * scale_to, "verdict": res["verdict"]})
+    return rows
 
 
 def strength_spreads(ok: pd.DataFrame, ensembles: dict[str, dict]) -> pd.DataFrame:
@@ -253,14 +269,17 @@ def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
     fmt = {c: "{:.4g}" for c in tab.columns if c not in ("psd", "law", "simulator", "jobs")}
     return ("<h2>Compact strength</h2>"
             + paragraph("The diametral (Brazilian) test of each ejected compact: σ_t = "
-                        "2F/(πDt), F the peak platen force, D and t measured from the "
-                        "particles (docs/explanation/strength.md). Mean and standard "
-                        "deviation over seeds (strength.csv).", "note")
+                        "2F/(πDt), F the peak of the platen force averaged over "
+                        f"{1e3 * FORCE_WINDOW:g} mm of closure, D and t measured from the "
+                        "particles; the plateau force: the mean platen force once it has "
+                        "reached half its peak (docs/explanation/strength.md). Mean and "
+                        "standard deviation over seeds (strength.csv).", "note")
             + table(tab, fmt)
-            + paragraph(f"σ_t compared by TOST, paired by setup, PSD and seed, margin "
-                        f"±{STRENGTH_MARGIN_PERCENT:g} % of the pair's mean (provisional: no "
-                        "measured spread of σ_t yet; strength_equivalence.csv).", "note")
-            + (table(eq, {"mean diff (kPa)": "{:+.3g}", "margin (kPa)": "{:.3g}"})
+            + paragraph("σ_t and the plateau force compared by TOST, paired by setup, PSD "
+                        f"and seed (the PSDs pooled), margin ±{STRENGTH_MARGIN_PERCENT:g} % of "
+                        "the pairs' mean (provisional; each code's own chaos below; "
+                        "strength_equivalence.csv).", "note")
+            + (table(eq, {"mean diff": "{:+.3g}", "margin": "{:.3g}"})
                if len(eq) else "<p>No matched pairs.</p>")
             + _spread_part(nudged)
             + fig)
