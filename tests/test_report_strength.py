@@ -90,3 +90,12 @@ def test_strength_against_a_nudged_spread(tmp_path):
         (folder / SPREAD_JSON).write_text(json.dumps({"job_id": job, "metrics": ens}))
     html = S.strength_section(ok, tmp_path, tmp_path)
     assert "nudged ensemble" in html and (tmp_path / "strength_spread.csv").is_file()
+    # the gallery's README carries the section from the tables and figures written
+    from comparison.report.gallery import strength_markdown
+
+    text = "\n".join(strength_markdown(tmp_path))
+    assert text.startswith("## Compact strength")
+    assert "| MP | sjkr2 | yade | 3 |" in text and "YADE − LIGGGHTS" in text
+    assert "| 17 | MP | linear | 2 | liggghts | 4 |" in text and "outside" in text
+    assert f"]({S.FIGURE})" in text
+    assert strength_markdown(tmp_path / "elsewhere") == []

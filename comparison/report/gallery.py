@@ -103,6 +103,40 @@ def relocated(run: str, out: Path) -> tuple[str, bool]:
     return f"{run[: match.start(1)]}{out}{run[match.end(1):]}", moved
 
 
+def strength_markdown(folder: Path) -> list[str]:
+    """The report's "Compact strength" section as the gallery's lines, from the tables and
+    figures it wrote into ``folder`` (nothing when the campaign ran no diametral test)."""
+    from comparison.report import strength as S
+
+    def read(name: str) -> pd.DataFrame:
+        path = Path(folder) / name
+        return pd.read_csv(path) if path.is_file() else pd.DataFrame()
+
+    tab = read("strength.csv")
+    if tab.empty:
+        return []
+    three = {c: "{:.3g}" for c in tab.columns if c not in ("psd", "law", "simulator", "jobs")}
+    lines = ["## Compact strength (the diametral test)", "",
+             "σ_t = 2F/(πDt) per PSD, law and code, mean and standard deviation over seeds "
+             "(docs/explanation/strength.md):", "",
+             markdown_table(tab, three), ""]
+    eq = read("strength_equivalence.csv")
+    if len(eq):
+        lines += [f"TOST, paired by setup, PSD and seed (the PSDs pooled), margin "
+                  f"±{S.STRENGTH_MARGIN_PERCENT:g} % of the pairs' mean:", "",
+                  markdown_table(eq, {"mean diff": "{:+.3g}", "margin": "{:.3g}"}), ""]
+    nudged = read("strength_spread.csv")
+    if len(nudged):
+        fmt = {c: "{:.3g}" for c in nudged.columns if "(kPa)" in c}
+        fmt["distance (sd)"] = "{:+.2f}"
+        lines += ["Each code's own chaos: the other code's σ_t against a nudged ensemble of "
+                  "one job (`cohesion-study spread`):", "", markdown_table(nudged, fmt), ""]
+    for name, caption in ((S.FIGURE, S.CAPTION), (S.PICTURE, S.PICTURE_CAPTION)):
+        if (Path(folder) / name).is_file():
+            lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
+    return lines
+
+
 def gallery_markdown(rep: Report, command: str) -> str:
     """The gallery's README.md."""
     record = campaign_record(rep.out) or {}
@@ -138,5 +172,6 @@ def gallery_markdown(rep: Report, command: str) -> str:
         lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
     lines += ["## The paper's findings, tested per simulator", ""]
     lines += [markdown_table(rep.findings) if len(rep.findings) else "No finished jobs.", ""]
+    lines += strength_markdown(rep.folder)
     lines += ["Tables: " + ", ".join(f"[{n}]({n})" for n in rep.files), ""]
     return "\n".join(lines)
