@@ -145,7 +145,8 @@ def build(out: Path, margins: Margins | None = None) -> Report:
     write_text_atomic(folder / "results.csv", df.to_csv(index=False))
     rep.files = ["results.csv"] + [n for n in ("equivalence.csv", "parity.csv", "summary.csv",
                                                "findings.csv", "spread.csv",
-                                               "strength.csv", "strength_equivalence.csv")
+                                               "strength.csv", "strength_equivalence.csv",
+                                               "strength_spread.csv")
                                    if (folder / n).exists()]
     return rep
 

@@ -174,14 +174,15 @@ def figure_strength_curve(ok: pd.DataFrame, out: Path, path: Path) -> bool:
         for (p, law, sim), runs in sorted(got.items()):
             if p != psd:
                 continue
-            end = min(float(r["platen_displacement"].max()) for r in runs)
+            # to the longest test: a test that ended earlier leaves the mean and the band
+            end = max(float(r["platen_displacement"].max()) for r in runs)
             grid = np.linspace(0.0, end, 200)
-            ys = np.array([np.interp(grid, r["platen_displacement"], r["platen_force"])
-                           for r in runs])
+            ys = np.array([np.interp(grid, r["platen_displacement"], r["platen_force"],
+                                     right=np.nan) for r in runs])
             style = SIM_STYLE.get(sim, {}).get("linestyle", "-")
-            ax.plot(1e3 * grid, ys.mean(axis=0), color=colour(law), linestyle=style)
+            ax.plot(1e3 * grid, np.nanmean(ys, axis=0), color=colour(law), linestyle=style)
             if len(runs) > 1:
-                ax.fill_between(1e3 * grid, ys.min(axis=0), ys.max(axis=0),
+                ax.fill_between(1e3 * grid, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0),
                                 color=colour(law), alpha=0.15, linewidth=0)
             laws.add(law)
             sims.add(sim)
