@@ -184,7 +184,8 @@ class Strength:
 
     platen_speed: float = spec(
         "speed of each platen towards the die axis (the platen gap closes at twice it); "
-        "the default is quasi-static, see docs/explanation/strength.md", unit="m/s",
+        "the default is quasi-static in the plateau force, see docs/explanation/strength.md",
+        unit="m/s",
         check=positive, default=STRENGTH_PLATEN_SPEED,
     )
     platen_material: str | None = spec(
