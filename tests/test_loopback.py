@@ -179,18 +179,17 @@ def _process_starts(path: Path) -> list[str]:
 def test_only_the_simulator_module_starts_simulators():
     """Every command and the benchmarks reach yade/liggghts through comparison.simulators.
 
-    Allowed elsewhere: ``git`` for the provenance commit (backends) and the
-    ``yade-batch`` launcher, whose environment is simulators.simulator_env.
+    Allowed elsewhere: the ``yade-batch`` launcher, whose environment is
+    simulators.simulator_env (``git`` for the provenance commit runs in simulators too).
     """
     starts = [s for d in ("comparison", "bench", "yade_scripts") for p in
               sorted((ROOT / d).rglob("*.py")) for s in _process_starts(p)]
-    allowed = {"comparison/simulators.py", "comparison/backends/run.py",
-               "comparison/campaigns/batch.py"}
+    allowed = {"comparison/simulators.py", "comparison/campaigns/batch.py"}
     assert {s.split(":")[0] for s in starts} <= allowed, starts
     batch = (ROOT / "comparison" / "campaigns" / "batch.py").read_text()
     assert "env=env" in batch and 'simulator_env("yade-batch"' in batch
-    backends = (ROOT / "comparison" / "backends" / "run.py").read_text()
-    assert backends.count("subprocess.run(") == 2 and backends.count('"git"') == 2
+    provenance = (ROOT / "comparison" / "simulators.py").read_text()
+    assert provenance.count('subprocess.run(["git", ') == 2  # rev-parse and status
 
 
 def test_simulator_env_sets_the_mpi_settings(monkeypatch):

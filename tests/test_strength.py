@@ -416,3 +416,16 @@ def test_the_plateau_force():
     assert got["strength_plateau_force"] == pytest.approx(np.mean(force[2:]))
     flat = M.plateau(curve.assign(platen_force=0.0))
     assert flat == {"strength_plateau_force": None, "strength_plateau_from": None}
+
+
+def test_a_row_at_the_window_edge_is_in_it_whatever_its_round_off():
+    """Evenly spaced rows, the half window a whole number of rows: the edge rows count,
+    whether their closure is written a hair above or below the exact value."""
+    x = np.arange(21) * 1e-5
+    force = np.zeros_like(x)
+    force[[5, 15]] = 1.0  # exactly 5 rows either side of row 10
+    for jitter in (-1e-12, 0.0, 1e-12):
+        shifted = x.copy()
+        shifted[[5, 15]] += np.array([-jitter, jitter])
+        curve = pd.DataFrame({"time": x, "platen_displacement": shifted, "platen_force": force})
+        assert M.smoothed_force(curve, window=1e-4)[10] == pytest.approx(2.0 / 11)

@@ -76,7 +76,8 @@ def check_test(jobdir: Path, res: dict) -> None:
         record["end_step"], record["reason"])
     # the metrics
     assert res["strength_peak_force_raw"] == pytest.approx(rows["platen_force"].max())
-    curve = M.force_curve(rows)
+    # the test's rows as the metric takes them: from the stage's start on
+    curve = M.force_curve(ts[ts["time"] >= record["start_time"] - 1e-9])
     assert res["strength_peak_force"] == pytest.approx(M.smoothed_force(curve).max())
     assert 0 < res["strength_peak_force"] <= res["strength_peak_force_raw"]
     final = read_snapshot(jobdir / "raw" / "snapshot_final.csv")

@@ -68,6 +68,8 @@ RESULT_KEYS = (
 #: over the saved rows): about a quarter of the study's particle diameter, 25 rows at the
 #: default platen speed and save interval (docs/explanation/strength.md measures why).
 FORCE_WINDOW = 5.0e-4
+#: How far a window's edge is widened, relative to the window (:func:`smoothed_force`).
+EDGE = 1e-4
 
 
 def force_curve(rows: pd.DataFrame) -> pd.DataFrame:
@@ -80,15 +82,19 @@ def force_curve(rows: pd.DataFrame) -> pd.DataFrame:
 
 def smoothed_force(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> np.ndarray:
     """The platen force of :func:`force_curve`'s rows averaged over the rows whose
-    closure lies within ``window`` / 2 of each row's (fewer rows near the ends)."""
+    closure lies within ``window`` / 2 of each row's (fewer rows near the ends). A row
+    at the window's edge is in it: where the rows are evenly spaced and the half window
+    is a whole number of rows, round-off (the timeseries' written digits) must not
+    decide it, so the edge is widened by 1e-4 of the window (far below a row's spacing)."""
     x = curve["platen_displacement"].to_numpy(float)
     f = curve["platen_force"].to_numpy(float)
     if len(x) == 0:
         return f
     order = np.argsort(x, kind="stable")
     xs, fs = x[order], f[order]
-    lo = np.searchsorted(xs, x - 0.5 * window, side="left")
-    hi = np.searchsorted(xs, x + 0.5 * window, side="right")
+    half = 0.5 * window * (1.0 + EDGE)
+    lo = np.searchsorted(xs, x - half, side="left")
+    hi = np.searchsorted(xs, x + half, side="right")
     total = np.concatenate([[0.0], np.cumsum(fs)])
     return (total[hi] - total[lo]) / (hi - lo)
 
