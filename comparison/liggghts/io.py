@@ -178,13 +178,19 @@ def check_run(returncode: int, log: Path) -> None:
         raise SimulationFailed(f"LIGGGHTS exited with code {returncode}", log=str(log))
 
 
+def marker_step(log: Path, marker: str, loop: str) -> int:
+    """The step of the last ``<marker> step N`` line a deck's ``loop`` printed to its log;
+    ReadError naming the log when there is none (the loop did not end)."""
+    text = Path(log).read_text(errors="replace") if Path(log).exists() else ""
+    found = re.findall(rf"^{re.escape(marker)} step (\d+) ", text, re.M)
+    if not found:
+        raise ReadError(f"{log}: no line {marker!r} (the {loop} loop did not end)")
+    return int(found[-1])
+
+
 def settled_step_of_log(log: Path) -> int:
     """The step at which the deck's settling loop ended (its marker line in the log)."""
-    text = Path(log).read_text(errors="replace") if Path(log).exists() else ""
-    found = re.findall(rf"^{re.escape(SETTLED_MARKER)} step (\d+) ", text, re.M)
-    if not found:
-        raise ReadError(f"{log}: no line {SETTLED_MARKER!r} (the settling loop did not end)")
-    return int(found[-1])
+    return marker_step(log, SETTLED_MARKER, "settling")
 
 
 # ------------------------------------------------------------------ output

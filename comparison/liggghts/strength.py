@@ -17,13 +17,12 @@ on the thermo rows of the checks.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
-from comparison.config.errors import ReadError
 from comparison.inputs.strength import PLATENS, StrengthPlan
 from comparison.layout import PLATEN_FILES
 from comparison.liggghts import deck as lr
+from comparison.liggghts.io import marker_step
 
 #: The marker line the deck prints when the test ends.
 STRENGTH_MARKER = "cohesion-study strength end:"
@@ -92,8 +91,4 @@ def loop_lines(test: StrengthPlan, start: int, every: int) -> list[str]:
 
 def end_step_of_log(log: Path) -> int:
     """The step at which the deck's test ended (its marker line in the log)."""
-    text = Path(log).read_text(errors="replace") if Path(log).exists() else ""
-    found = re.findall(rf"^{re.escape(STRENGTH_MARKER)} step (\d+) ", text, re.M)
-    if not found:
-        raise ReadError(f"{log}: no line {STRENGTH_MARKER!r} (the strength loop did not end)")
-    return int(found[-1])
+    return marker_step(log, STRENGTH_MARKER, "strength")
