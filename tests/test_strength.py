@@ -395,10 +395,10 @@ def test_the_peak_is_that_of_the_force_averaged_over_the_window():
     force = np.ones_like(x)
     force[50] = 3.0
     curve = pd.DataFrame({"time": x, "platen_displacement": x, "platen_force": force})
-    top = M.peak(curve, window=1.05e-4)  # rows 45..55: 11 rows
+    top = M.peak(curve, M.smoothed_force(curve, window=1.05e-4))  # rows 45..55: 11 rows
     assert top["strength_peak_force_raw"] == 3.0
     assert top["strength_peak_force"] == pytest.approx(1.0 + 2.0 / 11)
-    assert M.peak(curve, window=1e-6)["strength_peak_force"] == 3.0
+    assert M.peak(curve, M.smoothed_force(curve, window=1e-6))["strength_peak_force"] == 3.0
     ramp = curve.assign(platen_force=x / x[-1])
     smooth = M.smoothed_force(ramp, window=1.05e-4)
     assert smooth[50] == pytest.approx(0.5)
@@ -411,10 +411,12 @@ def test_the_plateau_force():
     x = np.arange(11) * 1e-3
     force = np.array([0.0, 0.5, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0])
     curve = pd.DataFrame({"time": x, "platen_displacement": x, "platen_force": force})
-    got = M.plateau(curve, window=1e-5)  # narrower than a row: the rows themselves
+    # a window narrower than a row: the rows themselves
+    got = M.plateau(curve, M.smoothed_force(curve, window=1e-5))
     assert got["strength_plateau_from"] == pytest.approx(2e-3)  # 1.0 N = half of 2 N
     assert got["strength_plateau_force"] == pytest.approx(np.mean(force[2:]))
-    flat = M.plateau(curve.assign(platen_force=0.0))
+    zero = curve.assign(platen_force=0.0)
+    flat = M.plateau(zero, M.smoothed_force(zero))
     assert flat == {"strength_plateau_force": None, "strength_plateau_from": None}
 
 

@@ -99,10 +99,9 @@ def smoothed_force(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> np.ndar
     return (total[hi] - total[lo]) / (hi - lo)
 
 
-def peak(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> dict[str, float]:
-    """The peak of :func:`smoothed_force` (the force F), where and when it is, and the
-    largest single row's force."""
-    smooth = smoothed_force(curve, window)
+def peak(curve: pd.DataFrame, smooth: np.ndarray) -> dict[str, float]:
+    """The peak of ``smooth`` (the curve's :func:`smoothed_force`: the force F), where and
+    when it is, and the largest single row's force."""
     row = curve.iloc[int(smooth.argmax())]
     return {"strength_peak_force": float(smooth.max()),
             "strength_peak_displacement": float(row["platen_displacement"]),
@@ -110,11 +109,10 @@ def peak(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> dict[str, float]:
             "strength_peak_force_raw": float(curve["platen_force"].max())}
 
 
-def plateau(curve: pd.DataFrame, window: float = FORCE_WINDOW) -> dict[str, float | None]:
-    """The plateau force (the mean platen force of the rows from the first whose
-    :func:`smoothed_force` reaches half its peak, to the last) and that first row's
-    closure; None when the force never rises above zero."""
-    smooth = smoothed_force(curve, window)
+def plateau(curve: pd.DataFrame, smooth: np.ndarray) -> dict[str, float | None]:
+    """The plateau force (the mean platen force of the rows from the first whose averaged
+    force ``smooth``, the curve's :func:`smoothed_force`, reaches half its peak, to the
+    last) and that first row's closure; None when the force never rises above zero."""
     if len(smooth) == 0 or not smooth.max() > 0.0:
         return {"strength_plateau_force": None, "strength_plateau_from": None}
     first = int(np.argmax(smooth >= 0.5 * smooth.max()))
@@ -198,7 +196,8 @@ def strength_results(rows: pd.DataFrame, start: pd.DataFrame, states: pd.DataFra
     [s] (row time = step x dt); ``mass``: the compact's mass [kg].
     """
     curve = force_curve(rows)
-    top = peak(curve)
+    smooth = smoothed_force(curve)
+    top = peak(curve, smooth)
     d, t = compact_size(start)
     steps = sorted(int(s) for s in states["step"].unique())
     if not steps:
@@ -207,10 +206,10 @@ def strength_results(rows: pd.DataFrame, start: pd.DataFrame, states: pd.DataFra
     by_step = {s: f.drop(columns="step") for s, f in states.groupby("step")}
     at_peak, at_end = by_step[peak_step], by_step[steps[-1]]
     sizes = fragments(at_end)
-    row_peak = curve.iloc[int(smoothed_force(curve).argmax())]
+    row_peak = curve.iloc[int(smooth.argmax())]
     out = {
         **top,
-        **plateau(curve),
+        **plateau(curve, smooth),
         "strength_diameter": d,
         "strength_thickness": t,
         "tensile_strength": None if d is None or t is None
