@@ -115,22 +115,20 @@ def strength_markdown(folder: Path) -> list[str]:
     tab = read("strength.csv")
     if tab.empty:
         return []
-    three = {c: "{:.3g}" for c in tab.columns if c not in ("psd", "law", "simulator", "jobs")}
     lines = ["## Compact strength (the diametral test)", "",
              "σ_t = 2F/(πDt) per PSD, law and code, mean and standard deviation over seeds "
              "(docs/explanation/strength.md):", "",
-             markdown_table(tab, three), ""]
+             markdown_table(tab, S.table_formats(tab)), ""]
     eq = read("strength_equivalence.csv")
     if len(eq):
         lines += [f"TOST, paired by setup, PSD and seed (the PSDs pooled), margin "
                   f"±{S.STRENGTH_MARGIN_PERCENT:g} % of the pairs' mean:", "",
-                  markdown_table(eq, {"mean diff": "{:+.3g}", "margin": "{:.3g}"}), ""]
+                  markdown_table(eq, S.EQUIVALENCE_FORMATS), ""]
     nudged = read("strength_spread.csv")
     if len(nudged):
-        fmt = {c: "{:.3g}" for c in nudged.columns if "(kPa)" in c}
-        fmt["distance (sd)"] = "{:+.2f}"
         lines += ["Each code's own chaos: the other code's σ_t against a nudged ensemble of "
-                  "one job (`cohesion-study spread`):", "", markdown_table(nudged, fmt), ""]
+                  "one job (`cohesion-study spread`):", "",
+                  markdown_table(nudged, S.table_formats(nudged)), ""]
     for name, caption in ((S.FIGURE, S.CAPTION), (S.PICTURE, S.PICTURE_CAPTION)):
         if (Path(folder) / name).is_file():
             lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]

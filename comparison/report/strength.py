@@ -35,6 +35,21 @@ CAPTION = ("Diametral test: platen force against the platen gap's closure. Colou
            "(none: one seed).")
 
 
+#: How the section's tables print (the report's page and the gallery's README alike).
+EQUIVALENCE_FORMATS = {"mean diff": "{:+.3g}", "margin": "{:.3g}"}
+
+
+def table_formats(frame: pd.DataFrame) -> dict[str, str]:
+    """The print formats of :func:`strength_table`'s and :func:`strength_spreads`'s
+    columns: 4 significant digits, a signed distance in standard deviations."""
+    out = {c: "{:.4g}" for c in frame.columns
+           if c not in ("setup", "psd", "law", "seed", "simulator", "jobs", "runs",
+                        "spread of", "other code", "verdict")}
+    if "distance (sd)" in out:
+        out["distance (sd)"] = "{:+.2f}"
+    return out
+
+
 def has_strength(ok: pd.DataFrame) -> bool:
     """Whether any finished job has a tensile strength."""
     return "tensile_strength" in ok and ok["tensile_strength"].notna().any()
@@ -267,7 +282,6 @@ def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
     fig = figure(FIGURE, CAPTION) if figure_strength_curve(ok, out, Path(folder) / FIGURE) else ""
     if figure_compact(ok, out, Path(folder) / PICTURE):
         fig += figure(PICTURE, PICTURE_CAPTION)
-    fmt = {c: "{:.4g}" for c in tab.columns if c not in ("psd", "law", "simulator", "jobs")}
     return ("<h2>Compact strength</h2>"
             + paragraph("The diametral (Brazilian) test of each ejected compact: σ_t = "
                         "2F/(πDt), F the peak of the platen force averaged over "
@@ -275,12 +289,12 @@ def strength_section(ok: pd.DataFrame, out: Path, folder: Path) -> str:
                         "particles; the plateau force: the mean platen force once it has "
                         "reached half its peak (docs/explanation/strength.md). Mean and "
                         "standard deviation over seeds (strength.csv).", "note")
-            + table(tab, fmt)
+            + table(tab, table_formats(tab))
             + paragraph("σ_t and the plateau force compared by TOST, paired by setup, PSD "
                         f"and seed (the PSDs pooled), margin ±{STRENGTH_MARGIN_PERCENT:g} % of "
                         "the pairs' mean (provisional; each code's own chaos below; "
                         "strength_equivalence.csv).", "note")
-            + (table(eq, {"mean diff": "{:+.3g}", "margin": "{:.3g}"})
+            + (table(eq, EQUIVALENCE_FORMATS)
                if len(eq) else "<p>No matched pairs.</p>")
             + _spread_part(nudged)
             + fig)
@@ -292,10 +306,8 @@ def _spread_part(nudged: pd.DataFrame) -> str:
         return paragraph("No nudged spread of σ_t: <code>cohesion-study spread "
                          "DIR/&lt;job_id&gt; --runs N</code> reruns a job with one particle "
                          "moved by 1e-12 m; the pair is then judged against it here.", "note")
-    fmt = {c: "{:.4g}" for c in nudged.columns if "(kPa)" in c}
-    fmt["distance (sd)"] = "{:+.2f}"
     return (paragraph(f"YADE against LIGGGHTS by each code's own chaos: the other code's σ_t "
                       f"against a nudged ensemble of one job (cohesion-study spread), within "
                       f"when at most {SPREAD_SDS:g} standard deviations from its mean "
                       "(strength_spread.csv).", "note")
-            + table(nudged, fmt))
+            + table(nudged, table_formats(nudged)))
