@@ -400,6 +400,18 @@ def test_oblique_caps_differ_and_damping_exceeds_the_cap_when_sticking(tmp_path)
     assert np.max(np.abs(a - b)) > 0.05 * max(a.max(), b.max())
 
 
+def _spinning_onto_a_wall() -> dict:
+    """A glass sphere spinning and sliding onto a steel wall (the wall scenarios' case)."""
+    return scenario(
+        [sphere((0, 0, 0.01005), velocity=(3, 0, -2), spin=(0, -200, 0)), wall()],
+        {"glass": GLASS, "steel": STEEL},
+        e=0.7,
+        mu=0.3,
+        duration=1.5e-4,
+        every=2,
+    )
+
+
 @pytest.mark.yade
 @pytest.mark.parametrize("geometry", ["sphere-sphere", "sphere-wall"])
 def test_callback_cap_reproduces_yades_own_cap(tmp_path, geometry):
@@ -418,14 +430,7 @@ def test_callback_cap_reproduces_yades_own_cap(tmp_path, geometry):
         kw = {}
     else:  # YADE's own facets: the scenario's default wall is a study's LIGGGHTS mesh
         facets = {"yade_facets": True}
-        doc = scenario(
-            [sphere((0, 0, 0.01005), velocity=(3, 0, -2), spin=(0, -200, 0)), wall()],
-            {"glass": GLASS, "steel": STEEL},
-            e=0.7,
-            mu=0.3,
-            duration=1.5e-4,
-            every=2,
-        )
+        doc = _spinning_onto_a_wall()
         # walls are capped in the callback only with wall cohesion
         kw = {"wall_cohesion": True, **facets}
     doc["friction_cap"] = "hertz"
@@ -444,14 +449,7 @@ def test_the_wall_is_a_studys_mesh_wall_unless_yade_facets(tmp_path):
     """By default the wall meets the sphere as a study's walls do (``--surfaces mesh``): a
     LIGGGHTS mesh computed by the callback, no YADE body; ``yade_facets`` (the backend's
     check of YADE's own physics) gives YADE's two facets and YADE's own contact."""
-    doc = scenario(
-        [sphere((0, 0, 0.01005), velocity=(3, 0, -2), spin=(0, -200, 0)), wall()],
-        {"glass": GLASS, "steel": STEEL},
-        e=0.7,
-        mu=0.3,
-        duration=1.5e-4,
-        every=2,
-    )
+    doc = _spinning_onto_a_wall()
     sc = load_scenario(write(tmp_path, "w", doc))
     mesh = yade_backend.simulate(sc, tmp_path / "mesh")
     facets = yade_backend.simulate(sc, tmp_path / "facets", yade_facets=True)

@@ -42,8 +42,7 @@ MEASURED = ["status", "failure_reason", "max_punch_force", "max_punch_force_time
             # the diametral test (process.strength; empty without it)
             "strength_peak_force", "strength_peak_displacement", "tensile_strength",
             "strength_peak_force_raw", "strength_plateau_force", "strength_diameter",
-            "strength_thickness",
-            "strength_end_reason",
+            "strength_thickness", "strength_end_reason",
             "strength_contacts_start", "strength_contacts_broken_peak",
             "strength_contacts_broken_end", "strength_fragments", "strength_largest_fragment",
             "strength_lower_punch_shear_at_peak", "strength_stable"]

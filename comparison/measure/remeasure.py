@@ -7,8 +7,7 @@
 knew (simulator version, wall time, steps, provenance, the backend's extras), and records
 what re-measured it (``remeasured_by``: this checkout's commit; the same code gives the
 same record again), which the report's gallery names next to the commit that ran the
-jobs. It rewrites the
-records: run it on a copy of a campaign you want to keep as it was.
+jobs. It rewrites the records: run it on a copy of a campaign you want to keep as it was.
 Failed and unfinished jobs are left alone. Then ``cohesion-study collect DIR`` and
 ``cohesion-study report DIR``.
 """
