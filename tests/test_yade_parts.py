@@ -134,3 +134,24 @@ def test_mindlin_coefficients_are_the_laws_effective_moduli():
         g = laws.effective_shear(ya[k], va[k], yb[k], vb[k])
         assert kno[k] == pytest.approx(4.0 / 3.0 * e * math.sqrt(rstar[k]), rel=1e-14)
         assert kso[k] == pytest.approx(8.0 * g * math.sqrt(rstar[k]), rel=1e-14)
+
+
+def test_the_force_rows_are_made_with_the_cycle_collector_paused_and_it_is_restored():
+    import gc
+
+    from comparison.yade.callback import no_cycle_collection
+
+    assert gc.isenabled()
+    with no_cycle_collection():
+        assert not gc.isenabled()
+    assert gc.isenabled()
+    with pytest.raises(RuntimeError), no_cycle_collection():
+        raise RuntimeError("a failing addF")
+    assert gc.isenabled()
+    gc.disable()  # a script that runs without the collector keeps it off
+    try:
+        with no_cycle_collection():
+            assert not gc.isenabled()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

@@ -16,8 +16,10 @@ Runs inside ``yade`` (imported in :meth:`CohesionCallback.__init__`).
 
 from __future__ import annotations
 
+import gc
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -32,6 +34,28 @@ from comparison.yade.pairs import VerletPairs, law_constants
 
 #: The multiplier of a pair key: id_i * ID_KEY + id_j (body ids below 2**31).
 ID_KEY = 1 << 31
+
+
+@contextmanager
+def no_cycle_collection() -> Iterator[None]:
+    """Python's cyclic garbage collector paused for the block (if it was running).
+
+    The block makes one small list per body (the force rows handed to ``addF``), all
+    alive until the block ends and then freed by their reference counts: they form no
+    cycles. With the collector running, each 700 of them start a collection that finds
+    them alive and promotes them, until the oldest generation's full collections (which
+    walk every tracked object of the yade process, ~150 000 and more) run within the
+    block: at 5 560 spheres these made the lists cost 20x their allocation and the
+    callback ~1.5x its cost per sphere at 556 (``bench/scaling.py``).
+    """
+    was = gc.isenabled()
+    if was:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 class PairHistory:
@@ -436,7 +460,21 @@ class CohesionCallback:
         ft: np.ndarray | None = None,
     ) -> None:
         """One ``addF`` and one ``addT`` per sphere with a force, and per facet with one
-        (``ff``, ``ft``: (F, 3) in the order of ``facets.ids``)."""
+        (``ff``, ``ft``: (F, 3) in the order of ``facets.ids``).
+
+        The force rows go to YADE as Python lists of three floats (``tolist``), one per
+        body, with Python's cyclic garbage collector paused (:func:`no_cycle_collection`).
+        """
+        with no_cycle_collection():
+            self._apply(fx, tq, ff, ft)
+
+    def _apply(
+        self,
+        fx: np.ndarray,
+        tq: np.ndarray,
+        ff: np.ndarray | None,
+        ft: np.ndarray | None,
+    ) -> None:
         t0 = time.perf_counter()
         forces = self.omega.forces
         n = self.n
