@@ -2,28 +2,43 @@
 
 Usage (the project's virtualenv)::
 
-    .venv/bin/python bench/scaling.py [--sizes 556 5560 22240] [--steps 200] [--reps 3]
+    .venv/bin/python bench/scaling.py [--sizes 556 5560 22240] [--steps 2000] [--reps 5]
 
-For each size one yade process (``--inner``) builds a box of MP spheres (r = 1.05 mm,
-the study's material) on a cubic lattice barely pressed (overlap 1e-5 of a diameter), so
-that every sphere has ~6 contacts and nothing moves (a lattice pressed harder, with no
-walls, flies apart and the collider's and the Verlet list's rebuilds dominate), under no
-gravity; then
-times ``--steps`` steps of plain Hertz–Mindlin (YADE alone) and of every law and cap
-with the study's defaults (unclipped normal force, LIGGGHTS's shear history) and with
-the YADE-native switches, interleaved (``--reps`` rounds, the order rotated). It prints
-the CPU time per step and particle of each variant, and each size's against the first
-(target: within ±20 %; nothing grows as O(n²)).
+The bed is a box of MP spheres (r = 1.05 mm, the study's material) on a cubic lattice
+pressed by 1 % of a diameter, under no gravity, held by its own outer shell (those
+spheres' degrees of freedom blocked): the interior is in equilibrium and nothing moves,
+so every variant and size meets the same contacts (2.6–2.9 pairs per sphere: each
+interior sphere touches its six neighbours) and the work per sphere is the same at
+every size. (Pressed less, cohesion is stiffer than Hertz at the overlap and the lattice
+collapses; free, it flies apart: either changes the contacts while the steps are timed.)
+
+Each run is one yade process, as a job is (``--inner``): it builds the lattice, installs
+one variant, steps 20 times and times ``--steps`` steps (``--steps`` × the first size /
+n at the larger sizes, at least 20). The variants: plain Hertz–Mindlin (YADE alone) and
+every law and cap with the study's defaults (unclipped normal force, LIGGGHTS's shear
+history) and with the YADE-native switches. ``--reps`` rounds, each running every size
+and variant once in a rotated order. (One process timing every variant in turn, the
+scene reloaded for each, measures the heap it fragments: plain YADE's NewtonIntegrator
+took 5x per body at 5 560 spheres there.)
+
+It prints the CPU time per step and particle of each variant at each size and against
+the first (target: within ±20 %; nothing grows as O(n²)), the callback's split (YADE
+calls: the bulk read and ``addF``/``addT``; the compiled pass; the rest) and plain
+YADE's own InteractionLoop per interaction and NewtonIntegrator per body (YADE's engine
+timers, on for 20 more steps after the timed ones), with the yade process's peak memory.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 LAWS = ("none", "sjkr", "sjkr2", "sjkr2_paper", "linear")
@@ -31,21 +46,43 @@ CAPS = ("hertz", "hertz_minus_cohesion")
 R, RHO, YOUNG, NU, MU, E_REST, K = 1.05e-3, 3500.0, 2.6e8, 0.3, 0.5, 0.2, 3.0e6
 
 
-def inner(n: int, steps: int, reps: int, out: Path) -> None:
-    """Inside yade: the lattice of ``n`` spheres and the timed variants."""
+def variants() -> dict[str, Any]:
+    """The timed variants: name -> ContactModel (plain YADE first)."""
+    from comparison.yade.model import ContactModel
+
+    out: dict[str, ContactModel] = {
+        "plain": ContactModel("none", 0.0, MU, E_REST, friction_cap="hertz"),
+        # law none: the study's defaults, and YADE's own contacts through the pass
+        "none / hertz": ContactModel(
+            "none", 0.0, MU, E_REST, friction_cap="hertz", unclip_normal=True, secant_shear=True
+        ),
+        "none, native (the pass as YADE)": ContactModel(
+            "none", 0.0, MU, E_REST, friction_cap="hertz_minus_cohesion", callback_cap=True
+        ),
+    }
+    for law in LAWS[1:]:
+        for cap in CAPS:
+            out[f"{law} / {cap}"] = ContactModel(
+                law, K, MU, E_REST, friction_cap=cap, unclip_normal=True, secant_shear=True
+            )
+            out[f"{law} / {cap}, native"] = ContactModel(law, K, MU, E_REST, friction_cap=cap)
+    return out
+
+
+def inner(n: int, name: str, steps: int, out: Path) -> None:
+    """Inside yade: the lattice of ``n`` spheres, variant ``name`` installed and timed."""
     import numpy as np
     from yade import O, utils
 
     from comparison.yade import engines as yc
-    from comparison.yade.model import ContactModel
 
     side = round(n ** (1.0 / 3.0))
     nx, ny = side, side
     nz = int(np.ceil(n / (nx * ny)))
-    spacing = 2.0 * R * (1.0 - 1e-5)  # touching, barely pressed: the lattice stays put
+    spacing = 2.0 * R * (1.0 - 1e-2)  # pressed: Hertz stiffer than any law's cohesion
     rng = np.random.default_rng(1)
-    plain = ContactModel("none", 0.0, MU, E_REST, friction_cap="hertz")
-    mat = yc.frict_mat(plain, YOUNG, NU, RHO, wall=False, label="particle")
+    model = variants()[name]
+    mat = yc.frict_mat(model, YOUNG, NU, RHO, wall=False, label="particle")
     O.materials.append(mat)
     count = 0
     for k in range(nz):
@@ -54,46 +91,129 @@ def inner(n: int, steps: int, reps: int, out: Path) -> None:
                 if count == n:
                     break
                 p = np.array([i, j, k], float) * spacing + rng.normal(0.0, 1e-7 * R, 3)
-                O.bodies.append(utils.sphere(tuple(p), R, material=mat))
+                b = utils.sphere(tuple(p), R, material=mat)
+                if min(i, j, k) == 0 or i == nx - 1 or j == ny - 1 or k >= nz - 2:
+                    b.state.blockedDOFs = "xyzXYZ"  # the shell holds the lattice pressed
+                O.bodies.append(b)
                 count += 1
     O.dt = 2e-6
-    radius = [R] * n
-    O.saveTmp("lattice")
-    variants: dict[str, ContactModel] = {"plain": plain}
-    # law none: the study's defaults, and YADE's own contacts through the pass
-    variants["none / hertz"] = ContactModel(
-        "none", 0.0, MU, E_REST, friction_cap="hertz", unclip_normal=True, secant_shear=True
+    engines, cb = yc.install(model, [R] * n)
+    O.engines = engines
+    for _ in range(20):  # warm-up (the compiled kernels' cache, the first collider runs)
+        O.step()
+    s0, w0 = (dict(cb.split), cb.seconds) if cb is not None else ({}, 0.0)
+    c0 = time.thread_time()
+    p0 = time.process_time()
+    for _ in range(steps):
+        O.step()
+    c = time.thread_time() - c0
+    if c < 0.5 * (time.process_time() - p0):  # the steps ran in another thread
+        c = time.process_time() - p0
+    res: dict[str, Any] = {"n": n, "variant": name, "steps": steps, "cpu_s_per_step": c / steps}
+    if cb is None:
+        res["contacts"] = O.interactions.countReal()
+        O.timingEnabled = True  # YADE's own engines, timed by YADE
+        for _ in range(20):
+            O.step()
+        O.timingEnabled = False
+        res["engine_ns_per_step"] = {type(e).__name__: e.execTime / 20 for e in O.engines}
+        res["interactions"] = len(O.interactions)
+    else:
+        res["contacts"] = cb.touching
+        res["split_s_per_step"] = {
+            **{part: (cb.split[part] - s0[part]) / steps for part in ("read", "apply", "kernel")},
+            "callback": (cb.seconds - w0) / steps,
+        }
+    res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out.write_text(json.dumps(res))
+
+
+def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> None:
+    """Print the tables of the runs.
+
+    The time of a variant at a size is its fastest round (as ``timeit`` takes it: this
+    machine only ever adds time, up to ±25 % between one-process runs), the parts and
+    engine timers their medians; the last line gives the largest change by the median too.
+    """
+    by = {
+        (n, v): [r for r in runs if r["n"] == n and r["variant"] == v] for n in sizes for v in names
+    }
+
+    def per(n: int, v: str, get: Callable[[dict[str, Any]], float] | None = None) -> float:
+        rows = by[(n, v)]
+        return statistics.median(get(r) if get else r["cpu_s_per_step"] for r in rows)
+
+    def fastest(n: int, v: str) -> float:
+        return min(r["cpu_s_per_step"] for r in by[(n, v)])
+
+    head = " ".join(f"{n:>10d}" for n in sizes)
+    rounds = len(by[(sizes[0], names[0])])
+    print(f"\nCPU time per particle-step [us], the fastest of {rounds} rounds, "
+          f"and against {sizes[0]} spheres")  # fmt: skip
+    print(f"{'variant':40s} {head}   " + " ".join(f"{'x' + str(n):>9s}" for n in sizes[1:]))
+    worst = {"plain": 0.0, "laws": 0.0, "plain median": 0.0, "laws median": 0.0}
+    for v in names:
+        kind = "plain" if v == "plain" else "laws"
+        for stat, key in ((fastest, kind), (per, f"{kind} median")):
+            us = [1e6 * stat(n, v) / n for n in sizes]
+            rel = [x / us[0] for x in us[1:]]
+            worst[key] = max([worst[key], *(abs(r - 1.0) for r in rel)])
+            if stat is fastest:
+                print(f"{v:40s} " + " ".join(f"{x:10.3f}" for x in us)
+                      + "   " + " ".join(f"{r:9.2f}" for r in rel))  # fmt: skip
+    cps = []
+    for n in sizes:
+        c = [r["contacts"] / n for r in runs if r["n"] == n]
+        cps.append(f"{n}: {min(c):.2f}-{max(c):.2f}")
+    print("\ncontacts per sphere (every run; min-max):  " + ",  ".join(cps))
+    print("\nthe callback per particle-step [us], range over the laws and caps:")
+    print(f"{'part':40s} {head}")
+    parts = (
+        ("read", "YADE: bulk read of the states"),
+        ("apply", "YADE: addF + addT per body"),
+        ("kernel", "compiled pair pass"),
+        ("rest", "numpy and the Verlet list"),
+        ("callback", "the callback in all"),
+        ("yade", "YADE's engines (step - callback)"),
     )
-    variants["none, native (the pass as YADE)"] = ContactModel(
-        "none", 0.0, MU, E_REST, friction_cap="hertz_minus_cohesion", callback_cap=True
-    )
-    for law in LAWS[1:]:
-        for cap in CAPS:
-            variants[f"{law} / {cap}"] = ContactModel(
-                law, K, MU, E_REST, friction_cap=cap, unclip_normal=True, secant_shear=True
-            )
-            variants[f"{law} / {cap}, native"] = ContactModel(law, K, MU, E_REST, friction_cap=cap)
-    names = list(variants)
-    cpu: dict[str, list[float]] = {name: [] for name in names}
-    contacts = 0
-    for rep in range(reps):
-        for name in names[rep % len(names):] + names[: rep % len(names)]:
-            O.loadTmp("lattice")
-            engines, cb = yc.install(variants[name], radius)
-            O.engines = engines
-            for _ in range(20):  # warm-up (compilation, the first collider runs)
-                O.step()
-            c0 = time.thread_time()
-            p0 = time.process_time()
-            for _ in range(steps):
-                O.step()
-            c = time.thread_time() - c0
-            if c < 0.5 * (time.process_time() - p0):  # the steps ran in another thread
-                c = time.process_time() - p0
-            cpu[name].append(c / steps)
-            if cb is not None:
-                contacts = cb.touching
-    out.write_text(json.dumps({"n": n, "contacts": contacts, "cpu_s_per_step": cpu}))
+    laws = [v for v in names if v != "plain"]
+    for part, label in parts if laws else ():
+        cells = []
+        for n in sizes:
+
+            def value(r: dict[str, Any], part: str = part) -> float:
+                sp = r["split_s_per_step"]
+                if part == "rest":
+                    return sp["callback"] - sp["read"] - sp["apply"] - sp["kernel"]
+                if part == "yade":
+                    return r["cpu_s_per_step"] - sp["callback"]
+                return sp[part]
+
+            vals = [1e6 * per(n, v, value) / n for v in laws]
+            cells.append(f"{min(vals):.2f}-{max(vals):.2f}")
+        print(f"{label:40s} " + " ".join(f"{c:>10s}" for c in cells))
+    if "plain" in names:
+        print("\nplain YADE, its own engine timers:")
+        print(f"{'':40s} {head}")
+    rows = (("InteractionLoop [us per interaction]",
+             lambda r: 1e-3 * r["engine_ns_per_step"]["InteractionLoop"] / r["interactions"]),
+            ("NewtonIntegrator [us per body]",
+             lambda r: 1e-3 * r["engine_ns_per_step"]["NewtonIntegrator"] / r["n"]),
+            ("interactions (real and potential)", lambda r: r["interactions"]),
+            ("yade process peak memory [MB]", lambda r: r["peak_rss_mb"]))  # fmt: skip
+    for label, get in rows if "plain" in names else ():
+        xs = [per(n, "plain", get) for n in sizes]
+        print(f"{label:40s} " + " ".join(f"{x:10.3f}" if x < 100 else f"{x:10.0f}" for x in xs))
+    parts_worst = [
+        f"{label} {100 * worst[key]:.0f} % (by the median of the rounds "
+        f"{100 * worst[key + ' median']:.0f} %)"
+        for key, label, present in (
+            ("laws", "every law and cap", laws),
+            ("plain", "plain YADE", "plain" in names),
+        )
+        if present
+    ]
+    print("\nlargest change per particle-step (target <= 20 %): " + ", ".join(parts_worst))
 
 
 def main(argv: list[str]) -> int:
@@ -101,37 +221,37 @@ def main(argv: list[str]) -> int:
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[556, 5560, 22240])
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--reps", type=int, default=3)
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--reps", type=int, default=5)
+    p.add_argument("--variants", nargs="+", metavar="NAME", help="only these (default: all)")
     p.add_argument("--out", type=Path, default=Path("/tmp/bench_scaling"))
     args = p.parse_args(argv)
+    names = list(variants())
+    unknown = sorted(set(args.variants or ()) - set(names))
+    if unknown:
+        p.error(f"--variants: unknown {', '.join(unknown)}; known: {', '.join(names)}")
+    names = [v for v in names if v in (args.variants or names)]
     args.out.mkdir(parents=True, exist_ok=True)
-    done = []
-    for n in args.sizes:
-        res = args.out / f"scaling-{n}.json"
-        log = args.out / f"yade-{n}.log"
-        steps = max(20, args.steps * args.sizes[0] // n) if n > args.sizes[0] else args.steps
-        outcome = run_yade(Path(__file__).resolve(),
-                           ["--inner", str(n), str(steps), str(args.reps), str(res)],
-                           args.out, log=log, timeout=7200)  # fmt: skip
-        if outcome.returncode != 0 or not res.exists():
-            print(f"yade failed for {n} spheres ({outcome.returncode}); see {log}", file=sys.stderr)
-            return 1
-        done.append(json.loads(res.read_text()))
-        print(f"{n} spheres: {done[-1]['contacts']} contacts, {steps} steps x {args.reps} rounds",
-              flush=True)  # fmt: skip
-    base = done[0]
-    print(f"\nCPU time per particle-step [us], and against {base['n']} spheres")
-    print(f"{'variant':38s} " + " ".join(f"{d['n']:>10d}" for d in done)
-          + "   " + " ".join(f"{'x' + str(d['n']):>9s}" for d in done[1:]))  # fmt: skip
-    worst = 0.0
-    for name in base["cpu_s_per_step"]:
-        per = [1e6 * statistics.median(d["cpu_s_per_step"][name]) / d["n"] for d in done]
-        rel = [x / per[0] for x in per[1:]]
-        worst = max([worst, *(abs(r - 1.0) for r in rel)])
-        print(f"{name:38s} " + " ".join(f"{x:10.3f}" for x in per)
-              + "   " + " ".join(f"{r:9.2f}" for r in rel))  # fmt: skip
-    print(f"largest change per particle-step {100 * worst:.0f} % (target <= 20 %)")
+    runs: list[dict[str, Any]] = []
+    for rep in range(args.reps):
+        for n in args.sizes:
+            steps = max(20, args.steps * args.sizes[0] // n) if n > args.sizes[0] else args.steps
+            k = rep % len(names)
+            for i, name in enumerate(names[k:] + names[:k]):
+                res = args.out / f"run-{rep}-{n}-{i}.json"
+                log = args.out / f"yade-{rep}-{n}-{i}.log"
+                res.unlink(missing_ok=True)
+                outcome = run_yade(Path(__file__).resolve(),
+                                   ["--inner", str(n), name, str(steps), str(res)],
+                                   args.out, log=log, timeout=3600)  # fmt: skip
+                if outcome.returncode != 0 or not res.exists():
+                    print(f"yade failed: {n} spheres, {name} ({outcome.returncode}); see {log}",
+                          file=sys.stderr)  # fmt: skip
+                    return 1
+                runs.append(json.loads(res.read_text()))
+            print(f"round {rep + 1}: {n} spheres, {steps} steps, {len(names)} variants", flush=True)
+    (args.out / "runs.json").write_text(json.dumps(runs))
+    report(runs, args.sizes, names)
     return 0
 
 
@@ -140,6 +260,6 @@ if __name__ == "__main__":
         i = sys.argv.index("--inner")
         a = sys.argv[i + 1 : i + 5]
         sys.path.insert(0, str(ROOT))
-        inner(int(a[0]), int(a[1]), int(a[2]), Path(a[3]))
+        inner(int(a[0]), a[1], int(a[2]), Path(a[3]))
         sys.exit(0)
     sys.exit(main(sys.argv[1:]))
