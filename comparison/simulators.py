@@ -18,7 +18,12 @@ becomes an MPI singleton: by default it listens on TCP 1024+ on all interfaces
 (IPv4 and IPv6) and spawns an ``orted`` that opens two more ports on 0.0.0.0
 and [::]. :data:`MPI_LOOPBACK_ENV` (``ess_singleton_isolated``: no ``orted``,
 no out-of-band listener; ``btl=self,vader``: shared memory only, no TCP
-transport) makes a serial run open no listening socket at all. Setting
+transport) makes a serial run open no listening socket at all. An isolated
+singleton's session directory is the same for every one of them
+(``/tmp/ompi.<host>.<uid>/jf.0/1``): the first to end removes it while another
+starts, whose ``MPI_Init`` then fails ("A call to mkdir was unable to create the
+desired directory", seen with two writers on one campaign), so each LIGGGHTS
+process gets its own session tree (:func:`own_mpi_session`). Setting
 ``COHESION_STUDY_MPI=system`` keeps Open MPI's own settings instead (for a
 cluster user who runs LIGGGHTS across nodes and accepts those listeners).
 """
@@ -31,7 +36,8 @@ import re
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,9 +125,11 @@ def version(name: str) -> str:
                                  stdin=subprocess.DEVNULL)
             m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
         elif name == "liggghts":
-            out = subprocess.run([exe, "-h", "-log", "none"], capture_output=True, text=True,
-                                 timeout=60, cwd=cwd, env=simulator_env(name),
-                                 stdin=subprocess.DEVNULL)
+            env = simulator_env(name)
+            with own_mpi_session(env):
+                out = subprocess.run([exe, "-h", "-log", "none"], capture_output=True,
+                                     text=True, timeout=60, cwd=cwd, env=env,
+                                     stdin=subprocess.DEVNULL)  # fmt: skip
             m = re.search(r"LIGGGHTS-PUBLIC\s+([0-9.]+)", out.stdout + out.stderr)
         else:
             raise ValueError(f"unknown simulator {name!r}")
@@ -172,13 +180,42 @@ def run_yade(
     return _run(cmd, cwd, log, timeout, env)
 
 
+#: Open MPI's base of its session directory tree (the MCA parameter ``orte_tmpdir_base``).
+MPI_SESSION_BASE_VARIABLE = "OMPI_MCA_orte_tmpdir_base"
+
+
+@contextmanager
+def own_mpi_session(env: dict[str, str]) -> Iterator[None]:
+    """While the block runs, ``env`` gives an isolated MPI singleton its own session tree.
+
+    A new directory under the caller's ``OMPI_MCA_orte_tmpdir_base`` (or the system's
+    temporary directory), removed after the block. With Open MPI's own settings
+    (``COHESION_STUDY_MPI=system``, an ``orted`` per process, session directories apart)
+    ``env`` is left as it is.
+    """
+    if env.get("OMPI_MCA_ess_singleton_isolated") != "1":
+        yield
+        return
+    parent = env.get(MPI_SESSION_BASE_VARIABLE) or None
+    with tempfile.TemporaryDirectory(prefix="cohesion-study-mpi-", dir=parent) as base:
+        env[MPI_SESSION_BASE_VARIABLE] = base
+        try:
+            yield
+        finally:
+            if parent is None:
+                env.pop(MPI_SESSION_BASE_VARIABLE, None)
+            else:
+                env[MPI_SESSION_BASE_VARIABLE] = parent
+
+
 def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -> RunOutcome:
     """Run ``liggghts -in DECK`` in ``cwd``; screen output goes to ``log``.
 
     LIGGGHTS's own log file is disabled by the deck or written next to it; we
     use ``-screen`` redirected through stdout (``-screen none`` makes Debian's
     LIGGGHTS 3.8.0 segfault when a mesh is read). The process starts with
-    :func:`simulator_env`: a serial MPI singleton that listens on no port.
+    :func:`simulator_env`: a serial MPI singleton that listens on no port, with its
+    own MPI session directory (:func:`own_mpi_session`).
     """
     env = simulator_env("liggghts", 1)
     # LIGGGHTS block-buffers stdout into a file and an MPI abort discards the
@@ -186,7 +223,8 @@ def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -
     stdbuf = shutil.which("stdbuf")
     cmd = [*([stdbuf, "-oL"] if stdbuf else []), executable("liggghts"), "-in", str(deck),
            "-log", "none"]
-    return _run(cmd, cwd, log, timeout, env)
+    with own_mpi_session(env):
+        return _run(cmd, cwd, log, timeout, env)
 
 
 @functools.cache
