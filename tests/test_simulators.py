@@ -82,7 +82,7 @@ def test_each_liggghts_process_has_its_own_mpi_session_tree(tmp_path, monkeypatc
     else:
         monkeypatch.delenv(simulators.MPI_SESSION_BASE_VARIABLE, raising=False)
     deck = tmp_path / "in.sleep"
-    deck.write_text("shell sleep 3\n")
+    deck.write_text("shell sleep 2\n")
     outs: list[simulators.RunOutcome] = []
 
     def run(k: int) -> None:
