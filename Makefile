@@ -16,7 +16,9 @@ OUT    ?= out/demo
 SUDO    = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Every Debian package the commands need: the simulators (yade brings yade-batch) and
 # python3-venv, without which Debian's python3 cannot create the virtualenv, and
-# python3-numba, which compiles the contact kernels that run inside yade.
+# python3-numba, which compiles the contact kernels that run inside yade. Their Recommends
+# are left out: 185 packages instead of 366 (ParaView, GDAL, ffmpeg's codecs, avahi-daemon,
+# ModemManager...), none of which a run or a test uses.
 APT_PACKAGES ?= yade liggghts python3-venv python3-numba
 
 .PHONY: install install-dev system-packages venv demo test lint docs clean
@@ -33,7 +35,7 @@ system-packages:
 	else \
 	  echo "installing:" $$missing; \
 	  $(SUDO) apt-get update -qq && \
-	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
 	fi
 
 $(VENV)/.installed: pyproject.toml
