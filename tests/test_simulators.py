@@ -49,13 +49,18 @@ def test_missing_simulator_is_reported(monkeypatch):
 
 
 def _liggghts_session_bases() -> dict[int, str]:
-    """pid -> OMPI_MCA_orte_tmpdir_base of every running liggghts process."""
+    """pid -> OMPI_MCA_orte_tmpdir_base of every liggghts process this one started (the
+    other test workers start theirs)."""
     found = {}
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
             continue
         try:
             if (proc / "comm").read_text().strip() != "liggghts":
+                continue
+            status = (proc / "status").read_text()
+            ppid = int(status.split("PPid:", 1)[1].split()[0])
+            if ppid != os.getpid():
                 continue
             env = (proc / "environ").read_bytes().split(b"\0")
         except OSError:
@@ -89,7 +94,6 @@ def test_each_liggghts_process_has_its_own_mpi_session_tree(tmp_path, monkeypatc
         outs.append(simulators.run_liggghts(deck, tmp_path, log=tmp_path / f"log{k}", timeout=60))
 
     threads = [threading.Thread(target=run, args=(k,)) for k in range(2)]
-    before = set(_liggghts_session_bases())
     for t in threads:
         t.start()
     seen: dict[int, str] = {}
@@ -97,9 +101,8 @@ def test_each_liggghts_process_has_its_own_mpi_session_tree(tmp_path, monkeypatc
     end = time.monotonic() + 30
     while time.monotonic() < end and any(t.is_alive() for t in threads):
         for pid, where in _liggghts_session_bases().items():
-            if pid not in before:
-                seen[pid] = where
-                trees[where] = sorted(p.name for p in Path(where).glob("ompi.*"))
+            seen[pid] = where
+            trees[where] = sorted(p.name for p in Path(where).glob("ompi.*"))
         time.sleep(0.2)
     for t in threads:
         t.join()
