@@ -50,9 +50,13 @@ PACKAGE_PARENT = Path(__file__).resolve().parent.parent
 JOB_TIMEOUT = 6 * 3600.0
 #: The YADE-side scripts shipped with the repository.
 YADE_SCRIPTS = PACKAGE_PARENT / "yade_scripts"
+#: Open MPI's switch of a singleton without ``orted`` (the MCA ``ess_singleton_isolated``).
+MPI_ISOLATED_VARIABLE = "OMPI_MCA_ess_singleton_isolated"
 #: Open MPI settings for every simulator process: a serial singleton that
 #: listens nowhere (no ``orted``, no TCP out-of-band or transport sockets).
-MPI_LOOPBACK_ENV = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader"}
+MPI_LOOPBACK_ENV = {MPI_ISOLATED_VARIABLE: "1", "OMPI_MCA_btl": "self,vader"}
+#: Open MPI's base of its session directory tree (the MCA parameter ``orte_tmpdir_base``).
+MPI_SESSION_BASE_VARIABLE = "OMPI_MCA_orte_tmpdir_base"
 #: ``COHESION_STUDY_MPI=system`` keeps the caller's (Open MPI's default) MPI settings.
 MPI_MODE_VARIABLE = "COHESION_STUDY_MPI"
 #: ``yade`` arguments that bind its Python prompt and info servers to 127.0.0.1.
@@ -125,8 +129,7 @@ def version(name: str) -> str:
                                  stdin=subprocess.DEVNULL)
             m = re.search(r"Yade version:\s*(\S+)", out.stdout + out.stderr)
         elif name == "liggghts":
-            env = simulator_env(name)
-            with own_mpi_session(env):
+            with own_mpi_session(simulator_env(name)) as env:
                 out = subprocess.run([exe, "-h", "-log", "none"], capture_output=True,
                                      text=True, timeout=60, cwd=cwd, env=env,
                                      stdin=subprocess.DEVNULL)  # fmt: skip
@@ -180,32 +183,21 @@ def run_yade(
     return _run(cmd, cwd, log, timeout, env)
 
 
-#: Open MPI's base of its session directory tree (the MCA parameter ``orte_tmpdir_base``).
-MPI_SESSION_BASE_VARIABLE = "OMPI_MCA_orte_tmpdir_base"
-
-
 @contextmanager
-def own_mpi_session(env: dict[str, str]) -> Iterator[None]:
-    """While the block runs, ``env`` gives an isolated MPI singleton its own session tree.
+def own_mpi_session(env: Mapping[str, str]) -> Iterator[dict[str, str]]:
+    """``env`` with its own MPI session tree for an isolated singleton, for the block.
 
-    A new directory under the caller's ``OMPI_MCA_orte_tmpdir_base`` (or the system's
-    temporary directory), removed after the block. With Open MPI's own settings
-    (``COHESION_STUDY_MPI=system``, an ``orted`` per process, session directories apart)
-    ``env`` is left as it is.
+    The tree is a new directory under ``env``'s ``OMPI_MCA_orte_tmpdir_base`` (or the
+    system's temporary directory), removed after the block. With Open MPI's own settings
+    (``COHESION_STUDY_MPI=system``: an ``orted`` per process, session directories apart)
+    it is ``env`` unchanged.
     """
-    if env.get("OMPI_MCA_ess_singleton_isolated") != "1":
-        yield
+    if env.get(MPI_ISOLATED_VARIABLE) != MPI_LOOPBACK_ENV[MPI_ISOLATED_VARIABLE]:
+        yield dict(env)
         return
     parent = env.get(MPI_SESSION_BASE_VARIABLE) or None
     with tempfile.TemporaryDirectory(prefix="cohesion-study-mpi-", dir=parent) as base:
-        env[MPI_SESSION_BASE_VARIABLE] = base
-        try:
-            yield
-        finally:
-            if parent is None:
-                env.pop(MPI_SESSION_BASE_VARIABLE, None)
-            else:
-                env[MPI_SESSION_BASE_VARIABLE] = parent
+        yield {**env, MPI_SESSION_BASE_VARIABLE: base}
 
 
 def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -> RunOutcome:
@@ -217,13 +209,12 @@ def run_liggghts(deck: Path, cwd: Path, *, log: Path, timeout: float = 3600.0) -
     :func:`simulator_env`: a serial MPI singleton that listens on no port, with its
     own MPI session directory (:func:`own_mpi_session`).
     """
-    env = simulator_env("liggghts", 1)
     # LIGGGHTS block-buffers stdout into a file and an MPI abort discards the
     # buffer (the ERROR line is lost): stdbuf makes it line-buffered.
     stdbuf = shutil.which("stdbuf")
     cmd = [*([stdbuf, "-oL"] if stdbuf else []), executable("liggghts"), "-in", str(deck),
            "-log", "none"]
-    with own_mpi_session(env):
+    with own_mpi_session(simulator_env("liggghts", 1)) as env:
         return _run(cmd, cwd, log, timeout, env)
 
 
