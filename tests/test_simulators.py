@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from listeners import descendants
 
 from comparison import simulators
 
@@ -49,18 +50,13 @@ def test_missing_simulator_is_reported(monkeypatch):
 
 
 def _liggghts_session_bases() -> dict[int, str]:
-    """pid -> OMPI_MCA_orte_tmpdir_base of every liggghts process this one started (the
+    """pid -> OMPI_MCA_orte_tmpdir_base of every liggghts process below this one (the
     other test workers start theirs)."""
     found = {}
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
+    for pid in descendants(os.getpid()):
+        proc = Path(f"/proc/{pid}")
         try:
             if (proc / "comm").read_text().strip() != "liggghts":
-                continue
-            status = (proc / "status").read_text()
-            ppid = int(status.split("PPid:", 1)[1].split()[0])
-            if ppid != os.getpid():
                 continue
             env = (proc / "environ").read_bytes().split(b"\0")
         except OSError:
@@ -68,7 +64,7 @@ def _liggghts_session_bases() -> dict[int, str]:
         for item in env:
             key, _, value = item.decode(errors="replace").partition("=")
             if key == simulators.MPI_SESSION_BASE_VARIABLE:
-                found[int(proc.name)] = value
+                found[pid] = value
     return found
 
 
