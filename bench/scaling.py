@@ -143,8 +143,8 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> No
         rows = by[(n, v)]
         return statistics.median(get(r) if get else r["cpu_s_per_step"] for r in rows)
 
-    def fastest(n: int, v: str) -> float:
-        return min(r["cpu_s_per_step"] for r in by[(n, v)])
+    def change(us: list[float]) -> float:
+        return max(abs(x / us[0] - 1.0) for x in us[1:])
 
     head = " ".join(f"{n:>10d}" for n in sizes)
     rounds = len(by[(sizes[0], names[0])])
@@ -154,13 +154,12 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> No
     worst = {"plain": 0.0, "laws": 0.0, "plain median": 0.0, "laws median": 0.0}
     for v in names:
         kind = "plain" if v == "plain" else "laws"
-        for stat, key in ((fastest, kind), (per, f"{kind} median")):
-            us = [1e6 * stat(n, v) / n for n in sizes]
-            rel = [x / us[0] for x in us[1:]]
-            worst[key] = max([worst[key], *(abs(r - 1.0) for r in rel)])
-            if stat is fastest:
-                print(f"{v:40s} " + " ".join(f"{x:10.3f}" for x in us)
-                      + "   " + " ".join(f"{r:9.2f}" for r in rel))  # fmt: skip
+        us = [1e6 * min(r["cpu_s_per_step"] for r in by[(n, v)]) / n for n in sizes]
+        median = [1e6 * per(n, v) / n for n in sizes]
+        worst[kind] = max(worst[kind], change(us))
+        worst[f"{kind} median"] = max(worst[f"{kind} median"], change(median))
+        print(f"{v:40s} " + " ".join(f"{x:10.3f}" for x in us)
+              + "   " + " ".join(f"{x / us[0]:9.2f}" for x in us[1:]))  # fmt: skip
     cps = []
     for n in sizes:
         c = [r["contacts"] / n for r in runs if r["n"] == n]
@@ -178,17 +177,17 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> No
     )
     laws = [v for v in names if v != "plain"]
     for part, label in parts if laws else ():
+
+        def value(r: dict[str, Any], part: str = part) -> float:
+            sp = r["split_s_per_step"]
+            if part == "rest":
+                return sp["callback"] - sp["read"] - sp["apply"] - sp["kernel"]
+            if part == "yade":
+                return r["cpu_s_per_step"] - sp["callback"]
+            return sp[part]
+
         cells = []
         for n in sizes:
-
-            def value(r: dict[str, Any], part: str = part) -> float:
-                sp = r["split_s_per_step"]
-                if part == "rest":
-                    return sp["callback"] - sp["read"] - sp["apply"] - sp["kernel"]
-                if part == "yade":
-                    return r["cpu_s_per_step"] - sp["callback"]
-                return sp[part]
-
             vals = [1e6 * per(n, v, value) / n for v in laws]
             cells.append(f"{min(vals):.2f}-{max(vals):.2f}")
         print(f"{label:40s} " + " ".join(f"{c:>10s}" for c in cells))
