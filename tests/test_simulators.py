@@ -93,12 +93,13 @@ def test_each_liggghts_process_has_its_own_mpi_session_tree(tmp_path, monkeypatc
     for t in threads:
         t.start()
     seen: dict[int, str] = {}
-    trees: dict[str, list[str]] = {}
+    trees: dict[str, set[str]] = {}
     end = time.monotonic() + 30
     while time.monotonic() < end and any(t.is_alive() for t in threads):
         for pid, where in _liggghts_session_bases().items():
             seen[pid] = where
-            trees[where] = sorted(p.name for p in Path(where).glob("ompi.*"))
+            # Accumulated: Open MPI removes its tree at MPI_Finalize, before the process ends.
+            trees.setdefault(where, set()).update(p.name for p in Path(where).glob("ompi.*"))
         time.sleep(0.2)
     for t in threads:
         t.join()
