@@ -134,3 +134,26 @@ def test_the_limit_repeats_to_the_last_digit() -> None:
     assert len(nets[0].mass) > 200
     first, second = (tl.timestep_limit(n) for n in nets)
     assert first == second
+
+
+def test_growth_by_the_factors_is_growth_by_k_and_c() -> None:
+    """growth_rate applies Bᵀ D B (the contacts' blocks) instead of K and C: the same map."""
+    import dataclasses
+
+    rng = np.random.default_rng(5)
+    rows = [(R, *(rng.uniform(-2.2e-3, 2.2e-3, 2)), z) for z in (1.0e-3, 2.8e-3, 4.6e-3)
+            for _ in range(30)]
+    net = tl.network(state(rows), MATERIALS, "steel", INTERACTIONS, "sjkr2", gap=5.5e-3,
+                     die=(3e-3, 24))
+    assert net.factors is not None and net.n_sphere_contacts > 20
+    b = net.factors[0]
+    # per sphere contact an identity block (3 entries) and a lever block (6) per body;
+    # their zeros are not stored (36 entries per contact with them)
+    assert b.nnz <= 18 * net.n_sphere_contacts + 9 * net.n_wall_contacts
+    dense = dataclasses.replace(net, factors=None)
+    limit = tl.timestep_limit(net)
+    assert limit is not None
+    for dt in (0.9 * limit.timestep_limit, 1.1 * limit.timestep_limit):
+        assert tl.growth_rate(net, dt, steps=400) == pytest.approx(
+            tl.growth_rate(dense, dt, steps=400), rel=1e-9, abs=1e-12)
+    assert tl.timestep_limit(dense) == limit

@@ -70,6 +70,10 @@ class Network:
     n_spheres: int
     n_sphere_contacts: int
     n_wall_contacts: int
+    #: K = Bᵀ D_K B and C = Bᵀ D_C B: B (3 per contact x 6N) the relative contact
+    #: velocities, D_K and D_C the contacts' 3 x 3 blocks. :func:`growth_rate` applies
+    #: the factors (a third of K's and C's non-zeros); None: it applies K and C.
+    factors: tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix, sp.csr_matrix] | None = None
 
 
 @dataclass(frozen=True)
@@ -212,11 +216,15 @@ def network(state: pd.DataFrame, materials: dict[str, dict[str, float]], wall: s
         blocks = normal_part[:, None, None] * nn + tangential[:, None, None] * tangent
         return sp.block_diag(list(blocks), format="csr") if nc else sp.csr_matrix((0, 0))
 
-    stiffness = (bmat.T @ contact_matrix(k_n, s_t) @ bmat).tocsr()
-    damping = (bmat.T @ contact_matrix(c_n, c_t) @ bmat).tocsr()
+    d_k, d_c = contact_matrix(k_n, s_t), contact_matrix(c_n, c_t)
+    stiffness = (bmat.T @ d_k @ bmat).tocsr()
+    damping = (bmat.T @ d_c @ bmat).tocsr()
     inertia = 0.4 * mass * r * r
     diag = np.repeat(np.stack([mass, inertia], axis=1), 3, axis=1).ravel()
-    return Network(stiffness, damping, diag, n, len(i), len(w_i))
+    coupling = bmat.copy()
+    coupling.eliminate_zeros()  # the identity and skew blocks' zeros: half of B's entries
+    factors = (coupling, coupling.T.tocsr(), d_k, d_c) if nc else None
+    return Network(stiffness, damping, diag, n, len(i), len(w_i), factors)
 
 
 def network_of(state: pd.DataFrame, setup: dict[str, Any], gap: float) -> Network:
@@ -235,12 +243,22 @@ def growth_rate(net: Network, dt: float, *, steps: int = GROWTH_STEPS, seed: int
     every :data:`RENORMALISE` steps; the rate is the slope over the second half.
     """
     inv = 1.0 / net.mass
-    k, c = net.stiffness, net.damping
     q = np.random.default_rng(seed).standard_normal(len(inv))
     v = np.zeros_like(q)
     logs, total = [], 0.0
+    if net.factors is not None:  # K q + C v = Bᵀ (D_K B q + D_C B v)
+        b, bt, d_k, d_c = net.factors
+
+        def force(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return -(bt @ (d_k @ (b @ q) + d_c @ (b @ v)))
+    else:
+        k, c = net.stiffness, net.damping
+
+        def force(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return -(k @ q) - (c @ v)
+    kick = dt * inv  # (dt inv) f: numpy's order of dt * inv * f
     for step in range(1, steps + 1):
-        v += dt * inv * (-(k @ q) - (c @ v))
+        v += kick * force(q, v)
         q += dt * v
         if step % RENORMALISE == 0:
             norm = math.sqrt(float(q @ q) + dt * dt * float(v @ v))
