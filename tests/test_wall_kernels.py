@@ -435,3 +435,52 @@ def test_without_numba_the_kernels_are_plain_python(monkeypatch):
     x, ref = np.zeros((4, 3)), np.zeros((4, 3))
     x[2] = [3.0, 0.0, 4.0]
     assert plain.displacement(x, ref, np.array([0.0, 2.0, 0.0]), np.zeros(3)) == 7.0
+
+
+@pytest.mark.parametrize("method", [
+    pytest.param("kernels", marks=needs_numba), "numpy",
+])  # fmt: skip
+def test_a_group_step_is_contacts_forces_and_their_sums(method):
+    """MeshGroup.step (the callback's wall work: with the kernels one compiled call) adds
+    to the spheres' forces exactly what contacts + forces + accumulate do, and leaves the
+    walls and histories as they do, step after step (a wall removed on the way)."""
+    from comparison.yade.bodies import accumulate
+
+    tri = die_triangles()
+    bed = random_bed(300, seed=4)
+    mat = MATERIALS["sjkr"]
+    walls = [make_walls(tri, mat, method) for _ in range(2)]
+    groups = [yw.MeshGroup(w, method=method) for w in walls]
+    beds = [replace(bed), replace(bed)]
+    touched = 0
+    for step in range(30):
+        if step == 20:
+            for g in groups:
+                g.remove("matrix")
+        base = np.random.default_rng(step).normal(size=(300, 3))
+        out = []
+        for k, (ws, g, b) in enumerate(zip(walls, groups, beds, strict=True)):
+            for m in ws:
+                if m.name == "upper_punch":
+                    m.offset = np.array([0.0, 0.0, -2e-6 * step])
+                    m.velocity = np.array([0.0, 0.0, -0.2])
+            fx, tq = base.copy(), 2.0 * base
+            if k == 0:
+                c = g.contacts(b.x, b.radius)
+                f, t = g.forces(c, b.v, b.w[c.sphere], b.radius, b.mass, b.young, b.poisson, DT)
+                if c.sphere.size:
+                    accumulate(fx, c.sphere, f.T)
+                    accumulate(tq, c.sphere, t.T)
+                touched = max(touched, c.sphere.size)
+            else:
+                g.step(b.x, b.v, b.w, b.radius, b.mass, b.young, b.poisson, DT, fx, tq)
+            out.append((fx, tq, g._hist_key, g._hist_shear,
+                        [(m.force.tolist(), m.radial_force, m.n_contacts) for m in ws]))
+            b.x = b.x + b.v * DT
+        (f1, t1, k1, s1, w1), (f2, t2, k2, s2, w2) = out
+        np.testing.assert_array_equal(f1, f2)
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(k1, k2)
+        np.testing.assert_array_equal(s1, s2)
+        assert w1 == w2
+    assert touched > 50

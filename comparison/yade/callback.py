@@ -16,6 +16,7 @@ Runs inside ``yade`` (imported in :meth:`CohesionCallback.__init__`).
 
 from __future__ import annotations
 
+import array
 import gc
 import time
 from collections.abc import Iterator, Sequence
@@ -27,7 +28,7 @@ import numpy as np
 from comparison import laws
 from comparison.yade import kernel
 from comparison.yade import walls as walls_mod
-from comparison.yade.bodies import Bodies, accumulate, mindlin_coefficients
+from comparison.yade.bodies import Bodies, mindlin_coefficients
 from comparison.yade.facet_pass import FacetPass
 from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 from comparison.yade.pairs import VerletPairs, law_constants
@@ -205,7 +206,7 @@ class CohesionCallback:
                 p = O.bodies[anchor].state.pos
                 p0 = np.array([p[0], p[1], p[2]]) - wall.offset
             self.mesh_walls[wall.name] = (wall, anchor, p0)
-        #: the walls evaluated together, one numpy pass per step
+        #: the walls evaluated together, one compiled pass per step (:meth:`MeshGroup.step`)
         self._wall_group = walls_mod.MeshGroup([w for w, _, _ in self.mesh_walls.values()])
         self.calls = 0
         self.seconds = 0.0
@@ -378,14 +379,7 @@ class CohesionCallback:
                 p, u = s.pos, s.vel
                 wall.offset = np.array([p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]])
                 wall.velocity = np.array([u[0], u[1], u[2]])
-        group = self._wall_group
-        c = group.contacts(xs, b.radius)
-        if c.sphere.size == 0:
-            group.forces(c, vs, np.zeros((0, 3)), b.radius, b.mass, b.young, b.poisson, dt)
-            return
-        f, t = group.forces(c, vs, w[c.sphere], b.radius, b.mass, b.young, b.poisson, dt)
-        accumulate(fx, c.sphere, f.T)
-        accumulate(tq, c.sphere, t.T)
+        self._wall_group.step(xs, vs, w, b.radius, b.mass, b.young, b.poisson, dt, fx, tq)
 
     # ---------------------------------------------------------- state and forces
 
@@ -409,7 +403,8 @@ class CohesionCallback:
         nf = len(self._ids) - n
         if self._bulk is not None or not self._contiguous:
             flat = self._bulk(self._ids) if self._bulk is not None else self._one_by_one()
-            a = np.fromiter(flat, float, 13 * (n + nf)).reshape(n + nf, 13)
+            # array.array unpacks a list of floats in C: 2/3 of np.fromiter's time
+            a = np.frombuffer(array.array("d", flat), float).reshape(n + nf, 13)
             x = np.ascontiguousarray(a[:n, 0:3])
             v = np.ascontiguousarray(a[:n, 3:6])
             w = np.ascontiguousarray(a[:n, 6:9])

@@ -13,6 +13,8 @@ pass each over flat contiguous arrays:
 * :func:`contact_forces`: Hertz + damping + shear history (looked up and updated by
   key), cohesion, the Coulomb cap, torques, and per wall the reaction, the radial force
   and the contact count;
+* :func:`group_forces`: the two in one call, the forces added to the spheres' (the
+  callback's step of its walls);
 * :func:`pairwise_sum`: numpy's summation order of a 1-D ``sum``.
 
 Each kernel repeats the numpy code's floating-point operations in the same order,
@@ -546,6 +548,75 @@ def contact_forces(
             shear = shear[order]
             break
     return f, tq, key, shear, radial, count, react, radial_sum
+
+
+@compiled
+def group_forces(
+    x: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    radius: np.ndarray,
+    mass: np.ndarray,
+    young: np.ndarray,
+    poisson: np.ndarray,
+    s: np.ndarray,
+    t: np.ndarray,
+    wall: np.ndarray,
+    geom: np.ndarray,
+    offsets: np.ndarray,
+    wall_velocity: np.ndarray,
+    feature_ok: np.ndarray,
+    surface: np.ndarray,
+    n_surfaces: int,
+    face_margin: float,
+    hist_key: np.ndarray,
+    hist_shear: np.ndarray,
+    material: np.ndarray,
+    law: int,
+    cap: int,
+    clip: bool,
+    dt: float,
+    fx: np.ndarray,
+    tq: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One step of a group of walls: :func:`find_contacts`, :func:`contact_forces`, and the
+    forces and torques added to ``fx`` and ``tq`` (n, 3) per sphere.
+
+    The arguments of the two kernels (``w`` (n, 3) the spheres' spins, ``wall_velocity``
+    (walls, 3)); each sphere's contacts are summed first, in contact order, then added
+    (``np.bincount`` and ``+=``: the numbers of ``MeshGroup.contacts`` + ``forces`` +
+    ``bodies.accumulate``). Returns the new history keys and shears and per wall the
+    contact count, the reaction and the radial force.
+    """
+    n_walls = offsets.shape[0]
+    sphere, triangle, point, normal, overlap, rows = find_contacts(
+        x, radius, s, t, wall, geom, offsets, feature_ok, surface, n_surfaces, face_margin
+    )
+    k = sphere.shape[0]
+    if k == 0:
+        return (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(n_walls, np.int64),
+                np.zeros((n_walls, 3)), np.zeros(n_walls))  # fmt: skip
+    wall_of = np.empty(k, np.int64)
+    spin = np.empty((k, 3))
+    for c in range(k):
+        wall_of[c] = wall[rows[c]]
+        for d in range(3):
+            spin[c, d] = w[sphere[c], d]
+    f, torque, key, shear, _, count, react, radial = contact_forces(
+        sphere, triangle, normal, overlap, point, wall_of, v, spin, wall_velocity, radius,
+        mass, young, poisson, surface, n_surfaces, hist_key, hist_shear, material, law, cap,
+        clip, dt, n_walls,
+    )  # fmt: skip
+    n = fx.shape[0]
+    for out, add in ((fx, f), (tq, torque)):
+        acc = np.zeros((n, 3))
+        for c in range(k):
+            for d in range(3):
+                acc[sphere[c], d] += add[c, d]
+        for i in range(n):
+            for d in range(3):
+                out[i, d] += acc[i, d]
+    return key, shear, count, react, radial
 
 
 @compiled

@@ -21,6 +21,7 @@ import numpy as np
 
 from comparison import laws
 from comparison.yade import wall_kernels as wk
+from comparison.yade.bodies import accumulate
 from comparison.yade.mesh import FACE_MARGIN, Contacts, Topology, closest_points, find_contacts
 
 #: The implementations of the per-step work (``MeshWall.method``, ``MeshGroup.method``).
@@ -523,6 +524,48 @@ class MeshGroup:
                 w.force = np.array([react[0][k], react[1][k], react[2][k]])
                 w.radial_force = float(radial[k])
         return f, tq
+
+    def step(
+        self,
+        x: np.ndarray,
+        v: np.ndarray,
+        omega: np.ndarray,
+        radius: np.ndarray,
+        mass: np.ndarray,
+        young: np.ndarray,
+        poisson: np.ndarray,
+        dt: float,
+        fx: np.ndarray,
+        tq: np.ndarray,
+    ) -> None:
+        """:meth:`contacts` and :meth:`forces` of spheres at ``x`` (n, 3), the forces and
+        torques added to ``fx`` and ``tq`` (n, 3) per sphere; ``omega`` (n, 3) every
+        sphere's spin. With the kernels one compiled call
+        (:func:`.wall_kernels.group_forces`), the same numbers."""
+        if self.method != "kernels":
+            c = self.contacts(x, radius)
+            f, t = self.forces(c, v, omega[c.sphere], radius, mass, young, poisson, dt)
+            if c.sphere.size:
+                accumulate(fx, c.sphere, f.T)
+                accumulate(tq, c.sphere, t.T)
+            return
+        x, radius = _f64(x), _f64(radius)
+        s, t, wall, geom = self._candidates(x, radius)
+        for k, w in enumerate(self.walls):
+            self._offsets[k] = w.offset
+            self._velocities[k] = w.velocity
+        material, law, cap, clip = self._kernel_material.get(self.walls[0].material)
+        self._hist_key, self._hist_shear, count, react, radial = wk.group_forces(
+            x, _f64(v), _f64(omega), radius, _f64(mass), _f64(young), _f64(poisson), s, t,
+            wall, geom, self._offsets, self._velocities, self._feature_ok, self._surface,
+            self.n_surfaces, FACE_MARGIN, self._hist_key, self._hist_shear, material, law,
+            cap, clip, float(dt), fx, tq,
+        )  # fmt: skip
+        for k, w in enumerate(self.walls):
+            if self.active[k]:
+                w.n_contacts = int(count[k])
+                w.force = react[k]
+                w.radial_force = float(radial[k])
 
     def _kernel_forces(
         self,
