@@ -20,22 +20,47 @@ SUDO    = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # are left out: 185 packages instead of 366 (ParaView, GDAL, ffmpeg's codecs, avahi-daemon,
 # ModemManager...), none of which a run or a test uses.
 APT_PACKAGES ?= yade liggghts python3-venv python3-numba
+# What the virtualenv itself needs from apt: installed first, the rest while pip runs.
+APT_FIRST ?= python3-venv
+APT_LOG   ?= .apt-install.log
 
 .PHONY: install install-dev system-packages venv demo test lint docs clean
 
-install: system-packages venv
+# The Debian packages and the virtualenv side by side: the simulators (the long apt part,
+# ~1 min on a fresh machine) install in the background while pip fills the virtualenv
+# (~40 s); their output goes to $(APT_LOG), shown if they fail.
+install:
+	@missing="$$($(MISSING) $(APT_PACKAGES))"; \
+	if [ -z "$$missing" ]; then \
+	  echo "Debian packages installed: $(APT_PACKAGES)"; \
+	  exec $(MAKE) --no-print-directory $(VENV)/.installed; \
+	fi; \
+	echo "installing:" $$missing; \
+	$(SUDO) apt-get update -qq || exit 1; \
+	first="$$($(MISSING) $(APT_FIRST))"; \
+	if [ -n "$$first" ]; then $(APT_INSTALL) $$first || exit 1; fi; \
+	rest="$$($(MISSING) $(APT_PACKAGES))"; \
+	echo "apt-get install $$rest in the background (log: $(APT_LOG))"; \
+	$(APT_INSTALL) $$rest < /dev/null > $(APT_LOG) 2>&1 & apt=$$!; \
+	$(MAKE) --no-print-directory $(VENV)/.installed; venv=$$?; \
+	wait $$apt; status=$$?; \
+	if [ $$status -ne 0 ]; then cat $(APT_LOG); echo "apt-get install $$rest failed"; exit $$status; fi; \
+	echo "installed: $$rest"; rm -f $(APT_LOG); exit $$venv
+
+# the packages of the list that dpkg does not have installed
+MISSING     = sh -c 'for p; do dpkg-query -W -f="\$${Status}" $$p 2>/dev/null | grep -q "ok installed" || echo $$p; done' -
+APT_INSTALL = $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends
+
 install-dev: install $(VENV)/.installed-dev
 
+# the Debian packages alone (one apt-get install)
 system-packages:
-	@missing="$$(for p in $(APT_PACKAGES); do \
-	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; \
-	done)"; \
+	@missing="$$($(MISSING) $(APT_PACKAGES))"; \
 	if [ -z "$$missing" ]; then \
 	  echo "Debian packages installed: $(APT_PACKAGES)"; \
 	else \
 	  echo "installing:" $$missing; \
-	  $(SUDO) apt-get update -qq && \
-	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
+	  $(SUDO) apt-get update -qq && $(APT_INSTALL) $$missing; \
 	fi
 
 $(VENV)/.installed: pyproject.toml
