@@ -40,12 +40,12 @@ install:
 	first="$$($(MISSING) $(APT_FIRST))"; \
 	if [ -n "$$first" ]; then $(APT_INSTALL) $$first || exit 1; fi; \
 	rest="$$($(MISSING) $(APT_PACKAGES))"; \
-	echo "apt-get install $$rest in the background (log: $(APT_LOG))"; \
+	echo "apt-get install" $$rest "in the background (log: $(APT_LOG))"; \
 	$(APT_INSTALL) $$rest < /dev/null > $(APT_LOG) 2>&1 & apt=$$!; \
 	$(MAKE) --no-print-directory $(VENV)/.installed; venv=$$?; \
 	wait $$apt; status=$$?; \
-	if [ $$status -ne 0 ]; then cat $(APT_LOG); echo "apt-get install $$rest failed"; exit $$status; fi; \
-	echo "installed: $$rest"; rm -f $(APT_LOG); exit $$venv
+	if [ $$status -ne 0 ]; then cat $(APT_LOG); echo "apt-get install" $$rest "failed"; exit $$status; fi; \
+	echo "installed:" $$rest; rm -f $(APT_LOG); exit $$venv
 
 # the packages of the list that dpkg does not have installed
 MISSING     = sh -c 'for p; do dpkg-query -W -f="\$${Status}" $$p 2>/dev/null | grep -q "ok installed" || echo $$p; done' -
