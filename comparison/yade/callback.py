@@ -35,6 +35,13 @@ from comparison.yade.pairs import VerletPairs, law_constants
 
 #: The multiplier of a pair key: id_i * ID_KEY + id_j (body ids below 2**31).
 ID_KEY = 1 << 31
+#: With :meth:`CohesionCallback.predict_states`: the calls between two reads of the
+#: spheres' state that check the prediction (bit for bit).
+PREDICTION_CHECK = 1000
+
+
+class StateMismatch(RuntimeError):
+    """The spheres' state YADE holds is not the one the callback predicted."""
 
 
 @contextmanager
@@ -191,6 +198,17 @@ class CohesionCallback:
         self._facet_states = [O.bodies[int(f)].state for f in self.facets.ids]
         #: the bodies of the bulk read: the spheres, then the facets
         self._ids = self._sphere_id_list + [int(f) for f in self.facets.ids]
+        #: :meth:`predict_states`: on, the next call's (x, v, ω) if known, the check period,
+        #: the calls that read no sphere, NewtonIntegrator's gravity, the spheres' mass
+        #: (n, 1), inertia (n, 3) and whether each is dynamic
+        self._predicting = False
+        self._predicted: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._check_every = PREDICTION_CHECK
+        self.predicted_calls = 0
+        self._gravity = np.zeros(3)
+        self._mass = np.ones((self.n, 1))
+        self._inertia = np.ones((self.n, 3))
+        self._dynamic = np.ones(self.n, dtype=np.bool_)
         #: the facets' centres, velocities and spins (F, 3) at the last :meth:`state`
         self.facet_x = self.facet_v = self.facet_w = np.zeros((self.facets.ids.size, 3))
         #: kept for the frozen-state tool (the velocities are always read from the bodies)
@@ -286,7 +304,7 @@ class CohesionCallback:
     def __call__(self) -> None:
         """After the InteractionLoop: the pairs, the facets, the mesh walls; apply."""
         t0 = time.perf_counter()
-        x, v, w = self.state()
+        x, v, w = self._step_state()
         n = self.n
         fx = np.zeros((n, 3))  # one row per sphere
         tq = np.zeros((n, 3))
@@ -318,8 +336,110 @@ class CohesionCallback:
         if self.mesh_walls:
             self._mesh_wall_forces(x, v, w, fx, tq)
         self.apply(fx, tq, ff, ft)
+        if self._predicting:
+            self._predicted = self._advance(x, v, w, fx, tq)
         self.calls += 1
         self.seconds += time.perf_counter() - t0
+
+    # ---------------------------------------------------------- predicted states
+
+    def predict_states(self, check_every: int = PREDICTION_CHECK) -> None:
+        """From now on compute each step's sphere states instead of reading them.
+
+        After applying its forces the callback advances the spheres as YADE 2023.02a's
+        NewtonIntegrator (damping 0) then does: v += dt (F/m + g) and ω += dt T/I per
+        component, x += v dt (a sphere that is not dynamic keeps v and ω) — the same
+        floating-point operations, so the next call's state is YADE's bit for bit as long
+        as the callback's forces are the only ones on the spheres and nothing else
+        changes a state; the call then reads only the facets. Every ``check_every``
+        calls it reads the spheres all the same and raises :class:`StateMismatch` if one
+        bit differs. After changing a sphere's state (or ``dynamic``) from Python, call
+        :meth:`invalidate`. For a scene whose engines are set: NewtonIntegrator without
+        damping, no periodic cell, no blocked DOF, no clump (else ValueError).
+        """
+        omega = self.omega
+        newton = [e for e in omega.engines if type(e).__name__ == "NewtonIntegrator"]
+        problems = []
+        if len(newton) != 1:
+            problems.append(f"{len(newton)} NewtonIntegrators")
+        elif newton[0].damping != 0.0:
+            problems.append(f"NewtonIntegrator damping {newton[0].damping}")
+        if omega.periodic:
+            problems.append("a periodic cell")
+        for i in self._sphere_id_list:
+            b = omega.bodies[i]
+            if b.state.blockedDOFs or b.isClump or b.isClumpMember:
+                problems.append(f"body {i} has blocked DOFs or is in a clump")
+                break
+        if problems:
+            raise ValueError("cannot predict the sphere states: " + ", ".join(problems))
+        g = newton[0].gravity
+        self._gravity = np.array([g[0], g[1], g[2]], dtype=float)
+        states = [omega.bodies[i].state for i in self._sphere_id_list]
+        self._mass = np.array([st.mass for st in states], dtype=float).reshape(-1, 1)
+        self._inertia = np.array([[st.inertia[0], st.inertia[1], st.inertia[2]]
+                                  for st in states], dtype=float).reshape(-1, 3)  # fmt: skip
+        self._check_every = max(1, int(check_every))
+        self._predicting = True
+        self.invalidate()
+
+    def invalidate(self) -> None:
+        """Read the spheres' state at the next call (a script changed one, or ``dynamic``)."""
+        self._predicted = None
+        if self._predicting:
+            bodies = self.omega.bodies
+            self._dynamic = np.array([bodies[i].dynamic for i in self._sphere_id_list],
+                                     dtype=np.bool_)  # fmt: skip
+
+    def _advance(
+        self, x: np.ndarray, v: np.ndarray, w: np.ndarray, fx: np.ndarray, tq: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The spheres' x(n+1), v(n+1/2), ω(n+1/2) after YADE's NewtonIntegrator."""
+        dt = self.omega.dt
+        nv = v + dt * (fx / self._mass + self._gravity)
+        nw = w + dt * (tq / self._inertia)
+        if not self._dynamic.all():
+            nv[~self._dynamic] = v[~self._dynamic]
+            nw[~self._dynamic] = w[~self._dynamic]
+        return x + nv * dt, nv, nw
+
+    def _step_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This call's sphere states: the prediction, or read (and checked against it)."""
+        pred, self._predicted = self._predicted, None
+        if pred is not None and self.calls % self._check_every:
+            if self.facets.ids.size:
+                self._read_facets()
+            self.predicted_calls += 1
+            return pred
+        x, v, w = self.state()
+        if pred is not None:
+            for name, want, got in zip("xvw", pred, (x, v, w), strict=True):
+                if not np.array_equal(want, got):
+                    worst = int(np.argmax(np.abs(want - got).max(axis=1)))
+                    raise StateMismatch(
+                        f"step {self.omega.iter}: sphere body {self._sphere_id_list[worst]}'s "
+                        f"{ {'x': 'position', 'v': 'velocity', 'w': 'spin'}[name]} is "
+                        f"{got[worst].tolist()} in YADE, the callback predicted "
+                        f"{want[worst].tolist()}: something besides the callback moved the "
+                        "spheres or added forces to them (after changing a state from Python "
+                        "call invalidate())"
+                    )
+        return x, v, w
+
+    def _read_facets(self) -> None:
+        """The facets' centres, velocities and spins into :attr:`facet_x` etc."""
+        t0 = time.perf_counter()
+        nf = self.facets.ids.size
+        if self._bulk is not None:
+            a = np.frombuffer(array.array("d", self._bulk(self._ids[self.n:])), float)
+            a = a.reshape(nf, 13)
+        else:
+            a = np.asarray([(*st.pos, *st.vel, *st.angVel) for st in self._facet_states],
+                           dtype=float).reshape(nf, 9)  # fmt: skip
+        self.facet_x = np.ascontiguousarray(a[:, 0:3])
+        self.facet_v = np.ascontiguousarray(a[:, 3:6])
+        self.facet_w = np.ascontiguousarray(a[:, 6:9])
+        self.split["read"] += time.perf_counter() - t0
 
     # ---------------------------------------------------------- walls
 
@@ -339,6 +459,7 @@ class CohesionCallback:
         """
         if self.facets.ids.size:
             raise ValueError("refresh() works without the callback's facets only")
+        self._predicting, self._predicted = False, None  # other spheres: predict_states again
         omega = self.omega
         old = self.history
         self.bodies = bodies = Bodies.from_scene(
@@ -531,6 +652,7 @@ class CohesionCallback:
                 **self.split,
                 "compute": self.seconds - sum(self.split.values()),
             },
+            "predicted_calls": self.predicted_calls,
             "verlet_rebuilds": self.pairs.rebuilds,
             "skin": self.skin,
             "facet_contacts_last": self.facets.touching,

@@ -383,6 +383,8 @@ class Scene:
             b.state.pos = (hi[0] + 1.0 + spacing * self.parked, 0.0, lo[2] - 1.0)
             self.parked += 1
             act[i] = False
+        if out.any() and self.callback is not None:
+            self.callback.invalidate()  # states changed here: read them at the next step
 
     def kinetic_energies(self) -> tuple[float, float]:
         """Translational and rotational kinetic energy of the active spheres [J] at the

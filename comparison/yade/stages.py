@@ -86,8 +86,16 @@ class CompactionRun(Scene):
         self.strength_done: dict[str, Any] | None = None
 
     def build(self) -> None:
-        """The scene, and the VTK exporter with ``--vtk``."""
+        """The scene, and the VTK exporter with ``--vtk``.
+
+        The callback predicts the spheres' states from its own forces
+        (:meth:`~comparison.yade.callback.CohesionCallback.predict_states`: YADE's
+        NewtonIntegrator bit for bit, checked every thousand steps): nothing but the
+        callback moves a sphere here, and a call then reads no sphere from YADE.
+        """
         super().build()
+        if self.callback is not None:
+            self.callback.predict_states()
         #: meshes taken out of the scene so far (process stages' removals)
         self.removed: set[str] = set()
         if self.opts.vtk:

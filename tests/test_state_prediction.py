@@ -1,0 +1,132 @@
+"""The callback's predicted sphere states (``CohesionCallback.predict_states``) inside YADE.
+
+A heap of 40 cohesive spheres falling onto a facet floor and against each other under
+gravity (sphere–sphere and sphere–facet contacts, sliding and sticking, the floor's
+contacts computed by the callback's facet pass), stepped once reading every state from
+YADE and once predicting them (checked every 7 calls): every sphere's position,
+velocity and spin agree bit for bit at every step. A velocity changed from Python
+without ``invalidate()`` is caught at the next check (``StateMismatch``); with it the run
+goes on. A scene the prediction cannot follow (blocked DOFs, numerical damping) is
+refused.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from comparison.simulators import run_yade
+
+PROBE = r"""
+import json, sys
+import numpy as np
+from yade import O, utils, Vector3
+from comparison.yade import engines as yc
+from comparison.yade.callback import StateMismatch
+from comparison.yade.model import ContactModel
+
+doc = json.load(open(sys.argv[1]))
+model = ContactModel("sjkr2", 2.0e6, 0.4, 0.3, friction_cap="hertz_minus_cohesion")
+pmat = O.materials.append(yc.frict_mat(model, 5e7, 0.25, 2500.0, wall=False))
+wmat = O.materials.append(yc.frict_mat(model, 2e8, 0.25, 7800.0, wall=True))
+rng = np.random.default_rng(4)
+R = 1.0e-3
+ids = []
+for k in range(40):
+    # pressed together and onto the floor: overlaps of 1-5 % of a radius
+    x, y, z = (k % 4) * 1.95 * R, ((k // 4) % 3) * 1.95 * R, R * (0.96 + 1.95 * (k // 12))
+    b = utils.sphere((x + 1e-5 * rng.random(), y, z), R * (0.97 + 0.03 * rng.random()),
+                     material=pmat)
+    b.state.vel = Vector3(*(0.05 * rng.normal(size=3)))
+    b.state.angVel = Vector3(*(20.0 * rng.normal(size=3)))
+    ids.append(O.bodies.append(b))
+floor = [O.bodies.append(utils.facet(t, fixed=True, material=wmat)) for t in (
+    [(-0.01, -0.01, 0.0), (0.02, -0.01, 0.0), (-0.01, 0.02, 0.0)],
+    [(0.02, -0.01, 0.0), (0.02, 0.02, 0.0), (-0.01, 0.02, 0.0)])]
+radii = [O.bodies[i].shape.radius for i in ids]
+engines, cb = yc.install(model, radii, facet_ids=floor, gravity=(0.0, 0.0, -9.81))
+O.engines = engines
+O.dt = 2e-7
+if doc["blocked"]:
+    O.bodies[3].state.blockedDOFs = "z"
+if doc["damping"]:
+    [e for e in O.engines if type(e).__name__ == "NewtonIntegrator"][0].damping = 0.2
+out = {"states": [], "error": None}
+try:
+    if doc["predict"]:
+        cb.predict_states(check_every=7)
+    for step in range(doc["steps"]):
+        if step == doc["kick_at"]:
+            O.bodies[5].state.vel = O.bodies[5].state.vel + Vector3(0.0, 0.0, 0.01)
+            if doc["invalidate"]:
+                cb.invalidate()
+        O.step()
+        seen = out.setdefault("seen", [0, 0, 0])
+        seen[:] = [max(seen[0], cb.touching), max(seen[1], cb.facets.touching),
+                   max(seen[2], cb.sliding)]
+        out["states"].append([[*O.bodies[i].state.pos, *O.bodies[i].state.vel,
+                               *O.bodies[i].state.angVel] for i in ids])
+except ValueError as err:
+    out["error"] = ["ValueError", str(err), O.iter]
+except RuntimeError as err:  # raised inside the PyRunner: YADE re-raises its traceback
+    name = StateMismatch.__name__ if StateMismatch.__name__ in str(err) else "RuntimeError"
+    out["error"] = [name, str(err), O.iter]
+out["stats"] = cb.stats()
+print("PROBE_JSON " + json.dumps(out))
+"""
+
+
+def _probe(tmp_path: Path, name: str, *, predict: bool, steps: int = 300, kick_at: int = -1,
+           invalidate: bool = False, blocked: bool = False, damping: bool = False) -> dict:
+    work = tmp_path / name
+    work.mkdir()
+    doc = {"predict": predict, "steps": steps, "kick_at": kick_at, "invalidate": invalidate,
+           "blocked": blocked, "damping": damping}
+    (work / "doc.json").write_text(json.dumps(doc))
+    (work / "probe.py").write_text(PROBE)
+    log = work / "yade.log"
+    outcome = run_yade(work / "probe.py", [str(work / "doc.json")], work, log=log, timeout=600)
+    text = log.read_text(errors="replace")
+    assert outcome.returncode == 0, text[-3000:]
+    line = next(ln for ln in text.splitlines() if ln.startswith("PROBE_JSON "))
+    return json.loads(line.split(" ", 1)[1])
+
+
+@pytest.mark.yade
+def test_predicted_states_are_yades_bit_for_bit(tmp_path):
+    read = _probe(tmp_path, "read", predict=False)
+    predicted = _probe(tmp_path, "predicted", predict=True)
+    assert read["error"] is None and predicted["error"] is None
+    stats = predicted["stats"]
+    assert read["stats"]["predicted_calls"] == 0
+    # every call but the first and each 7th read nothing of the spheres
+    assert stats["predicted_calls"] == 300 - 1 - 299 // 7
+    # the heap is busy: contacts between spheres and with the floor, some sliding
+    contacts, on_floor, sliding = predicted["seen"]
+    assert contacts > 40 and on_floor >= 12 and sliding > 0
+    assert predicted["states"] == read["states"]  # floats through JSON: every bit
+    assert predicted["states"][0] != predicted["states"][-1]
+
+
+@pytest.mark.yade
+def test_a_state_changed_behind_the_callbacks_back_is_caught(tmp_path):
+    caught = _probe(tmp_path, "kick", predict=True, steps=60, kick_at=10)
+    name, message, at = caught["error"]
+    assert name == "StateMismatch"
+    assert at == 14  # the first check after the kick: the 14th call (calls 0, 7, 14, ...)
+    assert "sphere body 5's position" in message and "invalidate()" in message
+    told = _probe(tmp_path, "told", predict=True, steps=60, kick_at=10, invalidate=True)
+    unpredicted = _probe(tmp_path, "kick-read", predict=False, steps=60, kick_at=10)
+    assert told["error"] is None
+    assert told["states"] == unpredicted["states"]
+
+
+@pytest.mark.yade
+@pytest.mark.parametrize("what", ["blocked", "damping"])
+def test_a_scene_the_prediction_cannot_follow_is_refused(tmp_path, what):
+    out = _probe(tmp_path, what, predict=True, steps=3, **{what: True})
+    name, message, _ = out["error"]
+    assert name == "ValueError" and "cannot predict the sphere states" in message
+    assert ("blocked DOFs" if what == "blocked" else "damping 0.2") in message
