@@ -20,6 +20,9 @@ LAWS = ("sjkr", "sjkr2", "sjkr2_paper", "linear")
 #: The mesh-wall variant with the walls' numpy code (the others: the numba kernels).
 NUMPY_WALLS = "none + mesh walls, numpy walls"
 CAPS = ("hertz", "hertz_minus_cohesion")
+#: The variant whose callback predicts the sphere states (as a compaction job's does:
+#: ``CohesionCallback.predict_states``); the others read them every step.
+PREDICTED = "sjkr2 / hertz_minus_cohesion, predicted states"
 
 
 def _measure(r: dict, cb: object, steps: int, warmup: int) -> None:
@@ -167,6 +170,7 @@ def inner_compacted(inp: Path, out: Path) -> None:
     variants["sjkr2 / hertz_minus_cohesion, YADE facets"] = (
         model("sjkr2", "hertz_minus_cohesion"), "stl",
     )  # fmt: skip
+    variants[PREDICTED] = (model("sjkr2", "hertz_minus_cohesion"), "mesh")
     steps, warmup, reps = int(cfg["steps"]), int(cfg["warmup"]), int(cfg["reps"])
     only = cfg.get("variants") or []
     names = [n for n in variants if not only or any(n.startswith(o) for o in only)]
@@ -187,6 +191,8 @@ def inner_compacted(inp: Path, out: Path) -> None:
                     group = job.callback._wall_group
                     job.callback._wall_group = MeshGroup(group.walls, method="numpy")
                 yc.set_friction_angles(job.model, pmats, wmats)
+                if name == PREDICTED:
+                    job.callback.predict_states()
                 if chosen is None:  # the floor: YADE's walls only, the per-body calls
                     _floor(job)
                 _measure(results[name], job.callback, steps, warmup)
@@ -285,6 +291,7 @@ def inner(inp: Path, out: Path) -> None:
     for law in LAWS:  # YADE-native: incremental history, clipped normal force
         for cap in CAPS:
             variants[f"{law} / {cap}, native"] = ContactModel(law, k, mu, e, friction_cap=cap)
+    variants[PREDICTED] = variants["sjkr2 / hertz_minus_cohesion"]
     __main__._bench_noop = lambda: None
     results: dict[str, dict] = {name: {"ms": [], "cpu_ms": []} for name in variants}
     names = list(variants)
@@ -321,6 +328,8 @@ def inner(inp: Path, out: Path) -> None:
                         O.interactions.erase(inter.id1, inter.id2)
             O.engines = engines
             yc.set_friction_angles(model, particle_mats(), wall_mats())
+            if name == PREDICTED:
+                cb.predict_states()
             _measure(results[name], cb, steps, warmup)
             if name == "plain":
                 n = len(radius)
