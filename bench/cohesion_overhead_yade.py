@@ -119,6 +119,7 @@ def inner_compacted(inp: Path, out: Path) -> None:
     from yade import O
 
     import comparison
+    from comparison.inputs.process import speed_along
     from comparison.yade import engines as yc
     from comparison.yade.model import ContactModel
     from comparison.yade.options import parse_options
@@ -135,15 +136,20 @@ def inner_compacted(inp: Path, out: Path) -> None:
     job.build()
     default_model = job.model
     mu, e, k = cfg["friction"], cfg["restitution"], cfg["cohesion_energy_density"]
-    # compact once with the job's own model, keeping the state at each gap
-    job.punch.velocity = -float(cfg["punch_speed"])
+    # compact once with the job's own model, keeping the state at each gap (the punch's
+    # engine moves along its motion's axis, (0, 0, -1) for a compaction)
+    down = (0.0, 0.0, -float(cfg["punch_speed"]))
+    job.punch.velocity = speed_along(down, job.motion_axes["upper_punch"])
     states = {}
     for gap in sorted(cfg["gaps"], reverse=True):
         # cached per job (its id is the content hash of everything the bed depends on)
         path = Path(cfg["cache"]) / f"gap-{Path(cfg['jobdir']).name}-{gap * 1e3:.1f}mm.yade.gz"
         if not path.exists():
+            start = job.punch_z()
             while job.punch_z() > gap:
                 O.step()
+                if job.punch_z() > start:
+                    raise RuntimeError("the punch moves up: it would never reach the gap")
             O.save(str(path))
         states[gap] = path
     plain = ContactModel("none", 0.0, mu, e)
