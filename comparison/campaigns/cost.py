@@ -42,19 +42,20 @@ from comparison.jobs import Job
 #: Debian 12, YADE 2023.02a, LIGGGHTS 3.8.0, one thread per job, two jobs at a time) as
 #: the median over the finished jobs of `make demo` from a fresh clone (configs/demo.yaml:
 #: setup 17, MP, 556 particles, seeds 1-2, a shared LIGGGHTS-settled bed; 2 jobs per
-#: (simulator, law), 6 per simulator; YADE's compiled contact pass; 2026-12-24).
+#: (simulator, law), 6 per simulator; YADE's compiled contact pass with predicted states;
+#: 2026-12-25, commit c40a190).
 #: Re-measure: run a few jobs (`cohesion-study run configs/demo.yaml --out DIR --jobs 2`),
 #: then `cohesion-study plan configs/demo.yaml --cost --calibrate DIR` prints the
 #: calibrated rates and how many jobs each came from; copy them here.
 DEFAULT_RATES: dict[tuple[str, str | None], float] = {
-    ("liggghts", None): 3.70e-7,
-    ("liggghts", "linear"): 3.22e-7,
-    ("liggghts", "sjkr"): 3.69e-7,
-    ("liggghts", "sjkr2"): 4.07e-7,
-    ("yade", None): 2.35e-6,
-    ("yade", "linear"): 2.22e-6,
-    ("yade", "sjkr"): 2.35e-6,
-    ("yade", "sjkr2"): 2.38e-6,
+    ("liggghts", None): 4.34e-7,
+    ("liggghts", "linear"): 4.19e-7,
+    ("liggghts", "sjkr"): 4.32e-7,
+    ("liggghts", "sjkr2"): 4.72e-7,
+    ("yade", None): 2.19e-6,
+    ("yade", "linear"): 2.11e-6,
+    ("yade", "sjkr"): 2.43e-6,
+    ("yade", "sjkr2"): 2.16e-6,
 }
 #: Where the default rates come from (printed beside them).
 DEFAULT_SOURCE = "defaults (comparison/campaigns/cost.py)"
