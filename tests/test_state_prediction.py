@@ -1,8 +1,9 @@
 """The callback's predicted sphere states (``CohesionCallback.predict_states``) inside YADE.
 
-A heap of 40 cohesive spheres falling onto a facet floor and against each other under
-gravity (sphere–sphere and sphere–facet contacts, sliding and sticking, the floor's
-contacts computed by the callback's facet pass), stepped once reading every state from
+A heap of 40 cohesive spheres pressed onto a rising facet floor and against each other
+under gravity (sphere–sphere and sphere–facet contacts, sliding and sticking, the floor's
+contacts computed by the callback's facet pass from the facets' states, which it still
+reads every call), stepped once reading every state from
 YADE and once predicting them (checked every 7 calls): every sphere's position,
 velocity and spin agree bit for bit at every step. A velocity changed from Python
 without ``invalidate()`` is caught at the next check (``StateMismatch``); with it the run
@@ -45,6 +46,8 @@ for k in range(40):
 floor = [O.bodies.append(utils.facet(t, fixed=True, material=wmat)) for t in (
     [(-0.01, -0.01, 0.0), (0.02, -0.01, 0.0), (-0.01, 0.02, 0.0)],
     [(0.02, -0.01, 0.0), (0.02, 0.02, 0.0), (-0.01, 0.02, 0.0)])]
+for f in floor:  # the floor rises: the facets' states are read at every call
+    O.bodies[f].state.vel = Vector3(0.0, 0.0, 0.05)
 radii = [O.bodies[i].shape.radius for i in ids]
 engines, cb = yc.install(model, radii, facet_ids=floor, gravity=(0.0, 0.0, -9.81))
 O.engines = engines

@@ -436,10 +436,14 @@ class CohesionCallback:
         else:
             a = np.asarray([(*st.pos, *st.vel, *st.angVel) for st in self._facet_states],
                            dtype=float).reshape(nf, 9)  # fmt: skip
-        self.facet_x = np.ascontiguousarray(a[:, 0:3])
-        self.facet_v = np.ascontiguousarray(a[:, 3:6])
-        self.facet_w = np.ascontiguousarray(a[:, 6:9])
+        self._keep_facets(a)
         self.split["read"] += time.perf_counter() - t0
+
+    def _keep_facets(self, rows: np.ndarray) -> None:
+        """:attr:`facet_x`, :attr:`facet_v`, :attr:`facet_w` from rows (x, v, ω, ...)."""
+        self.facet_x = np.ascontiguousarray(rows[:, 0:3])
+        self.facet_v = np.ascontiguousarray(rows[:, 3:6])
+        self.facet_w = np.ascontiguousarray(rows[:, 6:9])
 
     # ---------------------------------------------------------- walls
 
@@ -530,9 +534,7 @@ class CohesionCallback:
             v = np.ascontiguousarray(a[:n, 3:6])
             w = np.ascontiguousarray(a[:n, 6:9])
             if nf:
-                self.facet_x = np.ascontiguousarray(a[n:, 0:3])
-                self.facet_v = np.ascontiguousarray(a[n:, 3:6])
-                self.facet_w = np.ascontiguousarray(a[n:, 6:9])
+                self._keep_facets(a[n:])
         else:
             cad = self._coords
             x = np.empty((n, 3))
@@ -552,10 +554,7 @@ class CohesionCallback:
                 for st in self._facet_states:
                     p, u, r = st.pos, st.vel, st.angVel
                     fvals.extend((p[0], p[1], p[2], u[0], u[1], u[2], r[0], r[1], r[2]))
-                fa = np.asarray(fvals, dtype=float).reshape(nf, 9)
-                self.facet_x = np.ascontiguousarray(fa[:, 0:3])
-                self.facet_v = np.ascontiguousarray(fa[:, 3:6])
-                self.facet_w = np.ascontiguousarray(fa[:, 6:9])
+                self._keep_facets(np.asarray(fvals, dtype=float).reshape(nf, 9))
         self.split["read"] += time.perf_counter() - t0
         return x, v, w
 

@@ -561,6 +561,10 @@ class MeshGroup:
             self.n_surfaces, FACE_MARGIN, self._hist_key, self._hist_shear, material, law,
             cap, clip, float(dt), fx, tq,
         )  # fmt: skip
+        self._publish(count, react, radial)
+
+    def _publish(self, count: np.ndarray, react: np.ndarray, radial: np.ndarray) -> None:
+        """Each active wall's contact count, reaction and radial force (rows per wall)."""
         for k, w in enumerate(self.walls):
             if self.active[k]:
                 w.n_contacts = int(count[k])
@@ -593,11 +597,7 @@ class MeshGroup:
                 omega, velocities, radius, mass, young, poisson, self._surface,
                 self.n_surfaces, self._hist_key, self._hist_shear, dt, n,
             )  # fmt: skip
-        for k, w in enumerate(self.walls):
-            if self.active[k]:
-                w.n_contacts = int(count[k])
-                w.force = react[k]
-                w.radial_force = float(radial[k])
+        self._publish(count, react, radial)
         return f, tq
 
 
