@@ -92,7 +92,7 @@ lint: install-dev
 TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 
 test: install-dev lint
-	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 docs: install-dev
 	$(VENV)/bin/sphinx-build -W --keep-going -n -q -b html docs build/docs

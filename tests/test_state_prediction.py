@@ -28,66 +28,68 @@ from comparison.yade import engines as yc
 from comparison.yade.callback import StateMismatch
 from comparison.yade.model import ContactModel
 
-doc = json.load(open(sys.argv[1]))
-model = ContactModel("sjkr2", 2.0e6, 0.4, 0.3, friction_cap="hertz_minus_cohesion")
-pmat = O.materials.append(yc.frict_mat(model, 5e7, 0.25, 2500.0, wall=False))
-wmat = O.materials.append(yc.frict_mat(model, 2e8, 0.25, 7800.0, wall=True))
-rng = np.random.default_rng(4)
-R = 1.0e-3
-ids = []
-for k in range(40):
-    # pressed together and onto the floor: overlaps of 1-5 % of a radius
-    x, y, z = (k % 4) * 1.95 * R, ((k // 4) % 3) * 1.95 * R, R * (0.96 + 1.95 * (k // 12))
-    b = utils.sphere((x + 1e-5 * rng.random(), y, z), R * (0.97 + 0.03 * rng.random()),
-                     material=pmat)
-    b.state.vel = Vector3(*(0.05 * rng.normal(size=3)))
-    b.state.angVel = Vector3(*(20.0 * rng.normal(size=3)))
-    ids.append(O.bodies.append(b))
-floor = [O.bodies.append(utils.facet(t, fixed=True, material=wmat)) for t in (
-    [(-0.01, -0.01, 0.0), (0.02, -0.01, 0.0), (-0.01, 0.02, 0.0)],
-    [(0.02, -0.01, 0.0), (0.02, 0.02, 0.0), (-0.01, 0.02, 0.0)])]
-for f in floor:  # the floor rises: the facets' states are read at every call
-    O.bodies[f].state.vel = Vector3(0.0, 0.0, 0.05)
-radii = [O.bodies[i].shape.radius for i in ids]
-engines, cb = yc.install(model, radii, facet_ids=floor, gravity=(0.0, 0.0, -9.81))
-O.engines = engines
-O.dt = 2e-7
-if doc["blocked"]:
-    O.bodies[3].state.blockedDOFs = "z"
-if doc["damping"]:
-    [e for e in O.engines if type(e).__name__ == "NewtonIntegrator"][0].damping = 0.2
-out = {"states": [], "error": None}
-try:
-    if doc["predict"]:
-        cb.predict_states(check_every=7)
-    for step in range(doc["steps"]):
-        if step == doc["kick_at"]:
-            O.bodies[5].state.vel = O.bodies[5].state.vel + Vector3(0.0, 0.0, 0.01)
-            if doc["invalidate"]:
-                cb.invalidate()
-        O.step()
-        seen = out.setdefault("seen", [0, 0, 0])
-        seen[:] = [max(seen[0], cb.touching), max(seen[1], cb.facets.touching),
-                   max(seen[2], cb.sliding)]
-        out["states"].append([[*O.bodies[i].state.pos, *O.bodies[i].state.vel,
-                               *O.bodies[i].state.angVel] for i in ids])
-except ValueError as err:
-    out["error"] = ["ValueError", str(err), O.iter]
-except RuntimeError as err:  # raised inside the PyRunner: YADE re-raises its traceback
-    name = StateMismatch.__name__ if StateMismatch.__name__ in str(err) else "RuntimeError"
-    out["error"] = [name, str(err), O.iter]
-out["stats"] = cb.stats()
-print("PROBE_JSON " + json.dumps(out))
+def run(doc):
+    O.reset()
+    model = ContactModel("sjkr2", 2.0e6, 0.4, 0.3, friction_cap="hertz_minus_cohesion")
+    pmat = O.materials.append(yc.frict_mat(model, 5e7, 0.25, 2500.0, wall=False))
+    wmat = O.materials.append(yc.frict_mat(model, 2e8, 0.25, 7800.0, wall=True))
+    rng = np.random.default_rng(4)
+    R = 1.0e-3
+    ids = []
+    for k in range(40):
+        # pressed together and onto the floor: overlaps of 1-5 % of a radius
+        x, y, z = (k % 4) * 1.95 * R, ((k // 4) % 3) * 1.95 * R, R * (0.96 + 1.95 * (k // 12))
+        b = utils.sphere((x + 1e-5 * rng.random(), y, z), R * (0.97 + 0.03 * rng.random()),
+                         material=pmat)
+        b.state.vel = Vector3(*(0.05 * rng.normal(size=3)))
+        b.state.angVel = Vector3(*(20.0 * rng.normal(size=3)))
+        ids.append(O.bodies.append(b))
+    floor = [O.bodies.append(utils.facet(t, fixed=True, material=wmat)) for t in (
+        [(-0.01, -0.01, 0.0), (0.02, -0.01, 0.0), (-0.01, 0.02, 0.0)],
+        [(0.02, -0.01, 0.0), (0.02, 0.02, 0.0), (-0.01, 0.02, 0.0)])]
+    for f in floor:  # the floor rises: the facets' states are read at every call
+        O.bodies[f].state.vel = Vector3(0.0, 0.0, 0.05)
+    radii = [O.bodies[i].shape.radius for i in ids]
+    engines, cb = yc.install(model, radii, facet_ids=floor, gravity=(0.0, 0.0, -9.81))
+    O.engines = engines
+    O.dt = 2e-7
+    if doc["blocked"]:
+        O.bodies[3].state.blockedDOFs = "z"
+    if doc["damping"]:
+        [e for e in O.engines if type(e).__name__ == "NewtonIntegrator"][0].damping = 0.2
+    out = {"states": [], "error": None}
+    try:
+        if doc["predict"]:
+            cb.predict_states(check_every=7)
+        for step in range(doc["steps"]):
+            if step == doc["kick_at"]:
+                O.bodies[5].state.vel = O.bodies[5].state.vel + Vector3(0.0, 0.0, 0.01)
+                if doc["invalidate"]:
+                    cb.invalidate()
+            O.step()
+            seen = out.setdefault("seen", [0, 0, 0])
+            seen[:] = [max(seen[0], cb.touching), max(seen[1], cb.facets.touching),
+                       max(seen[2], cb.sliding)]
+            out["states"].append([[*O.bodies[i].state.pos, *O.bodies[i].state.vel,
+                                   *O.bodies[i].state.angVel] for i in ids])
+    except ValueError as err:
+        out["error"] = ["ValueError", str(err), O.iter]
+    except RuntimeError as err:  # raised inside the PyRunner: YADE re-raises its traceback
+        name = StateMismatch.__name__ if StateMismatch.__name__ in str(err) else "RuntimeError"
+        out["error"] = [name, str(err), O.iter]
+    out["stats"] = cb.stats()
+    return out
+
+
+print("PROBE_JSON " + json.dumps([run(doc) for doc in json.load(open(sys.argv[1]))]))
 """
 
 
-def _probe(tmp_path: Path, name: str, *, predict: bool, steps: int = 300, kick_at: int = -1,
-           invalidate: bool = False, blocked: bool = False, damping: bool = False) -> dict:
+def _probes(tmp_path: Path, name: str, *runs: dict) -> list[dict]:
+    """Each of ``runs`` (keys of :data:`DEFAULTS`) from a fresh scene, in one yade process."""
     work = tmp_path / name
     work.mkdir()
-    doc = {"predict": predict, "steps": steps, "kick_at": kick_at, "invalidate": invalidate,
-           "blocked": blocked, "damping": damping}
-    (work / "doc.json").write_text(json.dumps(doc))
+    (work / "doc.json").write_text(json.dumps([{**DEFAULTS, **r} for r in runs]))
     (work / "probe.py").write_text(PROBE)
     log = work / "yade.log"
     outcome = run_yade(work / "probe.py", [str(work / "doc.json")], work, log=log, timeout=600)
@@ -97,10 +99,15 @@ def _probe(tmp_path: Path, name: str, *, predict: bool, steps: int = 300, kick_a
     return json.loads(line.split(" ", 1)[1])
 
 
+#: One run of the probe: predicted or read, steps, the kick of sphere 5 (step, or -1), and
+#: whether the callback is told; blocked DOFs or numerical damping (to be refused).
+DEFAULTS = {"predict": False, "steps": 300, "kick_at": -1, "invalidate": False,
+            "blocked": False, "damping": False}
+
+
 @pytest.mark.yade
 def test_predicted_states_are_yades_bit_for_bit(tmp_path):
-    read = _probe(tmp_path, "read", predict=False)
-    predicted = _probe(tmp_path, "predicted", predict=True)
+    read, predicted = _probes(tmp_path, "runs", {}, {"predict": True})
     assert read["error"] is None and predicted["error"] is None
     stats = predicted["stats"]
     assert read["stats"]["predicted_calls"] == 0
@@ -114,22 +121,21 @@ def test_predicted_states_are_yades_bit_for_bit(tmp_path):
 
 
 @pytest.mark.yade
-def test_a_state_changed_behind_the_callbacks_back_is_caught(tmp_path):
-    caught = _probe(tmp_path, "kick", predict=True, steps=60, kick_at=10)
+def test_a_state_changed_behind_the_callbacks_back_is_caught_and_refused_scenes(tmp_path):
+    kick = {"steps": 60, "kick_at": 10}
+    caught, told, unpredicted, blocked, damped = _probes(
+        tmp_path, "runs", {**kick, "predict": True}, {**kick, "predict": True, "invalidate": True},
+        kick, {"predict": True, "steps": 3, "blocked": True},
+        {"predict": True, "steps": 3, "damping": True},
+    )
     name, message, at = caught["error"]
     assert name == "StateMismatch"
     assert at == 14  # the first check after the kick: the 14th call (calls 0, 7, 14, ...)
     assert "sphere body 5's position" in message and "invalidate()" in message
-    told = _probe(tmp_path, "told", predict=True, steps=60, kick_at=10, invalidate=True)
-    unpredicted = _probe(tmp_path, "kick-read", predict=False, steps=60, kick_at=10)
     assert told["error"] is None
     assert told["states"] == unpredicted["states"]
-
-
-@pytest.mark.yade
-@pytest.mark.parametrize("what", ["blocked", "damping"])
-def test_a_scene_the_prediction_cannot_follow_is_refused(tmp_path, what):
-    out = _probe(tmp_path, what, predict=True, steps=3, **{what: True})
-    name, message, _ = out["error"]
-    assert name == "ValueError" and "cannot predict the sphere states" in message
-    assert ("blocked DOFs" if what == "blocked" else "damping 0.2") in message
+    # a scene the prediction cannot follow
+    for out, what in ((blocked, "blocked DOFs"), (damped, "damping 0.2")):
+        name, message, _ = out["error"]
+        assert name == "ValueError" and "cannot predict the sphere states" in message
+        assert what in message
