@@ -28,12 +28,20 @@ APT_LOG   ?= .apt-install.log
 
 # The Debian packages and the virtualenv side by side: the simulators (the long apt part,
 # ~1 min on a fresh machine) install in the background while pip fills the virtualenv
-# (~40 s); their output goes to $(APT_LOG), shown if they fail.
+# (~40 s; with the test and documentation tools for install-dev); their output goes to
+# $(APT_LOG), shown if they fail.
 install:
-	@missing="$$($(MISSING) $(APT_PACKAGES))"; \
+	@$(call APT_BESIDE,$(VENV)/.installed)
+
+install-dev:
+	@$(call APT_BESIDE,$(VENV)/.installed-dev)
+
+# $(call APT_BESIDE,TARGET): the missing Debian packages (python3-venv first, the rest in
+# the background) while make builds TARGET; fails if either does.
+APT_BESIDE = missing="$$($(MISSING) $(APT_PACKAGES))"; \
 	if [ -z "$$missing" ]; then \
 	  echo "Debian packages installed: $(APT_PACKAGES)"; \
-	  exec $(MAKE) --no-print-directory $(VENV)/.installed; \
+	  exec $(MAKE) --no-print-directory $(1); \
 	fi; \
 	echo "installing:" $$missing; \
 	$(SUDO) apt-get update -qq || exit 1; \
@@ -42,7 +50,7 @@ install:
 	rest="$$($(MISSING) $(APT_PACKAGES))"; \
 	echo "apt-get install" $$rest "in the background (log: $(APT_LOG))"; \
 	$(APT_INSTALL) $$rest < /dev/null > $(APT_LOG) 2>&1 & apt=$$!; \
-	$(MAKE) --no-print-directory $(VENV)/.installed; venv=$$?; \
+	$(MAKE) --no-print-directory $(1); venv=$$?; \
 	wait $$apt; status=$$?; \
 	if [ $$status -ne 0 ]; then cat $(APT_LOG); echo "apt-get install" $$rest "failed"; exit $$status; fi; \
 	echo "installed:" $$rest; rm -f $(APT_LOG); exit $$venv
@@ -50,8 +58,6 @@ install:
 # the packages of the list that dpkg does not have installed
 MISSING     = sh -c 'for p; do dpkg-query -W -f="\$${Status}" $$p 2>/dev/null | grep -q "ok installed" || echo $$p; done' -
 APT_INSTALL = $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends
-
-install-dev: install $(VENV)/.installed-dev
 
 # the Debian packages alone (one apt-get install)
 system-packages:
