@@ -408,7 +408,9 @@ class CohesionCallback:
         pred, self._predicted = self._predicted, None
         if pred is not None and self.calls % self._check_every:
             if self.facets.ids.size:
+                t0 = time.perf_counter()
                 self._read_facets()
+                self.split["read"] += time.perf_counter() - t0
             self.predicted_calls += 1
             return pred
         x, v, w = self.state()
@@ -427,8 +429,8 @@ class CohesionCallback:
         return x, v, w
 
     def _read_facets(self) -> None:
-        """The facets' centres, velocities and spins into :attr:`facet_x` etc."""
-        t0 = time.perf_counter()
+        """The facets' centres, velocities and spins into :attr:`facet_x` etc. (bulk,
+        else one pass over their States)."""
         nf = self.facets.ids.size
         if self._bulk is not None:
             a = np.frombuffer(array.array("d", self._bulk(self._ids[self.n:])), float)
@@ -437,7 +439,6 @@ class CohesionCallback:
             a = np.asarray([(*st.pos, *st.vel, *st.angVel) for st in self._facet_states],
                            dtype=float).reshape(nf, 9)  # fmt: skip
         self._keep_facets(a)
-        self.split["read"] += time.perf_counter() - t0
 
     def _keep_facets(self, rows: np.ndarray) -> None:
         """:attr:`facet_x`, :attr:`facet_v`, :attr:`facet_w` from rows (x, v, ω, ...)."""
@@ -550,11 +551,7 @@ class CohesionCallback:
             v = np.ascontiguousarray(both[:, :3])
             w = np.ascontiguousarray(both[:, 3:])
             if nf:
-                fvals: list[float] = []
-                for st in self._facet_states:
-                    p, u, r = st.pos, st.vel, st.angVel
-                    fvals.extend((p[0], p[1], p[2], u[0], u[1], u[2], r[0], r[1], r[2]))
-                self._keep_facets(np.asarray(fvals, dtype=float).reshape(nf, 9))
+                self._read_facets()
         self.split["read"] += time.perf_counter() - t0
         return x, v, w
 
