@@ -73,8 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as err:
         return _error(err.render(), EXIT_INPUT)
     except SimulationFailed as err:
-        reason = err.reason.strip().splitlines()[0] if err.reason.strip() else "failed"
-        return _error(reason + (f" (log: {err.log})" if err.log else ""), EXIT_FAILED)
+        return _error(err.line(), EXIT_FAILED)
     except CohesionStudyError as err:
         return _error(str(err), EXIT_FAILED)
     except BrokenPipeError:

@@ -75,7 +75,7 @@ import pytest
 import yaml
 
 from comparison import laws
-from comparison.contact.runner import run_contact
+from comparison.contact.runner import run_contact, run_contacts
 from comparison.contact.scenario import Scenario, SphereBody, load_scenario
 from comparison.liggghts import contact as liggghts_contact
 from comparison.simulators import run_yade
@@ -272,10 +272,20 @@ def compare(case: Case, yade: pd.DataFrame, lig: pd.DataFrame) -> Comparison:
 
 
 def _run_all(root: Path, jobs: list[tuple[object, str, Path, Path]]) -> dict:
-    """Run ``(key, simulator, scenario file, out dir)`` jobs two at a time (one per core).
+    """Run ``(key, simulator, scenario file, out dir)`` jobs two at a time (one per core):
+    the YADE ones in one process (``run_contacts``, as ``cohesion-study contact`` runs
+    several files), each LIGGGHTS one in its own.
 
     Returns ``{key: {simulator: contact.csv frame or the exception}}``.
     """
+    yade = [job for job in jobs if job[1] == "yade"]
+
+    def frame(got):
+        return got if isinstance(got, Exception) else pd.read_csv(got)
+
+    def run_yade_batch():
+        got = run_contacts([(path, out) for _, _, path, out in yade], "yade")
+        return [(key, "yade", frame(g)) for (key, _, _, _), g in zip(yade, got, strict=True)]
 
     def run(job):
         key, sim, path, out = job
@@ -286,7 +296,9 @@ def _run_all(root: Path, jobs: list[tuple[object, str, Path, Path]]) -> dict:
 
     frames: dict = {}
     with ThreadPoolExecutor(max_workers=2) as pool:
-        for key, sim, value in pool.map(run, jobs):
+        batch = pool.submit(run_yade_batch)
+        done = list(pool.map(run, [job for job in jobs if job[1] != "yade"]))
+        for key, sim, value in batch.result() + done:
             frames.setdefault(key, {})[sim] = value
     return frames
 

@@ -546,3 +546,33 @@ def test_nan_history_fails_with_reason(tmp_path, monkeypatch):
     monkeypatch.setattr(lb, "parse_dump", poisoned)
     with pytest.raises(SimulationFailed, match="non-finite"):
         lb.simulate(head_on_pair(duration=1e-6), tmp_path)
+
+
+@pytest.mark.liggghts
+def test_the_command_runs_several_scenarios_each_in_its_own_directory(tmp_path, capsys):
+    """``cohesion-study contact A.yaml B.yaml --out DIR``: DIR/A/, DIR/B/; a failed one is
+    named on stderr with its reason, the others are written, exit 1; two files with one
+    name are refused before anything runs (exit 2)."""
+    from comparison.cli import main
+
+    good = ROOT / "configs" / "contact" / "head_on_sphere_wall.yaml"
+    text = good.read_text().replace("position: [0.0, 0.0, 0.01005]",
+                                    "position: [0.0, 0.0, -0.02]")
+    behind = tmp_path / "behind.yaml"
+    behind.write_text(text)
+    out = tmp_path / "out"
+    assert main(["contact", str(good), str(behind), "--simulator", "liggghts",
+                 "--out", str(out)]) == 1
+    printed = capsys.readouterr()
+    assert f"{good}: {out / good.stem / 'contact.csv'}" in printed.out
+    assert f"error: {behind}: " in printed.err and "wrong side of the wall" in printed.err
+    assert (out / good.stem / "contact.csv").is_file()
+    assert (out / good.stem / "meta.json").is_file()
+    assert not (out / "behind" / "contact.csv").exists()
+    twice = tmp_path / "again"
+    twice.mkdir()
+    shutil.copy(good, twice / good.name)
+    assert main(["contact", str(good), str(twice / good.name), "--simulator", "liggghts",
+                 "--out", str(tmp_path / "dup")]) == 2
+    assert "same name head_on_sphere_wall" in capsys.readouterr().err
+    assert not (tmp_path / "dup").exists()

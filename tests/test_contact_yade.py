@@ -8,6 +8,7 @@ Measured accuracies are quoted in the assertions' comments.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from analytic import impact
 
 from comparison import laws
 from comparison.config.errors import ReadError, SimulationFailed
-from comparison.contact.runner import run_contact
+from comparison.contact.runner import run_contact, run_contacts
 from comparison.contact.scenario import load_scenario
 from comparison.yade_backend import contact as yade_backend
 
@@ -554,3 +555,59 @@ def test_non_finite_history_raises_simulation_failed(tmp_path):
     with pytest.raises(SimulationFailed, match="non-finite value in the YADE history") as err:
         run_contact(write(tmp_path, "nan", doc), "yade", tmp_path / "out")
     assert "step 0" in err.value.reason
+
+
+# ------------------------------------------------------------------ several in one process
+
+#: A contact script whose scenario exits the process (status 9) when its workdir's path
+#: holds "crash": a YADE crash in the middle of a batch.
+CRASHING_SCRIPT = '''
+import os, sys
+from comparison.yade import contact_scene
+
+_run = contact_scene.run_scenario
+
+
+def run_scenario(scenario, workdir):
+    if "crash" in str(workdir):
+        os._exit(9)
+    _run(scenario, workdir)
+
+
+contact_scene.run_scenario = run_scenario
+contact_scene.main(sys.argv)
+'''
+
+
+@pytest.mark.yade
+def test_several_scenarios_run_in_one_process_each_as_if_alone(tmp_path, monkeypatch):
+    """``run_contacts`` (``cohesion-study contact A B ...``) runs YADE's scenarios in one
+    process. A scenario that fails there (a NaN history) is recorded in its own log and
+    the next one runs from a reset scene; one that crashes the process runs again alone
+    (and fails with the crash's status); the ones not reached run in a new batch. A
+    scenario gives the same contact.csv, byte for byte, in a batch after a failure as
+    run alone."""
+    script = tmp_path / "contact.py"
+    script.write_text(CRASHING_SCRIPT)
+    monkeypatch.setattr(yade_backend, "SCRIPT", script)
+    nan = _pair_at_rest("sjkr2")
+    nan["bodies"][1]["position"] = list(nan["bodies"][0]["position"])
+    ok = write(tmp_path, "ok", _pair_at_rest("linear"))
+    items = [(write(tmp_path, "nan", nan), tmp_path / "nan"), (ok, tmp_path / "ok"),
+             (ok, tmp_path / "crash"), (ok, tmp_path / "unreached")]
+    got = run_contacts(items, "yade")
+    nan_err, ok_csv, crash_err, unreached_csv = got
+    assert isinstance(nan_err, SimulationFailed)
+    assert "non-finite value in the YADE history" in nan_err.reason
+    own_log = tmp_path / "nan" / "work-yade" / yade_backend.LOG
+    assert nan_err.log == str(own_log) and "Traceback" in own_log.read_text()
+    assert isinstance(crash_err, SimulationFailed) and "status 9" in crash_err.reason
+    assert ok_csv.read_bytes() == unreached_csv.read_bytes()
+    batch = json.loads((tmp_path / "ok" / "meta.json").read_text())
+    alone = json.loads((tmp_path / "unreached" / "meta.json").read_text())
+    assert batch["yade"]["batch"]["scenarios"] == 4 and "batch" not in alone["yade"]
+    assert 0 < batch["wall_time"] < batch["yade"]["batch"]["wall_time"]
+    # the process's own output is apart from the scenarios' logs
+    process_log = tmp_path / "nan" / "work-yade" / yade_backend.BATCH_LOG
+    assert "Welcome to Yade" in process_log.read_text()
+    assert "Welcome to Yade" not in (tmp_path / "ok" / "work-yade" / yade_backend.LOG).read_text()

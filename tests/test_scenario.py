@@ -156,7 +156,7 @@ def test_the_contact_command_prints_the_difference(tmp_path, monkeypatch, capsys
     from comparison import cli
     from comparison.contact import runner
 
-    monkeypatch.setattr(runner, "run_contact", lambda *a: tmp_path / "contact.csv")
+    monkeypatch.setattr(runner, "run_contacts", lambda items, sim: [tmp_path / "contact.csv"])
     path = tmp_path / "s.yaml"
     path.write_text(BASE.read_text() + "yade_secant_shear: false\n")
     assert cli.main(["contact", str(path), "--simulator", "yade", "--out", str(tmp_path)]) == 0

@@ -65,6 +65,11 @@ class SimulationFailed(CohesionStudyError):
         self.log = log
         super().__init__(reason)
 
+    def line(self) -> str:
+        """The reason's first line and the log: what a command prints of it."""
+        first = self.reason.strip().splitlines()[0] if self.reason.strip() else "failed"
+        return first + (f" (log: {self.log})" if self.log else "")
+
 
 class ReadError(CohesionStudyError):
     """An output file is missing or cannot be parsed."""

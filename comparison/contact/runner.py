@@ -4,12 +4,15 @@ A backend module (:data:`BACKENDS`: ``comparison.yade_backend.contact``,
 ``comparison.liggghts.contact``) provides
 ``simulate(scenario, workdir) -> ContactRun``: it runs the simulator in
 ``workdir`` and returns the history as a DataFrame with :data:`COLUMNS` and the
-metadata. This module validates the frame and writes both files atomically.
+metadata; and ``simulate_many([(scenario, workdir), ...])``, each one's run or its
+:class:`SimulationFailed`. This module validates the frame and writes both files
+atomically.
 """
 
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,15 +50,45 @@ def expected_columns(scenario: Scenario) -> list[str]:
 
 def run_contact(scenario_path: Path, simulator: str, out_dir: Path) -> Path:
     """Load, run in ``simulator`` ('yade' or 'liggghts'), write outputs; returns the CSV."""
-    scenario = load_scenario(scenario_path)
-    # the simulators run inside work-*/ and are handed absolute paths only
-    out_dir = Path(out_dir).resolve()
-    work = out_dir / f"work-{simulator}"
-    work.mkdir(parents=True, exist_ok=True)
+    (got,) = run_contacts([(scenario_path, out_dir)], simulator)
+    if isinstance(got, Exception):
+        raise got
+    return got
+
+
+def run_contacts(
+    items: Sequence[tuple[Path, Path]], simulator: str
+) -> list[Path | SimulationFailed]:
+    """Run each ``(scenario file, output directory)`` as :func:`run_contact` does, the
+    simulator's way for several (YADE: one process for all, LIGGGHTS: one each).
+
+    Every scenario is loaded first: a bad one raises :class:`InputError` before anything
+    runs. Returns each one's CSV, or the :class:`SimulationFailed` of the one that
+    failed (the others are run and written all the same).
+    """
     if simulator not in BACKENDS:
         raise InputError(f"unknown simulator {simulator!r}; allowed: {', '.join(BACKENDS)}")
+    scenarios = [load_scenario(path) for path, _ in items]
+    # the simulators run inside work-*/ and are handed absolute paths only
+    outs = [Path(out).resolve() for _, out in items]
+    for out in outs:
+        (out / f"work-{simulator}").mkdir(parents=True, exist_ok=True)
     backend = importlib.import_module(BACKENDS[simulator])
-    run: ContactRun = backend.simulate(scenario, work, wall_cohesion=scenario.wall_cohesion)
+    runs = backend.simulate_many(
+        [(sc, out / f"work-{simulator}") for sc, out in zip(scenarios, outs, strict=True)]
+    )
+    done: list[Path | SimulationFailed] = []
+    for scenario, out, run in zip(scenarios, outs, runs, strict=True):
+        try:
+            done.append(run if isinstance(run, Exception) else _write(scenario, simulator,
+                                                                       out, run))
+        except SimulationFailed as err:
+            done.append(err)
+    return done
+
+
+def _write(scenario: Scenario, simulator: str, out_dir: Path, run: ContactRun) -> Path:
+    """Check ``run``'s columns and write ``contact.csv`` and ``meta.json``."""
     cols = expected_columns(scenario)
     missing = [c for c in cols if c not in run.frame.columns]
     if missing:

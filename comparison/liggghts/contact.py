@@ -34,6 +34,7 @@ plane) to sphere 1, positive repulsive; ``tangential_force`` = |F − (F·n)n|.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -306,3 +307,19 @@ def simulate(
     details = model.meta(wall_cohesion=wall_cohesion if layout.wall(scenario) else None)
     return ContactRun(frame, layout.run_meta(scenario, "liggghts", model.cap, details,
                                              outcome.wall_time))
+
+
+def simulate_many(
+    items: Sequence[tuple[Scenario, str | Path]], *, timeout: float = 600.0
+) -> list[ContactRun | SimulationFailed]:
+    """Each ``(scenario, workdir)`` run by :func:`simulate` in turn, as the runner runs
+    one (the scenario's ``wall_cohesion``): its run, or the :class:`SimulationFailed` it
+    raised (a LIGGGHTS process each: its start is cheap)."""
+    out: list[ContactRun | SimulationFailed] = []
+    for scenario, workdir in items:
+        try:
+            out.append(simulate(scenario, workdir, wall_cohesion=scenario.wall_cohesion,
+                                timeout=timeout))
+        except SimulationFailed as err:
+            out.append(err)
+    return out

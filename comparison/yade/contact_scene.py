@@ -1,4 +1,5 @@
-"""One two-body contact scenario inside YADE (``yade_scripts/contact.py SCENARIO.json WORKDIR``).
+"""Two-body contact scenarios inside YADE (``yade_scripts/contact.py SCENARIO.json WORKDIR
+[...]``): one, or several in turn in one process (:func:`run_batch`).
 
 SCENARIO.json is written by :mod:`comparison.yade_backend.contact` (the
 resolved scenario plus the derived run numbers: output schedule, wall facets).
@@ -48,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from comparison.io import write_json_atomic
+from comparison.layout import YADE_LOG_FILE
 from comparison.yade import engines as yc
 from comparison.yade import mesh as mesh_mod
 from comparison.yade import walls as walls_mod
@@ -58,6 +60,11 @@ from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 #: contacts (YADE's Hertz–Mindlin state).
 BODY = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz")
 DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
+#: A batched scenario's log in its WORKDIR (:func:`run_batch`): the name of a YADE run's
+#: log; a scenario run alone logs where the harness sends the process's output.
+BATCH_LOG = YADE_LOG_FILE
+#: How a batched scenario's log ends when it failed (then ``: TYPE: MESSAGE``).
+BATCH_ERROR = "[contact] ERROR"
 
 
 class Recorder:
@@ -235,15 +242,79 @@ def _diagnostics(body_id: int) -> list[Any]:
 
 
 def main(argv: list[str]) -> None:
-    """Run the scenario of ``argv`` = [script, SCENARIO.json, WORKDIR]; write its output."""
+    """Run the scenarios of ``argv`` = [script, SCENARIO.json, WORKDIR, ...]; write each
+    one's output in its WORKDIR.
+
+    One pair: the scenario runs as the process (an error ends it with a traceback and a
+    non-zero status). Several pairs: a batch (:func:`run_batch`).
+    """
+    pairs = argv[1:]
+    if not pairs or len(pairs) % 2:
+        raise SystemExit("usage: yade -n -x contact.py SCENARIO.json WORKDIR "
+                         "[SCENARIO.json WORKDIR ...]")
+    if len(pairs) == 2:
+        run_scenario(Path(pairs[0]), Path(pairs[1]))
+    else:
+        items = [(Path(a), Path(b)) for a, b in zip(pairs[::2], pairs[1::2], strict=True)]
+        failed = run_batch(items)
+        if failed:
+            raise SystemExit(1)
+
+
+def run_batch(items: Sequence[tuple[Path, Path]]) -> int:
+    """Run each (SCENARIO.json, WORKDIR) in turn in this process; returns how many failed.
+
+    Each scenario starts from a reset scene (``O.reset()``) and writes what a scenario
+    run alone writes; the process's output (standard output and error, YADE's own
+    messages included) goes to its WORKDIR/:data:`BATCH_LOG` while it runs. A scenario
+    that raises ends its log with its traceback and a ``[contact] ERROR: ...`` line, and
+    the batch goes on with the next. The harness tells the three ends apart by the
+    files: a summary (done), a log with that line (failed), a log without it (running
+    when the process ended), no log (not reached).
+    """
+    import os
+    import sys
+    import traceback
+
+    from yade import O
+
+    failed = 0
+    saved = (os.dup(1), os.dup(2))
+    try:
+        for scenario, workdir in items:
+            O.reset()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            with open(Path(workdir) / BATCH_LOG, "w") as log:
+                os.dup2(log.fileno(), 1)
+                os.dup2(log.fileno(), 2)
+                try:
+                    run_scenario(scenario, Path(workdir))
+                except Exception as err:  # recorded in its own log; the batch goes on
+                    failed += 1
+                    traceback.print_exc()
+                    print(f"{BATCH_ERROR}: {type(err).__name__}: {err}", flush=True)
+                finally:
+                    sys.stdout.flush()
+                    sys.stderr.flush()
+                    os.dup2(saved[0], 1)
+                    os.dup2(saved[1], 2)
+    finally:
+        for fd in saved:
+            os.close(fd)
+    O.reset()
+    return failed
+
+
+def run_scenario(scenario_json: Path, workdir: Path) -> None:
+    """Run one scenario (its input document, written by the harness) in the current
+    scene; write its raw output and summary in ``workdir``."""
     from yade import O, PyRunner, Vector3, utils
 
     import __main__
 
-    if len(argv) != 3:
-        raise SystemExit("usage: yade -n -x contact.py SCENARIO.json WORKDIR")
-    cfg = json.loads(Path(argv[1]).read_text())
-    workdir = Path(argv[2])
+    t_start = time.perf_counter()
+    cfg = json.loads(Path(scenario_json).read_text())
     sc = cfg["scenario"]
     run = cfg["run"]
     model = ContactModel(
@@ -375,5 +446,8 @@ def main(argv: list[str]) -> None:
         "callback": callback.stats() if callback is not None else None,
         "facets": len(facet_ids),
         "mesh_walls": len(mesh_walls),
+        # the scenario's own time in this process (its build, run and output): a
+        # batch's share of the process
+        "scenario_time": time.perf_counter() - t_start,
     }
     write_json_atomic(workdir / run["summary"], summary)

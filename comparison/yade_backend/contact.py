@@ -46,6 +46,7 @@ scenario's ``clip_normal_force``), ``shear_elastic``, ``shear_force``,
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,7 +63,10 @@ from comparison.inputs.geometry import planes
 from comparison.io import write_json_atomic
 from comparison.layout import YADE_LOG_FILE as LOG_FILE
 from comparison.simulators import YADE_SCRIPTS, run_yade
-from comparison.yade.contact_scene import DIAGNOSTICS  # noqa: F401  (the raw output's)
+from comparison.yade.contact_scene import (
+    BATCH_ERROR,
+    DIAGNOSTICS,  # noqa: F401  (the raw output's)
+)
 from comparison.yade.exits import failure_reason
 
 SCRIPT = YADE_SCRIPTS / "contact.py"
@@ -70,6 +74,8 @@ INPUT = "scenario.json"
 RAW = "yade_contact.csv"
 SUMMARY = "yade_summary.json"
 LOG = LOG_FILE
+#: A batch's own output (:func:`simulate_many`), in its first workdir.
+BATCH_LOG = "yade-batch.log"
 
 
 def wall_square(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -214,6 +220,56 @@ def _log_tail(log: Path, lines: int = 15) -> str:
     return "\n".join(text[-lines:])
 
 
+def _prepare(scenario: Scenario, workdir: Path, **render_keys: bool) -> None:
+    """Write ``workdir``'s input document; remove what an earlier run left there."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(workdir / INPUT, render(scenario, **render_keys))
+    for name in (RAW, SUMMARY, LOG):
+        (workdir / name).unlink(missing_ok=True)
+
+
+def _collect(
+    scenario: Scenario,
+    workdir: Path,
+    wall_time: float | None,
+    *,
+    wall_cohesion: bool,
+    yade_facets: bool,
+    batch: dict[str, Any] | None = None,
+) -> ContactRun:
+    """The history and meta of a finished run in ``workdir``; ``wall_time``: the process's
+    (None: the scenario's own time in a batch, ``batch``: the batch's numbers)."""
+    log = workdir / LOG
+    try:
+        summary = json.loads((workdir / SUMMARY).read_text())
+        frame = contact_frame(read_raw(workdir / RAW), scenario, wall_cohesion=wall_cohesion)
+    except (OSError, ValueError, ReadError) as err:
+        raise SimulationFailed(f"unusable YADE output: {err}", log=str(log)) from None
+    values = frame[expected_columns(scenario)].to_numpy()
+    if not np.all(np.isfinite(values)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
+        raise SimulationFailed(
+            f"non-finite value in the YADE history from t = {frame['time'][bad]!r} s "
+            "(timestep too large?)",
+            log=str(log),
+        )
+    details = {k: summary[k] for k in ("engines", "model", "materials", "callback", "facets",
+                                      "mesh_walls")}
+    if batch is not None:
+        details["batch"] = batch
+    cap = laws.resolve_cap(scenario.law, scenario.friction_cap)
+    seconds = summary["scenario_time"] if wall_time is None else wall_time
+    return ContactRun(frame, layout.run_meta(scenario, "yade", cap, details, seconds,
+                                             yade_facets=yade_facets))
+
+
+def _failed(log: Path, returncode: int) -> SimulationFailed:
+    reason = failure_reason(log, returncode)
+    return SimulationFailed(
+        f"YADE failed: {reason}\n--- {log} (tail) ---\n{_log_tail(log)}", log=str(log)
+    )
+
+
 def simulate(
     scenario: Scenario,
     workdir: str | Path,
@@ -232,40 +288,74 @@ def simulate(
     leaves no complete output, or the history holds a non-finite value.
     """
     workdir = Path(workdir).resolve()  # the simulator runs in it: absolute paths only
-    workdir.mkdir(parents=True, exist_ok=True)
-    doc = render(
-        scenario,
-        wall_cohesion=wall_cohesion,
-        callback_cap=callback_cap,
-        yade_facets=yade_facets,
-    )
-    write_json_atomic(workdir / INPUT, doc)
-    for name in (RAW, SUMMARY):
-        (workdir / name).unlink(missing_ok=True)
+    _prepare(scenario, workdir, wall_cohesion=wall_cohesion, callback_cap=callback_cap,
+             yade_facets=yade_facets)
     log = workdir / LOG
     outcome = run_yade(
         SCRIPT, [str(workdir / INPUT), str(workdir)], workdir, log=log, timeout=timeout
     )
     if outcome.returncode != 0:
-        reason = failure_reason(log, outcome.returncode)
-        raise SimulationFailed(
-            f"YADE failed: {reason}\n--- {log} (tail) ---\n{_log_tail(log)}", log=str(log)
-        )
+        raise _failed(log, outcome.returncode)
+    return _collect(scenario, workdir, outcome.wall_time, wall_cohesion=wall_cohesion,
+                    yade_facets=yade_facets)
+
+
+def simulate_many(
+    items: Sequence[tuple[Scenario, str | Path]],
+    *,
+    timeout: float = 600.0,
+    log: str | Path | None = None,
+) -> list[ContactRun | SimulationFailed]:
+    """Run each ``(scenario, workdir)`` as the runner runs one (the scenario's
+    ``wall_cohesion``), all in one YADE process: a YADE start (~1.5 s) once instead of
+    once per scenario. Returns each one's run, or the :class:`SimulationFailed` that
+    :func:`simulate` would have raised for it; the others are not affected.
+
+    Each workdir gets what :func:`simulate` leaves there, its ``yade.log`` included (the
+    scenario's part of the process's output); ``meta.json``'s ``wall_time`` is the
+    scenario's own time in the process, and its ``yade.batch`` the batch's size and
+    wall time. The process's own output goes to ``log`` (default: ``BATCH_LOG`` in the
+    first workdir). ``timeout`` is per scenario. A scenario that was running when the
+    process ended (a crash, the timeout) runs again alone; those not reached run in a
+    new batch.
+    """
+    if not items:
+        return []
+    dirs = [Path(w).resolve() for _, w in items]
+    if len(items) == 1:
+        try:
+            return [simulate(items[0][0], dirs[0], wall_cohesion=items[0][0].wall_cohesion,
+                             timeout=timeout)]
+        except SimulationFailed as err:
+            return [err]
+    for (scenario, _), workdir in zip(items, dirs, strict=True):
+        _prepare(scenario, workdir, wall_cohesion=scenario.wall_cohesion)
+    process_log = Path(log) if log is not None else dirs[0] / BATCH_LOG
+    args = [str(a) for d in dirs for a in (d / INPUT, d)]
     try:
-        summary = json.loads((workdir / SUMMARY).read_text())
-        frame = contact_frame(read_raw(workdir / RAW), scenario, wall_cohesion=wall_cohesion)
-    except (OSError, ValueError, ReadError) as err:
-        raise SimulationFailed(f"unusable YADE output: {err}", log=str(log)) from None
-    values = frame[expected_columns(scenario)].to_numpy()
-    if not np.all(np.isfinite(values)):
-        bad = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
-        raise SimulationFailed(
-            f"non-finite value in the YADE history from t = {frame['time'][bad]!r} s "
-            "(timestep too large?)",
-            log=str(log),
-        )
-    details = {k: summary[k] for k in ("engines", "model", "materials", "callback", "facets",
-                                      "mesh_walls")}
-    cap = laws.resolve_cap(scenario.law, scenario.friction_cap)
-    return ContactRun(frame, layout.run_meta(scenario, "yade", cap, details, outcome.wall_time,
-                                             yade_facets=yade_facets))
+        wall_time: float | None = run_yade(SCRIPT, args, dirs[0], log=process_log,
+                                           timeout=timeout * len(items)).wall_time
+    except SimulationFailed:  # the timeout: the scenario then running is rerun alone
+        wall_time = None
+    batch = {"scenarios": len(items),
+             "wall_time": None if wall_time is None else round(wall_time, 3)}
+    out: list[ContactRun | SimulationFailed | None] = [None] * len(items)
+    unreached = []
+    for k, ((scenario, _), workdir) in enumerate(zip(items, dirs, strict=True)):
+        own_log = workdir / LOG
+        if (workdir / SUMMARY).exists():
+            try:
+                out[k] = _collect(scenario, workdir, None, wall_cohesion=scenario.wall_cohesion,
+                                  yade_facets=False, batch=batch)
+            except SimulationFailed as err:
+                out[k] = err
+        elif not own_log.exists():
+            unreached.append(k)
+        elif BATCH_ERROR in own_log.read_text(errors="replace"):
+            out[k] = _failed(own_log, 1)
+        else:  # running when the process ended
+            out[k] = simulate_many([(scenario, workdir)], timeout=timeout)[0]
+    rest = simulate_many([items[k] for k in unreached], timeout=timeout)
+    for k, run in zip(unreached, rest, strict=True):
+        out[k] = run
+    return [run for run in out if run is not None]
