@@ -140,23 +140,30 @@ def _tree_state(root: Path) -> dict[str, tuple[int, int]]:
 @pytest.fixture(scope="session")
 def tiny_campaign(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TinyCampaign]:
     """``cohesion-study run`` (process pool, 2 workers, ``--report``) of the tiny study's
-    :data:`TINY_CAMPAIGN_SELECT`, watched by :class:`listeners.Watch`: once per session
-    for tests/test_campaign.py, test_loopback.py and test_stability.py. Mark its users
-    with :data:`TINY_CAMPAIGN_MARKS`. At the end of the session the campaign must be as
-    the run left it: a test that changed it errors there."""
+    :data:`TINY_CAMPAIGN_SELECT`, watched by :class:`listeners.Watch`: once per run (for
+    every pytest-xdist worker, ``shared.once``) for tests/test_campaign.py,
+    test_loopback.py and test_stability.py. Mark its users with
+    :data:`TINY_CAMPAIGN_MARKS`. At the end of each worker's session the campaign must
+    be as the run left it: a test that changed it errors there."""
+    from shared import once
+
+    campaign = once(tmp_path_factory, "tiny_campaign", _tiny_campaign)
+    before = _tree_state(campaign.out)
+    yield campaign
+    after = _tree_state(campaign.out)
+    changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    assert not changed, f"a test changed the shared tiny campaign: {changed[:10]}"
+
+
+def _tiny_campaign(tmp: Path) -> TinyCampaign:
     from tiny import tiny_study
 
-    tmp = tmp_path_factory.mktemp("tiny_campaign")
     study = tiny_study(tmp)
     out = tmp / "out"
     res, watch = watched("run", study, "--out", out, "--jobs", "2",
                          *TINY_CAMPAIGN_SELECT, "--report", "--no-progress", timeout=1800)
     assert res.returncode == 0, res.stdout + res.stderr
-    before = _tree_state(out)
-    yield TinyCampaign(study, out, res, watch)
-    after = _tree_state(out)
-    changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
-    assert not changed, f"a test changed the shared tiny campaign: {changed[:10]}"
+    return TinyCampaign(study, out, res, watch)
 
 
 @dataclass(frozen=True)
@@ -173,15 +180,22 @@ def tiny_run_job(tiny_campaign: TinyCampaign,
                  tmp_path_factory: pytest.TempPathFactory) -> dict[str, RunJob]:
     """``run-job`` with a relative path (cwd: the jobs directory) of the tiny campaign's
     linear seed-1 job of each simulator, copied as ``prepare`` leaves it (its inputs
-    only, no results): {simulator: RunJob}. For test_loopback.py and test_campaign.py;
-    mark its users with :data:`TINY_CAMPAIGN_MARKS`."""
+    only, no results): {simulator: RunJob}, once per run as :func:`tiny_campaign`. For
+    test_loopback.py and test_campaign.py; mark its users with :data:`TINY_CAMPAIGN_MARKS`."""
+    from shared import once
+
+    return once(tmp_path_factory, "tiny_run_job",
+                lambda tmp: _tiny_run_job(tiny_campaign, tmp))
+
+
+def _tiny_run_job(tiny_campaign: TinyCampaign, tmp: Path) -> dict[str, RunJob]:
     from comparison.layout import INPUT_FILES, SETUP_FILE
 
     done = {}
     for simulator in ("liggghts", "yade"):
         shared = tiny_campaign.job(simulator)
-        out = tmp_path_factory.mktemp(f"run_job_{simulator}")
-        (out / shared.name).mkdir()
+        out = tmp / f"run_job_{simulator}"
+        (out / shared.name).mkdir(parents=True)
         for name in (SETUP_FILE, *INPUT_FILES):
             shutil.copy(shared / name, out / shared.name / name)
         res, watch = watched("run-job", shared.name, cwd=out)

@@ -133,6 +133,14 @@ class Watch:
         self._thread.start()
         return self
 
+    def __getstate__(self) -> dict[str, object]:
+        """What it saw, without its thread (a stopped Watch shared by tests/shared.py)."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("_stop", "_thread")}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self.__post_init__()
+
     def stop(self) -> Watch:
         self._stop.set()
         self._thread.join()

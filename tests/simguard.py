@@ -99,7 +99,7 @@ class Start:
     """One line of the start log."""
 
     name: str
-    kind: str  # run or version
+    kind: str  # run, version, or shared (replayed: another worker's, see replay)
     verdict: str  # allowed or refused
     test: str
 
@@ -181,6 +181,30 @@ def _sh(text: str) -> str:
 _guard: Guard | None = None
 _START = pytest.StashKey[int]()
 _SKIPPED = pytest.StashKey[bool]()
+
+
+def starts_since(offset: int) -> list[Start]:
+    """The starts logged after ``offset`` (:func:`log_offset`) by the current test or
+    fixture setup (e.g. a session fixture's, to :func:`replay` in another worker)."""
+    if _guard is None:
+        return []
+    return [s for s in _guard.starts(offset) if s.test == os.environ.get(TEST_ID)]
+
+
+def log_offset() -> int:
+    """Where the start log ends now."""
+    return _guard.offset() if _guard is not None else 0
+
+
+def replay(starts: list[Start]) -> None:
+    """Count ``starts``, made by another pytest-xdist worker for a fixture this worker
+    shares with it (``tests/shared.py``), as the current test's or fixture's: logged
+    with the kind ``shared`` (the session's summary counts them apart)."""
+    if _guard is None:
+        return
+    test = os.environ.get(TEST_ID, "?")
+    with open(_guard.log, "a") as fh:
+        fh.writelines(f"{s.name}\tshared\t{s.verdict}\t{test}\n" for s in starts)
 
 
 def recording_only() -> bool:

@@ -169,3 +169,59 @@ def test_the_summary_counts_the_starts(inner: Inner):
     assert ("simulator starts: liggghts run 2, yade run 4, yade-batch run 1; 3 refused"
             in inner.lines), inner.text
     assert inner.ret == pytest.ExitCode.TESTS_FAILED
+
+
+#: Two inner test files on two pytest-xdist workers, both using one session fixture made
+#: with ``shared.once``: it starts (fake) YADE once, and both files' marked tests pass the
+#: guard (the starts are replayed where the value is loaded).
+SHARED_CONFTEST = '''
+import time
+from pathlib import Path
+
+import pytest
+from shared import once
+
+from comparison import simulators
+
+
+def _make(folder):
+    with open(Path(__file__).parent / "made.txt", "a") as fh:
+        fh.write(str(folder) + "\\n")
+    time.sleep(1.0)  # long enough for the other worker to come and wait
+    log = folder / "log"
+    return simulators.run_yade(Path("x.py"), [], folder, log=log).returncode, str(folder)
+
+
+@pytest.fixture(scope="session")
+def made(tmp_path_factory):
+    return once(tmp_path_factory, "made", _make)
+'''
+SHARED_TEST = '''
+import pytest
+
+
+@pytest.mark.yade
+def test_uses_it(made):
+    assert made[0] == 0
+'''
+
+
+def test_a_session_value_shared_by_two_workers_is_made_once(tmp_path):
+    for name in ("test_a.py", "test_b.py"):
+        (tmp_path / name).write_text(SHARED_TEST)
+    (tmp_path / "conftest.py").write_text(SHARED_CONFTEST)
+    true = shutil.which("true")
+    assert true
+    env = {**os.environ, "COHESION_STUDY_YADE": true,
+           "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests"),
+                                          os.environ.get("PYTHONPATH", "")])}
+    env.pop("COHESION_STUDY_SIMGUARD", None)
+    res = subprocess.run([sys.executable, "-m", "pytest", "-p", "simguard", "-rA",
+                          "-p", "no:cacheprovider", "-n", "2", "--dist", "loadfile",
+                          "test_a.py", "test_b.py"], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=600)
+    text = res.stdout + res.stderr
+    assert res.returncode == 0, text
+    assert "2 passed" in text
+    made = (tmp_path / "made.txt").read_text().split()
+    assert len(made) == 1, made
