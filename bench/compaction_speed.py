@@ -53,7 +53,6 @@ STUDY = ROOT / "configs" / "study_2018.yaml"
 TIMEOUT = 12 * 3600.0
 
 
-_LOOP = re.compile(r"^Loop time of (\S+) on \d+ procs for (\d+) steps", re.M)
 _PART = re.compile(r"^(Pair|Neigh|Comm|Outpt|Modify|Other)\s+time \(%\) = (\S+)", re.M)
 
 
@@ -78,7 +77,7 @@ def liggghts_breakdown(jobdir: Path) -> dict[str, Any]:
     step = step_plan_of(setup).settled_step() if settled else 0
     parts: dict[str, float] = {}
     stages: dict[str, dict[str, float]] = {}
-    loops = list(_LOOP.finditer(text))
+    loops = list(liggghts_io.LOOP_TIME.finditer(text))
     for k, m in enumerate(loops):
         seconds, n = float(m.group(1)), int(m.group(2))
         end = loops[k + 1].start() if k + 1 < len(loops) else len(text)

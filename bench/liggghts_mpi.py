@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import statistics
 import sys
 import time
@@ -33,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from comparison import jobs, simulators
 from comparison.backends import RunOptions, run_job
 from comparison.config.study import load_study
+from comparison.liggghts import io as liggghts_io
 
 MODES = ("loopback", "system")
 
@@ -60,9 +60,8 @@ def startup(out: Path, reps: int) -> dict[str, list[float]]:
 
 def loop_time(log: Path) -> tuple[float, int]:
     """Sum of LIGGGHTS's "Loop time of T on 1 procs for N steps" lines: (T, N)."""
-    found = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps",
-                       log.read_text())
-    return sum(float(t) for t, _ in found), sum(int(n) for _, n in found)
+    found = liggghts_io.loop_times(log.read_text())
+    return sum(t for t, _ in found), sum(n for _, n in found)
 
 
 def steps(out: Path, reps: int, tiny: bool) -> dict[str, list[float]]:

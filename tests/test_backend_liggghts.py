@@ -332,6 +332,15 @@ def test_parse_thermo_screen_log_gives_the_same_blocks():
         pd.testing.assert_frame_equal(a, b)
 
 
+def test_loop_times_give_each_runs_wall_time_and_its_steps():
+    text = (DATA / "from_settled_screen.log").read_text()
+    loops = LIO.loop_times(text)
+    blocks = LIO.parse_thermo(DATA / "from_settled_thermo.txt")
+    assert [n for _, n in loops] == [int(b["step"].iloc[-1] - b["step"].iloc[0]) for b in blocks]
+    assert loops[1] == (0.265925, 7000)
+    assert LIO.loop_times("Loop time of 1 on 1 procs\n") == []
+
+
 def test_parse_thermo_refuses_files_without_a_block(tmp_path):
     (tmp_path / "empty.txt").write_text("LIGGGHTS (Version ...)\nERROR: nothing\n")
     with pytest.raises(ReadError):

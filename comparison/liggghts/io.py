@@ -3,7 +3,8 @@
 * inputs: :func:`atoms_from_particles` (``particles.txt``), :func:`atoms_from_settled`
   (a settled state, :data:`comparison.formats.SETTLED_COLUMNS`), :func:`initial_atoms`;
 * the log: :func:`log_error`, :func:`check_run` (a failed run raises),
-  :func:`settled_step_of_log` (where the deck's settling loop ended);
+  :func:`settled_step_of_log` (where the deck's settling loop ended), :func:`loop_times`
+  (each ``run``'s wall time and steps);
 * the output: :func:`parse_thermo` (thermo file -> one frame per ``run``),
   :func:`parse_dump` (``dump custom`` / ``write_dump`` files, also the contact deck's),
   and the raw CSVs of :mod:`comparison.measure.results`: :func:`timeseries_frame`,
@@ -153,6 +154,15 @@ def _material_types(setup: dict[str, Any]) -> dict[str, int]:
 
 
 _ERROR_LINE = re.compile(r"^(ERROR.*)$", re.MULTILINE)
+
+
+#: LIGGGHTS's summary line of each ``run``: its wall time and steps.
+LOOP_TIME = re.compile(r"^Loop time of (\S+) on \d+ procs for (\d+) steps", re.M)
+
+
+def loop_times(text: str) -> list[tuple[float, int]]:
+    """(wall seconds, steps) of every ``run`` in a LIGGGHTS log, in order."""
+    return [(float(m.group(1)), int(m.group(2))) for m in LOOP_TIME.finditer(text)]
 
 
 def log_error(log: Path) -> str | None:
