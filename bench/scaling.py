@@ -3,6 +3,7 @@
 Usage (the project's virtualenv)::
 
     .venv/bin/python bench/scaling.py [--sizes 556 5560 22240] [--steps 2000] [--reps 5]
+    .venv/bin/python bench/scaling.py --from-runs /tmp/bench_scaling/runs.json  # tables again
 
 The bed is a box of MP spheres (r = 1.05 mm, the study's material) on a cubic lattice
 pressed by 1 % of a diameter, under no gravity, held by its own outer shell (those
@@ -26,6 +27,11 @@ the first (target: within ±20 %; nothing grows as O(n²)), the callback's split
 calls: the bulk read and ``addF``/``addT``; the compiled pass; the rest) and plain
 YADE's own InteractionLoop per interaction and NewtonIntegrator per body (YADE's engine
 timers, on for 20 more steps after the timed ones), with the yade process's peak memory.
+
+Each round also runs LIGGGHTS's plain Hertz–Mindlin on the same lattice, timed by its own
+run loop (``--no-liggghts`` leaves it out): a code that keeps its particles and contacts
+in contiguous arrays, so its growth is what the caches alone do on this machine. The
+last line gives each variant's change over LIGGGHTS's, that share taken out.
 """
 
 from __future__ import annotations
@@ -69,33 +75,47 @@ def variants() -> dict[str, Any]:
     return out
 
 
-def inner(n: int, name: str, steps: int, out: Path) -> None:
-    """Inside yade: the lattice of ``n`` spheres, variant ``name`` installed and timed."""
-    import numpy as np
-    from yade import O, utils
+def lattice(n: int) -> tuple[list[tuple[float, float, float]], list[bool]]:
+    """The bed of ``n`` spheres: their centres and whether each is in the held shell.
 
-    from comparison.yade import engines as yc
+    A cubic lattice, x fastest, pressed by 1 % of a diameter (Hertz stiffer than any
+    law's cohesion at that overlap), each centre nudged by 1e-7 radii; the shell is the
+    outer layer and the top two, whose degrees of freedom are blocked.
+    """
+    import numpy as np
 
     side = round(n ** (1.0 / 3.0))
     nx, ny = side, side
     nz = int(np.ceil(n / (nx * ny)))
-    spacing = 2.0 * R * (1.0 - 1e-2)  # pressed: Hertz stiffer than any law's cohesion
+    spacing = 2.0 * R * (1.0 - 1e-2)
     rng = np.random.default_rng(1)
-    model = variants()[name]
-    mat = yc.frict_mat(model, YOUNG, NU, RHO, wall=False, label="particle")
-    O.materials.append(mat)
-    count = 0
+    centres: list[tuple[float, float, float]] = []
+    shell: list[bool] = []
     for k in range(nz):
         for j in range(ny):
             for i in range(nx):
-                if count == n:
+                if len(centres) == n:
                     break
                 p = np.array([i, j, k], float) * spacing + rng.normal(0.0, 1e-7 * R, 3)
-                b = utils.sphere(tuple(p), R, material=mat)
-                if min(i, j, k) == 0 or i == nx - 1 or j == ny - 1 or k >= nz - 2:
-                    b.state.blockedDOFs = "xyzXYZ"  # the shell holds the lattice pressed
-                O.bodies.append(b)
-                count += 1
+                centres.append((float(p[0]), float(p[1]), float(p[2])))
+                shell.append(min(i, j, k) == 0 or i == nx - 1 or j == ny - 1 or k >= nz - 2)
+    return centres, shell
+
+
+def inner(n: int, name: str, steps: int, out: Path) -> None:
+    """Inside yade: the lattice of ``n`` spheres, variant ``name`` installed and timed."""
+    from yade import O, utils
+
+    from comparison.yade import engines as yc
+
+    model = variants()[name]
+    mat = yc.frict_mat(model, YOUNG, NU, RHO, wall=False, label="particle")
+    O.materials.append(mat)
+    for centre, held in zip(*lattice(n), strict=True):
+        b = utils.sphere(centre, R, material=mat)
+        if held:
+            b.state.blockedDOFs = "xyzXYZ"  # the shell holds the lattice pressed
+        O.bodies.append(b)
     O.dt = 2e-6
     engines, cb = yc.install(model, [R] * n)
     O.engines = engines
@@ -128,7 +148,54 @@ def inner(n: int, name: str, steps: int, out: Path) -> None:
     out.write_text(json.dumps(res))
 
 
-def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> None:
+def liggghts_lattice(n: int, steps: int, workdir: Path) -> dict[str, Any]:
+    """LIGGGHTS's plain Hertz–Mindlin on the same lattice, timed by its own run loop.
+
+    The reference of a code that keeps its particles and contacts in contiguous arrays:
+    what the caches alone do to the cost per particle-step as the bed grows. The shell
+    is not integrated (its own atom type, no ``nve/sphere``); the neighbour skin is
+    YADE's ``verletDist`` here (half a radius); 20 steps, then ``steps`` timed (the
+    wall time LIGGGHTS prints for that ``run``).
+    """
+    import numpy as np
+
+    from comparison.liggghts import io as liggghts_io
+    from comparison.liggghts.deck.bodies import Atom, Box, data_file
+    from comparison.liggghts.deck.model import granular_model, material_lines
+    from comparison.liggghts.deck.text import fmt
+    from comparison.simulators import run_liggghts
+
+    centres, shell = lattice(n)
+    atoms = [Atom(i + 1, 2 if held else 1, R, RHO, c)
+             for i, (c, held) in enumerate(zip(centres, shell, strict=True))]  # fmt: skip
+    box = Box.around(np.array(centres), 4.0 * R)
+    (workdir / "data.lattice").write_text(data_file(atoms, 2, box, f"lattice of {n} spheres"))
+    deck = [
+        "atom_style granular", "atom_modify map array", "boundary f f f", "newton off",
+        "communicate single vel yes", "units si", "read_data data.lattice",
+        f"neighbor {fmt(0.5 * R)} bin", "neigh_modify delay 0",
+        *material_lines([YOUNG, YOUNG], [NU, NU], restitution=E_REST, friction=MU),
+        granular_model("none", "hertz", 0.0).pair_style(), "pair_coeff * *",
+        "timestep 2e-06", "group interior type 1", "fix integrate interior nve/sphere",
+        "compute contacts all contact/atom", "compute ncontacts all reduce sum c_contacts",
+        "thermo_style custom step atoms c_ncontacts", "thermo_modify norm no",
+        f"thermo {steps}", "run 20", f"run {steps}",
+    ]  # fmt: skip
+    (workdir / "in.lattice").write_text("\n".join(deck) + "\n")
+    log = workdir / liggghts_io.LOG
+    outcome = run_liggghts(workdir / "in.lattice", workdir, log=log, timeout=3600)
+    loops = liggghts_io.loop_times(log.read_text()) if log.exists() else []
+    if outcome.returncode != 0 or len(loops) != 2:
+        raise RuntimeError(f"liggghts failed: {n} spheres ({outcome.returncode}); see {log}")
+    seconds, timed = loops[-1]
+    # the thermo's last column: the contact count, each pair on both its atoms
+    contacts = liggghts_io.parse_thermo(log)[-1].iloc[-1, -1] / 2.0
+    return {"n": n, "steps": timed, "wall_s_per_step": seconds / timed,
+            "contacts": float(contacts)}  # fmt: skip
+
+
+def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str],
+           lig: list[dict[str, Any]] | None = None) -> None:
     """Print the tables of the runs.
 
     The time of a variant at a size is its fastest round (as ``timeit`` takes it: this
@@ -151,15 +218,29 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> No
     print(f"\nCPU time per particle-step [us], the fastest of {rounds} rounds, "
           f"and against {sizes[0]} spheres")  # fmt: skip
     print(f"{'variant':40s} {head}   " + " ".join(f"{'x' + str(n):>9s}" for n in sizes[1:]))
-    worst = {"plain": 0.0, "laws": 0.0, "plain median": 0.0, "laws median": 0.0}
+    worst = {"plain": 0.0, "laws": 0.0, "plain median": 0.0, "laws median": 0.0,
+             "plain vs LIGGGHTS": 0.0, "laws vs LIGGGHTS": 0.0}  # fmt: skip
+    # LIGGGHTS on the same lattice: what the caches alone do to a code's cost per particle
+    lig_us = [1e6 * min(r["wall_s_per_step"] for r in lig if r["n"] == n) / n
+              for n in sizes] if lig else []  # fmt: skip
+    growth: list[list[float]] = []
     for v in names:
         kind = "plain" if v == "plain" else "laws"
         us = [1e6 * min(r["cpu_s_per_step"] for r in by[(n, v)]) / n for n in sizes]
         median = [1e6 * per(n, v) / n for n in sizes]
         worst[kind] = max(worst[kind], change(us))
         worst[f"{kind} median"] = max(worst[f"{kind} median"], change(median))
+        if lig_us:
+            relative = change([x / y for x, y in zip(us, lig_us, strict=True)])
+            worst[f"{kind} vs LIGGGHTS"] = max(worst[f"{kind} vs LIGGGHTS"], relative)
         print(f"{v:40s} " + " ".join(f"{x:10.3f}" for x in us)
               + "   " + " ".join(f"{x / us[0]:9.2f}" for x in us[1:]))  # fmt: skip
+        if kind == "laws":
+            growth.append([x / us[0] for x in us[1:]])
+    if growth:  # the laws do nearly the same work: their median says less of the noise
+        medians = [statistics.median(g) for g in zip(*growth, strict=True)]
+        print(f"{'the laws and caps, median':40s} {'':{11 * len(sizes) - 1}s}   "
+              + " ".join(f"{g:9.2f}" for g in medians))  # fmt: skip
     cps = []
     for n in sizes:
         c = [r["contacts"] / n for r in runs if r["n"] == n]
@@ -203,6 +284,16 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> No
     for label, get in rows if "plain" in names else ():
         xs = [per(n, "plain", get) for n in sizes]
         print(f"{label:40s} " + " ".join(f"{x:10.3f}" if x < 100 else f"{x:10.0f}" for x in xs))
+    if lig:
+        us = lig_us
+        cps = [min(r["contacts"] for r in lig if r["n"] == n) / n for n in sizes]
+        print("\nLIGGGHTS, plain Hertz–Mindlin on the same lattice (its run loop's wall time), "
+              "the fastest round:")  # fmt: skip
+        print(f"{'':40s} {head}   " + " ".join(f"{'x' + str(n):>9s}" for n in sizes[1:]))
+        print(f"{'per particle-step [us]':40s} " + " ".join(f"{x:10.3f}" for x in us)
+              + "   " + " ".join(f"{x / us[0]:9.2f}" for x in us[1:]))  # fmt: skip
+        print(f"{'contacts per sphere':40s} " + " ".join(f"{x:10.2f}" for x in cps))
+        worst["liggghts"] = change(us)
     parts_worst = [
         f"{label} {100 * worst[key]:.0f} % (by the median of the rounds "
         f"{100 * worst[key + ' median']:.0f} %)"
@@ -212,7 +303,16 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str]) -> No
         )
         if present
     ]
+    if lig:
+        parts_worst.append(f"LIGGGHTS {100 * worst['liggghts']:.0f} %")
     print("\nlargest change per particle-step (target <= 20 %): " + ", ".join(parts_worst))
+    if lig:
+        print("largest change per particle-step over LIGGGHTS's on the same lattice (the caches' "
+              "share taken out): " + ", ".join(
+                  f"{label} {100 * worst[key + ' vs LIGGGHTS']:.0f} %"
+                  for key, label, present in (("laws", "every law and cap", laws),
+                                              ("plain", "plain YADE", "plain" in names))
+                  if present))  # fmt: skip
 
 
 def main(argv: list[str]) -> int:
@@ -224,7 +324,18 @@ def main(argv: list[str]) -> int:
     p.add_argument("--reps", type=int, default=5)
     p.add_argument("--variants", nargs="+", metavar="NAME", help="only these (default: all)")
     p.add_argument("--out", type=Path, default=Path("/tmp/bench_scaling"))
+    p.add_argument("--no-liggghts", action="store_true",
+                   help="leave out LIGGGHTS's run of the same lattice (the caches' reference)")
+    p.add_argument("--from-runs", type=Path, metavar="RUNS_JSON",
+                   help="print the tables of a finished bench (its OUT/runs.json); run nothing")
     args = p.parse_args(argv)
+    if args.from_runs is not None:
+        saved = json.loads(args.from_runs.read_text())
+        yade_runs = saved["yade"]
+        sizes = sorted({r["n"] for r in yade_runs})
+        known = [v for v in variants() if any(r["variant"] == v for r in yade_runs)]
+        report(yade_runs, sizes, known, saved["liggghts"])
+        return 0
     names = list(variants())
     unknown = sorted(set(args.variants or ()) - set(names))
     if unknown:
@@ -232,6 +343,7 @@ def main(argv: list[str]) -> int:
     names = [v for v in names if v in (args.variants or names)]
     args.out.mkdir(parents=True, exist_ok=True)
     runs: list[dict[str, Any]] = []
+    lig: list[dict[str, Any]] = []
     for rep in range(args.reps):
         for n in args.sizes:
             steps = max(20, args.steps * args.sizes[0] // n) if n > args.sizes[0] else args.steps
@@ -248,9 +360,17 @@ def main(argv: list[str]) -> int:
                           file=sys.stderr)  # fmt: skip
                     return 1
                 runs.append(json.loads(res.read_text()))
+            if not args.no_liggghts:
+                work = args.out / f"liggghts-{rep}-{n}"
+                work.mkdir(exist_ok=True)
+                try:
+                    lig.append(liggghts_lattice(n, steps, work))
+                except RuntimeError as exc:
+                    print(exc, file=sys.stderr)
+                    return 1
             print(f"round {rep + 1}: {n} spheres, {steps} steps, {len(names)} variants", flush=True)
-    (args.out / "runs.json").write_text(json.dumps(runs))
-    report(runs, args.sizes, names)
+    (args.out / "runs.json").write_text(json.dumps({"yade": runs, "liggghts": lig}))
+    report(runs, args.sizes, names, lig)
     return 0
 
 
