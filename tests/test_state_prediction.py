@@ -5,10 +5,11 @@ under gravity (sphere–sphere and sphere–facet contacts, sliding and sticking
 contacts computed by the callback's facet pass from the facets' states, which it still
 reads every call), stepped once reading every state from
 YADE and once predicting them (checked every 7 calls): every sphere's position,
-velocity and spin agree bit for bit at every step. A velocity changed from Python
+velocity and spin agree bit for bit at every step, also with one sphere not dynamic
+(moving at its own velocity through the heap). A velocity changed from Python
 without ``invalidate()`` is caught at the next check (``StateMismatch``); with it the run
-goes on. A scene the prediction cannot follow (blocked DOFs, numerical damping) is
-refused.
+goes on. A scene the prediction cannot follow (a sphere with some of its DOFs
+blocked, numerical damping) is refused.
 """
 
 from __future__ import annotations
@@ -55,6 +56,11 @@ def run(doc):
     O.dt = 2e-7
     if doc["blocked"]:
         O.bodies[3].state.blockedDOFs = "z"
+    if doc["fixed"]:  # not dynamic: YADE moves it by its own velocity and spin only
+        fixed = O.bodies[ids[7]]
+        fixed.dynamic = False
+        fixed.state.vel = Vector3(0.01, 0.0, 0.02)
+        fixed.state.angVel = Vector3(5.0, 0.0, 0.0)
     if doc["damping"]:
         [e for e in O.engines if type(e).__name__ == "NewtonIntegrator"][0].damping = 0.2
     out = {"states": [], "error": None}
@@ -100,14 +106,17 @@ def _probes(tmp_path: Path, name: str, *runs: dict) -> list[dict]:
 
 
 #: One run of the probe: predicted or read, steps, the kick of sphere 5 (step, or -1), and
-#: whether the callback is told; blocked DOFs or numerical damping (to be refused).
+#: whether the callback is told; a sphere not dynamic; blocked DOFs or numerical damping
+#: (to be refused).
 DEFAULTS = {"predict": False, "steps": 300, "kick_at": -1, "invalidate": False,
-            "blocked": False, "damping": False}
+            "fixed": False, "blocked": False, "damping": False}
 
 
 @pytest.mark.yade
 def test_predicted_states_are_yades_bit_for_bit(tmp_path):
-    read, predicted = _probes(tmp_path, "runs", {}, {"predict": True})
+    read, predicted, read_fixed, predicted_fixed = _probes(
+        tmp_path, "runs", {}, {"predict": True}, {"fixed": True}, {"predict": True, "fixed": True}
+    )
     assert read["error"] is None and predicted["error"] is None
     stats = predicted["stats"]
     assert read["stats"]["predicted_calls"] == 0
@@ -118,6 +127,13 @@ def test_predicted_states_are_yades_bit_for_bit(tmp_path):
     assert contacts > 40 and on_floor >= 12 and sliding > 0
     assert predicted["states"] == read["states"]  # floats through JSON: every bit
     assert predicted["states"][0] != predicted["states"][-1]
+    # one sphere not dynamic, moving through the heap at its own velocity: followed too
+    assert read_fixed["error"] is None and predicted_fixed["error"] is None
+    assert predicted_fixed["stats"]["predicted_calls"] == stats["predicted_calls"]
+    assert predicted_fixed["states"] == read_fixed["states"]
+    first, last = read_fixed["states"][0][7], read_fixed["states"][-1][7]
+    assert last[3:] == first[3:] and last[2] > first[2]  # its v and ω kept, it moved
+    assert read_fixed["states"] != read["states"]
 
 
 @pytest.mark.yade
@@ -135,7 +151,7 @@ def test_a_state_changed_behind_the_callbacks_back_is_caught_and_refused_scenes(
     assert told["error"] is None
     assert told["states"] == unpredicted["states"]
     # a scene the prediction cannot follow
-    for out, what in ((blocked, "blocked DOFs"), (damped, "damping 0.2")):
+    for out, what in ((blocked, "some of its DOFs blocked"), (damped, "damping 0.2")):
         name, message, _ = out["error"]
         assert name == "ValueError" and "cannot predict the sphere states" in message
         assert what in message

@@ -355,7 +355,9 @@ class CohesionCallback:
         calls it reads the spheres all the same and raises :class:`StateMismatch` if one
         bit differs. After changing a sphere's state (or ``dynamic``) from Python, call
         :meth:`invalidate`. For a scene whose engines are set: NewtonIntegrator without
-        damping, no periodic cell, no blocked DOF, no clump (else ValueError).
+        damping, no periodic cell, no clump, no sphere with some but not all of its
+        degrees of freedom blocked (one that is not dynamic, all of them blocked, is
+        followed) (else ValueError).
         """
         omega = self.omega
         newton = [e for e in omega.engines if type(e).__name__ == "NewtonIntegrator"]
@@ -368,8 +370,9 @@ class CohesionCallback:
             problems.append("a periodic cell")
         for i in self._sphere_id_list:
             b = omega.bodies[i]
-            if b.state.blockedDOFs or b.isClump or b.isClumpMember:
-                problems.append(f"body {i} has blocked DOFs or is in a clump")
+            # not dynamic (every DOF blocked): v and ω kept, x += v dt, as predicted
+            if (b.state.blockedDOFs and b.dynamic) or b.isClump or b.isClumpMember:
+                problems.append(f"body {i} has some of its DOFs blocked or is in a clump")
                 break
         if problems:
             raise ValueError("cannot predict the sphere states: " + ", ".join(problems))
