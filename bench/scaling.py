@@ -7,7 +7,8 @@ Usage (the project's virtualenv)::
 
 The bed is a box of MP spheres (r = 1.05 mm, the study's material) on a cubic lattice
 pressed by 1 % of a diameter, under no gravity, held by its own outer shell (those
-spheres' degrees of freedom blocked): the interior is in equilibrium and nothing moves,
+spheres not dynamic: YADE moves them only by their velocity, zero): the interior is in
+equilibrium and nothing moves,
 so every variant and size meets the same contacts (2.6–2.9 pairs per sphere: each
 interior sphere touches its six neighbours) and the work per sphere is the same at
 every size. (Pressed less, cohesion is stiffer than Hertz at the overlap and the lattice
@@ -17,7 +18,9 @@ Each run is one yade process, as a job is (``--inner``): it builds the lattice, 
 one variant, steps 20 times and times ``--steps`` steps (``--steps`` × the first size /
 n at the larger sizes, at least 20). The variants: plain Hertz–Mindlin (YADE alone) and
 every law and cap with the study's defaults (unclipped normal force, LIGGGHTS's shear
-history) and with the YADE-native switches. ``--reps`` rounds, each running every size
+history) and with the YADE-native switches, and sjkr2 with the study's defaults whose
+callback predicts the sphere states instead of reading them, as a compaction job's does
+(:data:`PREDICTED`). ``--reps`` rounds, each running every size
 and variant once in a rotated order. (One process timing every variant in turn, the
 scene reloaded for each, measures the heap it fragments: plain YADE's NewtonIntegrator
 took 5x per body at 5 560 spheres there.)
@@ -50,6 +53,10 @@ ROOT = Path(__file__).resolve().parent.parent
 LAWS = ("none", "sjkr", "sjkr2", "sjkr2_paper", "linear")
 CAPS = ("hertz", "hertz_minus_cohesion")
 R, RHO, YOUNG, NU, MU, E_REST, K = 1.05e-3, 3500.0, 2.6e8, 0.3, 0.5, 0.2, 3.0e6
+#: The variant whose callback predicts the sphere states (``predict_states``, as in a
+#: compaction job) instead of reading them every step; its model is sjkr2's with the
+#: study's defaults.
+PREDICTED = "sjkr2 / hertz_minus_cohesion, predicted states"
 
 
 def variants() -> dict[str, Any]:
@@ -72,6 +79,7 @@ def variants() -> dict[str, Any]:
                 law, K, MU, E_REST, friction_cap=cap, unclip_normal=True, secant_shear=True
             )
             out[f"{law} / {cap}, native"] = ContactModel(law, K, MU, E_REST, friction_cap=cap)
+    out[PREDICTED] = out["sjkr2 / hertz_minus_cohesion"]
     return out
 
 
@@ -80,7 +88,7 @@ def lattice(n: int) -> tuple[list[tuple[float, float, float]], list[bool]]:
 
     A cubic lattice, x fastest, pressed by 1 % of a diameter (Hertz stiffer than any
     law's cohesion at that overlap), each centre nudged by 1e-7 radii; the shell is the
-    outer layer and the top two, whose degrees of freedom are blocked.
+    outer layer and the top two, which do not move.
     """
     import numpy as np
 
@@ -113,12 +121,15 @@ def inner(n: int, name: str, steps: int, out: Path) -> None:
     O.materials.append(mat)
     for centre, held in zip(*lattice(n), strict=True):
         b = utils.sphere(centre, R, material=mat)
-        if held:
-            b.state.blockedDOFs = "xyzXYZ"  # the shell holds the lattice pressed
+        # the shell holds the lattice pressed: not dynamic (blocked DOFs would do the
+        # same, but a callback that predicts the states refuses them)
+        b.dynamic = not held
         O.bodies.append(b)
     O.dt = 2e-6
     engines, cb = yc.install(model, [R] * n)
     O.engines = engines
+    if name == PREDICTED:
+        cb.predict_states()  # checked against a read every 1 000 calls
     for _ in range(20):  # warm-up (the compiled kernels' cache, the first collider runs)
         O.step()
     s0, w0 = (dict(cb.split), cb.seconds) if cb is not None else ({}, 0.0)
