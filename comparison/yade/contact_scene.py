@@ -60,9 +60,6 @@ from comparison.yade.model import DEFAULT_SKIN_RADII, ContactModel
 #: contacts (YADE's Hertz–Mindlin state).
 BODY = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz")
 DIAGNOSTICS = ("n_contacts", "hertz_normal", "shear_elastic", "shear_force", "sliding")
-#: A batched scenario's log in its WORKDIR (:func:`run_batch`): the name of a YADE run's
-#: log; a scenario run alone logs where the harness sends the process's output.
-BATCH_LOG = YADE_LOG_FILE
 #: How a batched scenario's log ends when it failed (then ``: TYPE: MESSAGE``).
 BATCH_ERROR = "[contact] ERROR"
 
@@ -266,7 +263,8 @@ def run_batch(items: Sequence[tuple[Path, Path]]) -> int:
 
     Each scenario starts from a reset scene (``O.reset()``) and writes what a scenario
     run alone writes; the process's output (standard output and error, YADE's own
-    messages included) goes to its WORKDIR/:data:`BATCH_LOG` while it runs. A scenario
+    messages included) goes to the log a YADE run has in its WORKDIR
+    (:data:`comparison.layout.YADE_LOG_FILE`) while it runs. A scenario
     that raises ends its log with its traceback and a ``[contact] ERROR: ...`` line, and
     the batch goes on with the next. The harness tells the three ends apart by the
     files: a summary (done), a log with that line (failed), a log without it (running
@@ -285,7 +283,7 @@ def run_batch(items: Sequence[tuple[Path, Path]]) -> int:
             O.reset()
             sys.stdout.flush()
             sys.stderr.flush()
-            with open(Path(workdir) / BATCH_LOG, "w") as log:
+            with open(Path(workdir) / YADE_LOG_FILE, "w") as log:
                 os.dup2(log.fileno(), 1)
                 os.dup2(log.fileno(), 2)
                 try:
