@@ -305,14 +305,13 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str],
               + "   " + " ".join(f"{x / us[0]:9.2f}" for x in us[1:]))  # fmt: skip
         print(f"{'contacts per sphere':40s} " + " ".join(f"{x:10.2f}" for x in cps))
         worst["liggghts"] = change(us)
+    groups = [(key, label) for key, label, present in (
+        ("laws", "every law and cap", bool(laws)), ("plain", "plain YADE", "plain" in names))
+        if present]  # fmt: skip
     parts_worst = [
         f"{label} {100 * worst[key]:.0f} % (by the median of the rounds "
         f"{100 * worst[key + ' median']:.0f} %)"
-        for key, label, present in (
-            ("laws", "every law and cap", laws),
-            ("plain", "plain YADE", "plain" in names),
-        )
-        if present
+        for key, label in groups
     ]
     if lig:
         parts_worst.append(f"LIGGGHTS {100 * worst['liggghts']:.0f} %")
@@ -320,10 +319,7 @@ def report(runs: list[dict[str, Any]], sizes: list[int], names: list[str],
     if lig:
         print("largest change per particle-step over LIGGGHTS's on the same lattice (the caches' "
               "share taken out): " + ", ".join(
-                  f"{label} {100 * worst[key + ' vs LIGGGHTS']:.0f} %"
-                  for key, label, present in (("laws", "every law and cap", laws),
-                                              ("plain", "plain YADE", "plain" in names))
-                  if present))  # fmt: skip
+                  f"{label} {100 * worst[key + ' vs LIGGGHTS']:.0f} %" for key, label in groups))
 
 
 def main(argv: list[str]) -> int:
